@@ -1,0 +1,31 @@
+//! Command-line front end: one module per subcommand, each with `Args` and `run`.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
+#[derive(Debug, Parser)]
+#[command(name = "fastslow", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+}
+
+/// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
+/// exit code 1.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result: anyhow::Result<()> = match cli.command {};
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fastslow: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

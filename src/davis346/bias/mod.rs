@@ -1,0 +1,1 @@
+//! DAVIS346 bias generator.
