@@ -196,8 +196,14 @@ mod tests {
     #[test]
     fn pixel_index_is_row_major() {
         assert_eq!(Event::new(0, 0, 0, Polarity::On).pixel_index(), 0);
-        assert_eq!(Event::new(0, 345, 259, Polarity::On).pixel_index(), PIXELS - 1);
-        assert_eq!(Event::new(0, 1, 2, Polarity::Off).pixel_index(), 2 * 346 + 1);
+        assert_eq!(
+            Event::new(0, 345, 259, Polarity::On).pixel_index(),
+            PIXELS - 1
+        );
+        assert_eq!(
+            Event::new(0, 1, 2, Polarity::Off).pixel_index(),
+            2 * 346 + 1
+        );
     }
 
     #[test]

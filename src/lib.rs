@@ -15,3 +15,4 @@
 
 pub mod davis346;
 pub mod events;
+pub mod source;

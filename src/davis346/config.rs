@@ -338,7 +338,9 @@ pub enum ConfigError {
     #[error("multi-write has no records")]
     Empty,
     /// More records than one 0xC2 request carries.
-    #[error("multi-write has {records} records, more than the {MAX_MULTI_RECORDS} one request carries")]
+    #[error(
+        "multi-write has {records} records, more than the {MAX_MULTI_RECORDS} one request carries"
+    )]
     TooManyRecords {
         /// Records asked for.
         records: usize,
@@ -428,12 +430,13 @@ pub fn multi_write_request(
 /// Decodes the records of a `0xC2` payload (the inverse of [`multi_write_request`]); used by the
 /// emulated camera. `None` when the payload is not a whole number of records.
 pub fn parse_multi_write(data: &[u8]) -> Option<impl Iterator<Item = ConfigWrite> + '_> {
-    if data.len() % MULTI_RECORD_BYTES != 0 {
+    if !data.len().is_multiple_of(MULTI_RECORD_BYTES) {
         return None;
     }
-    Some(data.chunks_exact(MULTI_RECORD_BYTES).map(|r| {
-        ConfigWrite::new(r[0], r[1], u32::from_be_bytes([r[2], r[3], r[4], r[5]]))
-    }))
+    Some(
+        data.chunks_exact(MULTI_RECORD_BYTES)
+            .map(|r| ConfigWrite::new(r[0], r[1], u32::from_be_bytes([r[2], r[3], r[4], r[5]]))),
+    )
 }
 
 /// The timestamp-reset impulse, `(0,2,1)` then `(0,2,0)`, which libcaer sends as one `0xC2`.
@@ -450,7 +453,10 @@ mod tests {
     fn prbp_write_matches_reference_bytes() {
         // Protocol reference §2.1: PrBp (5/14) = 0x23AD.
         let (setup, data) = write_request(ConfigWrite::new(module::BIAS, 14, 0x23AD));
-        assert_eq!(setup.to_bytes(4), [0x40, 0xBF, 0x05, 0x00, 0x0E, 0x00, 0x04, 0x00]);
+        assert_eq!(
+            setup.to_bytes(4),
+            [0x40, 0xBF, 0x05, 0x00, 0x0E, 0x00, 0x04, 0x00]
+        );
         assert_eq!(data, [0x00, 0x00, 0x23, 0xAD]);
     }
 
@@ -458,7 +464,10 @@ mod tests {
     fn refrbp_fine_30_matches_reference_bytes() {
         // controllers.md §2: RefrBp fine 30 ⇒ word 0x41ED.
         let (setup, data) = write_request(ConfigWrite::new(module::BIAS, 16, 0x41ED));
-        assert_eq!(setup.to_bytes(4), [0x40, 0xBF, 0x05, 0x00, 0x10, 0x00, 0x04, 0x00]);
+        assert_eq!(
+            setup.to_bytes(4),
+            [0x40, 0xBF, 0x05, 0x00, 0x10, 0x00, 0x04, 0x00]
+        );
         assert_eq!(data, [0x00, 0x00, 0x41, 0xED]);
     }
 
@@ -467,7 +476,10 @@ mod tests {
         let mut buf = [0u8; 12];
         let (setup, len) = multi_write_request(&TIMESTAMP_RESET_IMPULSE, &mut buf).unwrap();
         assert_eq!(len, 12);
-        assert_eq!(setup.to_bytes(len as u16), [0x40, 0xC2, 0x02, 0x00, 0x00, 0x00, 0x0C, 0x00]);
+        assert_eq!(
+            setup.to_bytes(len as u16),
+            [0x40, 0xC2, 0x02, 0x00, 0x00, 0x00, 0x0C, 0x00]
+        );
         assert_eq!(buf, [0, 2, 0, 0, 0, 1, 0, 2, 0, 0, 0, 0]);
         let back: Vec<_> = parse_multi_write(&buf).unwrap().collect();
         assert_eq!(back, TIMESTAMP_RESET_IMPULSE);
@@ -476,7 +488,10 @@ mod tests {
     #[test]
     fn read_request_and_response() {
         let s = read_request(module::SYSINFO, sysinfo::LOGIC_VERSION);
-        assert_eq!(s.to_bytes(4), [0xC0, 0xBF, 0x06, 0x00, 0x00, 0x00, 0x04, 0x00]);
+        assert_eq!(
+            s.to_bytes(4),
+            [0xC0, 0xBF, 0x06, 0x00, 0x00, 0x00, 0x04, 0x00]
+        );
         assert_eq!(parse_read_response(&[0, 0, 0, 18]), Ok(18));
         assert_eq!(
             parse_read_response(&[0, 18]),
