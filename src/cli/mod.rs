@@ -4,6 +4,8 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod decode;
+
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
 #[derive(Debug, Parser)]
 #[command(name = "fastslow", version, about)]
@@ -14,13 +16,17 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Decode raw DAVIS346 bulk-endpoint bytes into event / special / IMU CSV.
+    Decode(decode::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
 /// exit code 1.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result: anyhow::Result<()> = match cli.command {};
+    let result: anyhow::Result<()> = match cli.command {
+        Command::Decode(args) => decode::run(args),
+    };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -312,3 +312,89 @@ impl Encoder {
         push_word(out, word);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Polarity;
+
+    fn words(bytes: &[u8]) -> Vec<u16> {
+        bytes
+            .chunks_exact(2)
+            .map(|p| u16::from_le_bytes([p[0], p[1]]))
+            .collect()
+    }
+
+    #[test]
+    fn rows_are_sent_once_and_time_only_when_it_changes() {
+        let mut enc = Encoder::default();
+        let mut out = Vec::new();
+        let ev = [
+            Event::new(0, 1, 0, Polarity::On),
+            Event::new(0, 2, 0, Polarity::Off),
+            Event::new(5, 3, 0, Polarity::On),
+            Event::new(5, 4, 9, Polarity::On),
+        ];
+        enc.encode_events(&ev, &mut out).unwrap();
+        assert_eq!(
+            words(&out),
+            vec![0x3001, 0x2002, 0x8005, 0x3003, 0x1009, 0x3004]
+        );
+    }
+
+    #[test]
+    fn long_gaps_use_multiplier_wraps() {
+        let mut enc = Encoder::default();
+        let mut out = Vec::new();
+        let t = 5000 * WRAP_US + 7;
+        enc.encode_time(t, &mut out).unwrap();
+        assert_eq!(words(&out), vec![0x7FFF, 0x7000 | 905, 0x8007]);
+        assert_eq!(enc.device_time_us(), t);
+        // Landing exactly on a wrap boundary needs no timestamp word.
+        out.clear();
+        enc.encode_time(5001 * WRAP_US, &mut out).unwrap();
+        assert_eq!(words(&out), vec![0x7001]);
+    }
+
+    #[test]
+    fn invalid_input_is_refused_without_output() {
+        let mut enc = Encoder::default();
+        let mut out = Vec::new();
+        enc.encode_time(100, &mut out).unwrap();
+        out.clear();
+        let back = [
+            Event::new(100, 1, 1, Polarity::On),
+            Event::new(99, 1, 1, Polarity::On),
+        ];
+        assert_eq!(
+            enc.encode_events(&back, &mut out),
+            Err(WireError::TimeWentBackwards {
+                index: 1,
+                t_us: 99,
+                now_us: 100
+            })
+        );
+        let big = [Event::new(100, 4096, 1, Polarity::On)];
+        assert!(matches!(
+            enc.encode_events(&big, &mut out),
+            Err(WireError::CoordinateTooLarge { .. })
+        ));
+        assert!(
+            enc.encode_special(50, SpecialKind::ExternalInputPulse, &mut out)
+                .is_err()
+        );
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn reset_restarts_device_time() {
+        let mut enc = Encoder::default();
+        let mut out = Vec::new();
+        enc.encode_timestamp_reset(70_000, &mut out).unwrap();
+        assert_eq!(
+            words(&out),
+            vec![0x7002, 0x8000 | (70_000 - 2 * 32_768) as u16, 0x0001]
+        );
+        assert_eq!(enc.device_time_us(), 0);
+    }
+}

@@ -302,7 +302,7 @@ mod tests {
         let b = raw.bytes();
         assert_eq!(&b[..2], &[0x01, 0x02]);
         assert_eq!(ImuRaw::from_bytes(&b, 2, 3), raw);
-        assert_eq!(raw.scale_byte(), 0b111_0_10_11);
+        assert_eq!(raw.scale_byte(), 0b1110_1011);
     }
 
     #[test]

@@ -27,6 +27,7 @@ mod config;
 mod decode;
 mod encode;
 mod error;
+pub mod example;
 mod imu;
 mod special;
 mod stats;

@@ -2,8 +2,8 @@
 
 /// Running totals since the decoder was created (or [`super::Decoder::reset_stats`] was called).
 ///
-/// Nothing the decoder drops goes uncounted: every word ends up in exactly one "used" or one
-/// "dropped/ignored" counter, except the odd trailing byte of a transfer (`odd_bytes`).
+/// Nothing is dropped silently: every invalid or unusable word, every odd trailing byte and every
+/// incomplete IMU sample or APS frame increments one of the counters below.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct DecodeStats {
     /// Transfers (calls to `decode`) seen.
