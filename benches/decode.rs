@@ -4,7 +4,7 @@
 //! - `dense_rows`: one Y word then 200 X words per row (row-wise AER bursts), a timestamp word per row;
 //! - `y_per_x`: a Y word before every X word (worst case), a timestamp word every 16 events.
 //!
-//! Run: `cargo bench --bench decode`.
+//! Also `encode/dense_rows`: encoder throughput. Run: `cargo bench --bench decode`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fastslow::davis346::wire::{Decoder, Encoder, Sideband};
@@ -59,9 +59,34 @@ fn bench_stream(c: &mut Criterion, name: &str, events: &[Event]) {
     group.finish();
 }
 
+/// Encoder throughput (the emulated camera's hot path) on the dense-row stream, in chunks of
+/// 4,096 events into a reused byte buffer.
+fn bench_encode(c: &mut Criterion, events: &[Event]) {
+    let mut out = Vec::with_capacity(4096 * 6);
+    let mut group = c.benchmark_group("encode");
+    group.throughput(Throughput::Elements(events.len() as u64));
+    group.bench_function("dense_rows", |b| {
+        b.iter(|| {
+            let mut encoder = Encoder::default();
+            let mut bytes = 0usize;
+            for chunk in events.chunks(4096) {
+                out.clear();
+                encoder
+                    .encode_events(black_box(chunk), &mut out)
+                    .expect("encodes");
+                bytes += out.len();
+            }
+            black_box(bytes)
+        })
+    });
+    group.finish();
+}
+
 fn decode_benches(c: &mut Criterion) {
-    bench_stream(c, "dense_rows", &dense_rows());
+    let dense = dense_rows();
+    bench_stream(c, "dense_rows", &dense);
     bench_stream(c, "y_per_x", &y_per_x());
+    bench_encode(c, &dense);
 }
 
 criterion_group!(benches, decode_benches);

@@ -516,3 +516,29 @@ fn dense_row_burst_takes_fast_path_with_exact_output() {
     assert_eq!(ev, expected);
     assert_eq!((st.events, st.on_events, st.invalid_x), (19, 9, 1));
 }
+
+#[test]
+fn aps_invert_xy_reads_rows_as_columns() {
+    // ROI: 2 columns × 1 row. Under invertXY the device reads 1 "column" of 2 samples.
+    let config = DecoderConfig::default().with_aps_orientation(0b100);
+    let mut w = vec![special(special_id::APS_FRAME_START_GLOBAL)];
+    w.extend(roi_words([0, 0, 1, 0]));
+    for (id, samples) in [
+        (special_id::APS_RESET_COLUMN_START, [900, 800]),
+        (special_id::APS_SIGNAL_COLUMN_START, [100, 300]),
+    ] {
+        w.push(special(id));
+        w.extend(samples.map(aps_sample));
+        w.push(special(special_id::APS_COLUMN_END));
+    }
+    w.push(special(special_id::APS_FRAME_END));
+    let (_, side, st) = decode_with(config, &w);
+    assert_eq!(st.aps_frames, 1);
+    let f = &side.frames[0];
+    assert_eq!((f.width, f.height), (2, 1));
+    assert_eq!(f.pixels, vec![800 << 6, 500 << 6]);
+    // Without invertXY the same words are a 2-column frame missing its second column.
+    let (_, side, st) = decode(&w);
+    assert!(side.frames.is_empty());
+    assert_eq!(st.aps_frames_dropped, 1);
+}

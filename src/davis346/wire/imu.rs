@@ -80,6 +80,36 @@ impl ImuRaw {
         }
     }
 
+    /// The register values that decode (under `config`) to `sample`, rounded to the nearest
+    /// count and saturated to i16: the inverse of [`ImuRaw::to_sample`], for emulators that
+    /// think in physical units.
+    pub fn from_sample(
+        sample: &ImuSample,
+        accel_scale: u8,
+        gyro_scale: u8,
+        config: &DecoderConfig,
+    ) -> Self {
+        let flips = [config.imu_flip_x, config.imu_flip_y, config.imu_flip_z];
+        let a = accel_lsb_per_g(accel_scale);
+        let g = gyro_lsb_per_dps(gyro_scale);
+        // `as` from f32 saturates at the i16 range.
+        let count = |v: f32, lsb: f32, flip: bool| {
+            let c = (v * lsb).round();
+            (if flip { -c } else { c }) as i16
+        };
+        let temp = match config.imu_type {
+            ImuType::Mpu9250 => (sample.temp_c - 21.0) * 333.87,
+            ImuType::Mpu6050 | ImuType::None => (sample.temp_c - 35.0) * 340.0,
+        };
+        Self {
+            accel: core::array::from_fn(|i| count(sample.accel_g[i], a, flips[i])),
+            temp: temp.round() as i16,
+            gyro: core::array::from_fn(|i| count(sample.gyro_dps[i], g, flips[i])),
+            accel_scale: accel_scale & 3,
+            gyro_scale: gyro_scale & 3,
+        }
+    }
+
     /// The misc-8 code-3 scale/mask byte announcing this sample with all three sensors.
     pub const fn scale_byte(&self) -> u8 {
         (SENSOR_ALL << 5) | ((self.accel_scale & 3) << 2) | (self.gyro_scale & 3)
@@ -288,6 +318,34 @@ mod tests {
         };
         let s = raw.to_sample(0, &DecoderConfig::default().with_imu_orientation(0b100));
         assert_eq!(s.accel_g[0], 2.0);
+    }
+
+    #[test]
+    fn from_sample_inverts_to_sample() {
+        let c = DecoderConfig {
+            imu_type: ImuType::Mpu9250,
+            ..DecoderConfig::default()
+        }
+        .with_imu_orientation(0b110);
+        for (accel_scale, gyro_scale) in [(0, 0), (1, 2), (3, 3)] {
+            let raw = ImuRaw {
+                accel: [-32767, 1, 12345],
+                temp: -4000,
+                gyro: [32767, -5, 0],
+                accel_scale,
+                gyro_scale,
+            };
+            assert_eq!(
+                ImuRaw::from_sample(&raw.to_sample(0, &c), accel_scale, gyro_scale, &c),
+                raw
+            );
+        }
+        let huge = ImuSample {
+            accel_g: [100.0, -100.0, 0.0],
+            ..ImuSample::default()
+        };
+        let r = ImuRaw::from_sample(&huge, 0, 0, &DecoderConfig::default());
+        assert_eq!((r.accel[0], r.accel[1]), (i16::MAX, i16::MIN));
     }
 
     #[test]
