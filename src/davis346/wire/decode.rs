@@ -361,33 +361,30 @@ impl Decoder {
                 r.now = r.base;
                 self.stats.wraps += 1;
             }
-            0 if data == special_id::TIMESTAMP_RESET => {
-                r.epoch = self.timestamp_reset(r.now, side);
-                r.base = r.epoch;
-                r.now = r.epoch;
-            }
+            0 if data == special_id::TIMESTAMP_RESET => self.timestamp_reset(r, side),
             0 => self.special(data, r.now, side),
             _ => self.misc(w),
         }
     }
 
-    /// Special 1 at output time `now_us`: reports it, cuts open IMU/APS assemblies and returns
-    /// the new epoch (device time restarts at 0; output time continues from `now_us` in
-    /// [`TimeBase::Monotonic`]). Takes plain values so the loop registers never escape.
+    /// Special 1: report it at the time before the reset, cut open IMU/APS assemblies, restart
+    /// device time at 0 (output time continues from here in [`TimeBase::Monotonic`]).
     #[inline(never)]
-    fn timestamp_reset(&mut self, now_us: u64, side: &mut Sideband) -> u64 {
+    fn timestamp_reset(&mut self, r: &mut Regs, side: &mut Sideband) {
         self.stats.resets += 1;
         self.stats.specials += 1;
         side.specials.push(SpecialEvent {
-            t_us: now_us,
+            t_us: r.now,
             kind: SpecialKind::TimestampReset,
         });
         self.imu.reset(&mut self.stats);
         self.aps.reset(&mut self.stats);
-        match self.config.time_base {
-            TimeBase::Monotonic => now_us,
+        r.epoch = match self.config.time_base {
+            TimeBase::Monotonic => r.now,
             TimeBase::Device => 0,
-        }
+        };
+        r.base = r.epoch;
+        r.now = r.epoch;
     }
 
     /// Special events other than the reset (which changes the loop's time registers).
