@@ -13,6 +13,8 @@
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
 
+pub mod aedat;
 pub mod davis346;
 pub mod events;
+pub mod groundtruth;
 pub mod source;
