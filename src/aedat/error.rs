@@ -43,6 +43,9 @@ pub enum AedatErrorKind {
         /// Largest accepted header, bytes.
         limit: usize,
     },
+    /// A header line longer than the read buffer turned out to hold binary data.
+    #[error("header line holds binary data")]
+    BinaryHeaderLine,
     /// The file ends inside a fixed-size record or packet header.
     #[error("truncated {what} ({got} of {need} bytes)")]
     Truncated {

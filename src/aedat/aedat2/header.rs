@@ -1,6 +1,6 @@
 //! The text header of an AEDAT 2.0 file: `#`-prefixed lines, the first `#!AER-DAT2.0`.
 
-use std::io::{BufRead, Read};
+use std::io::BufRead;
 
 use crate::aedat::error::{AedatError, AedatErrorKind, Result, preview};
 
@@ -40,9 +40,63 @@ fn trim_line_ending(raw: &[u8]) -> &[u8] {
     raw.strip_suffix(b"\r").unwrap_or(raw)
 }
 
+/// True for bytes that may appear in a header line before its `\n` (text, tab, CR).
+fn is_text_byte(b: u8) -> bool {
+    b >= 0x20 && b != 0x7F || b == b'\t' || b == b'\r'
+}
+
+/// Outcome of scanning the start of a would-be header line.
+enum LineScan {
+    /// A complete text line (its bytes, `\n` included, are in the line buffer).
+    Header,
+    /// The bytes are binary: the data starts here (nothing consumed).
+    Data,
+}
+
+/// Consumes one `#` line into `line` if it is text; leaves the reader untouched if the first
+/// buffered part of it holds a control byte (a binary record that happens to start with `#`).
+fn scan_line<B: BufRead>(
+    reader: &mut B,
+    line: &mut Vec<u8>,
+    limit: usize,
+) -> std::io::Result<Option<LineScan>> {
+    line.clear();
+    loop {
+        let available = reader.fill_buf()?;
+        if available.is_empty() {
+            return Ok(Some(LineScan::Header));
+        }
+        let mut end = None;
+        for (i, &b) in available.iter().enumerate() {
+            if b == b'\n' {
+                end = Some(i + 1);
+                break;
+            }
+            if !is_text_byte(b) {
+                if line.is_empty() {
+                    return Ok(Some(LineScan::Data));
+                }
+                // A text prefix longer than the buffer followed by binary: not a header.
+                return Ok(None);
+            }
+        }
+        let take = end.unwrap_or(available.len());
+        line.extend_from_slice(&available[..take]);
+        reader.consume(take);
+        if end.is_some() {
+            return Ok(Some(LineScan::Header));
+        }
+        if line.len() > limit {
+            return Ok(Some(LineScan::Header));
+        }
+    }
+}
+
 /// Reads the header from `reader`, leaving it positioned at the first data record.
 ///
-/// Data starts at the first byte of the first line that does not start with `#`.
+/// Data starts at the first line that does not start with `#` (the reference rule) or, unlike
+/// the reference, at a `#` "line" holding control bytes: a binary record whose first address
+/// byte happens to be `0x23` (raw row 140–143) is data, not header.
 pub fn read_header<B: BufRead>(reader: &mut B, source_name: &str) -> Result<Aedat2Header> {
     let io_err = |offset: u64, e| AedatError::new(source_name, offset, AedatErrorKind::Io(e));
     let mut header = Aedat2Header::default();
@@ -54,12 +108,24 @@ pub fn read_header<B: BufRead>(reader: &mut B, source_name: &str) -> Result<Aeda
         if next.first() != Some(&b'#') {
             break;
         }
-        raw.clear();
-        let limit = (MAX_HEADER_BYTES as u64).saturating_sub(header.data_offset) + 1;
-        let n = Read::take(&mut *reader, limit)
-            .read_until(b'\n', &mut raw)
-            .map_err(|e| io_err(header.data_offset, e))?;
-        if header.data_offset + n as u64 > MAX_HEADER_BYTES as u64 {
+        let limit = MAX_HEADER_BYTES.saturating_sub(header.data_offset as usize);
+        let scan = scan_line(reader, &mut raw, limit).map_err(|e| io_err(header.data_offset, e))?;
+        match scan {
+            Some(LineScan::Data) if !header.lines.is_empty() => break,
+            Some(LineScan::Data) => {
+                let found = reader.fill_buf().map(|b| b.to_vec()).unwrap_or_default();
+                return Err(bad_signature(source_name, &found));
+            }
+            None => {
+                return Err(AedatError::new(
+                    source_name,
+                    header.data_offset,
+                    AedatErrorKind::BinaryHeaderLine,
+                ));
+            }
+            Some(LineScan::Header) => {}
+        }
+        if header.data_offset + raw.len() as u64 > MAX_HEADER_BYTES as u64 {
             return Err(AedatError::new(
                 source_name,
                 header.data_offset,
@@ -76,7 +142,7 @@ pub fn read_header<B: BufRead>(reader: &mut B, source_name: &str) -> Result<Aeda
             header.creation_time_ms = creation_time_ms(&line);
         }
         header.lines.push(line);
-        header.data_offset += n as u64;
+        header.data_offset += raw.len() as u64;
     }
     if header.lines.is_empty() {
         let found = reader.fill_buf().map(|b| b.to_vec()).unwrap_or_default();
@@ -121,6 +187,15 @@ mod tests {
                     .starts_with("f.aedat: byte 0: not an #!AER-DAT2.0 file")
             );
         }
+    }
+
+    #[test]
+    fn binary_record_starting_with_hash_is_data() {
+        let bytes = b"#!AER-DAT2.0\r\n# c\r\n#\x00\x10\x00\x00\x00\x00\x05";
+        let mut r = &bytes[..];
+        let h = read_header(&mut r, "t").unwrap();
+        assert_eq!(h.lines.len(), 2);
+        assert_eq!(r.len(), 8);
     }
 
     #[test]
