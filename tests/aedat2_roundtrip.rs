@@ -121,3 +121,24 @@ fn writer_counts_out_of_range_pixels() {
     assert_eq!(w.out_of_range, 1);
     assert!(encode_dvs_address(345, 259, Polarity::On).is_some());
 }
+
+/// Every DVS pixel and polarity as the first record (some start with the byte `#`) decodes as
+/// data, not as a header line.
+#[test]
+fn every_pixel_as_first_record_is_data() {
+    let header = write(&[], 1);
+    for y in 0..260u16 {
+        for x in 0..346u16 {
+            for polarity in [Polarity::Off, Polarity::On] {
+                let mut bytes = header.clone();
+                let event = Event::new(3, x, y, polarity);
+                bytes.extend_from_slice(&encode_dvs_address(x, y, polarity).unwrap().to_be_bytes());
+                bytes.extend_from_slice(&3u32.to_be_bytes());
+                let mut reader = Aedat2Reader::from_bytes(&bytes).unwrap();
+                let mut got = Vec::with_capacity(1);
+                reader.read_batch(&mut got).unwrap();
+                assert_eq!(got, vec![Event { t_us: 0, ..event }], "pixel ({x}, {y})");
+            }
+        }
+    }
+}

@@ -66,6 +66,11 @@ fn scan_line<B: BufRead>(
         if available.is_empty() {
             return Ok(Some(LineScan::Header));
         }
+        // "#\n" is the one text-looking start of a DVS record (0x23 0x0A: raw row 140,
+        // raw column 160–175); jAER ends header lines with CR LF, so treat it as data.
+        if line.is_empty() && available.starts_with(b"#\n") {
+            return Ok(Some(LineScan::Data));
+        }
         let mut end = None;
         for (i, &b) in available.iter().enumerate() {
             if b == b'\n' {
@@ -96,7 +101,9 @@ fn scan_line<B: BufRead>(
 ///
 /// Data starts at the first line that does not start with `#` (the reference rule) or, unlike
 /// the reference, at a `#` "line" holding control bytes: a binary record whose first address
-/// byte happens to be `0x23` (raw row 140–143) is data, not header.
+/// byte happens to be `0x23` (raw row 140–143) is data, not header. A DVS record's fourth
+/// byte is 0 and its third cannot be `\n`, so the only text-looking record start is `#\n`,
+/// which is taken as data too (a bare `#` line must end in CR LF, as jAER writes it).
 pub fn read_header<B: BufRead>(reader: &mut B, source_name: &str) -> Result<Aedat2Header> {
     let io_err = |offset: u64, e| AedatError::new(source_name, offset, AedatErrorKind::Io(e));
     let mut header = Aedat2Header::default();
@@ -195,6 +202,12 @@ mod tests {
         let mut r = &bytes[..];
         let h = read_header(&mut r, "t").unwrap();
         assert_eq!(h.lines.len(), 2);
+        assert_eq!(r.len(), 8);
+        // Raw row 140, raw column 175: the record starts with "#\n".
+        let bytes = b"#!AER-DAT2.0\r\n#\r\n#\n\xf0\x00\x00\x00\x00\x05";
+        let mut r = &bytes[..];
+        let h = read_header(&mut r, "t").unwrap();
+        assert_eq!(h.lines, vec!["#!AER-DAT2.0".to_owned(), "#".to_owned()]);
         assert_eq!(r.len(), 8);
     }
 
