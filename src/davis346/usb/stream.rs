@@ -1,0 +1,318 @@
+//! Delivery of bulk-IN buffers from the USB side to the consumer, wait-free and allocation-free.
+//!
+//! Two single-producer/single-consumer `rtrb` rings connect the thread that completes USB
+//! transfers (libusb's event thread, or the emulated camera's device thread) with the consumer
+//! (the driver's caller):
+//!
+//! ```text
+//!   USB side  --filled ring-->  consumer
+//!   USB side  <--free ring----  consumer
+//! ```
+//!
+//! All [`BulkBuffer`]s are allocated once, at [`bulk_channel`]; they circulate between the two
+//! rings. The USB side copies a completed transfer into a free buffer and pushes it to the filled
+//! ring; the consumer pops it, reads it, and returns it. Neither side ever blocks the other: when
+//! the consumer falls behind and no free buffer is left, the USB side drops that transfer and
+//! counts it ([`BulkStats::dropped_transfers`]) instead of waiting.
+//!
+//! The end of the stream (unplug, stall, transfer error, or a host stop) is published once through
+//! [`BulkSender::end`]; the consumer sees it as a typed [`UsbError`] after it has drained every
+//! buffer delivered before the end, so no data is lost at the tail.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::error::UsbError;
+
+/// How long the consumer sleeps between looks at an empty ring, µs. Short against a transfer
+/// period (8 KiB at 12 M events/s ≈ 300 µs), long enough not to spin.
+pub const RECV_POLL_US: u64 = 100;
+
+/// One pre-allocated bulk buffer: the bytes of one USB transfer.
+#[derive(Debug)]
+pub struct BulkBuffer {
+    data: Box<[u8]>,
+    len: usize,
+}
+
+impl BulkBuffer {
+    /// An empty buffer holding up to `capacity` bytes.
+    pub fn with_capacity(capacity: usize) -> Self {
+        Self {
+            data: vec![0u8; capacity].into_boxed_slice(),
+            len: 0,
+        }
+    }
+
+    /// The transfer's bytes.
+    #[inline]
+    pub fn bytes(&self) -> &[u8] {
+        self.data.get(..self.len).unwrap_or(&[])
+    }
+
+    /// Bytes the buffer can hold (the transfer size).
+    #[inline]
+    pub fn capacity(&self) -> usize {
+        self.data.len()
+    }
+
+    /// Replaces the contents with `src`; returns the bytes that did not fit (0 normally).
+    #[inline]
+    pub fn fill_from(&mut self, src: &[u8]) -> usize {
+        let n = src.len().min(self.data.len());
+        if let (Some(dst), Some(s)) = (self.data.get_mut(..n), src.get(..n)) {
+            dst.copy_from_slice(s);
+        }
+        self.len = n;
+        src.len() - n
+    }
+}
+
+/// Counters of a bulk stream, readable from both sides at any time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BulkStats {
+    /// Transfers delivered to the consumer.
+    pub delivered_transfers: u64,
+    /// Bytes delivered to the consumer.
+    pub delivered_bytes: u64,
+    /// Transfers dropped because the consumer had no free buffer left (host-side overrun).
+    pub dropped_transfers: u64,
+    /// Bytes of those dropped transfers.
+    pub dropped_bytes: u64,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    ended: AtomicBool,
+    /// Written once when the stream ends; only touched off the steady-state path.
+    end: Mutex<Option<UsbError>>,
+    delivered_transfers: AtomicU64,
+    delivered_bytes: AtomicU64,
+    dropped_transfers: AtomicU64,
+    dropped_bytes: AtomicU64,
+}
+
+impl Shared {
+    fn stats(&self) -> BulkStats {
+        BulkStats {
+            delivered_transfers: self.delivered_transfers.load(Ordering::Relaxed),
+            delivered_bytes: self.delivered_bytes.load(Ordering::Relaxed),
+            dropped_transfers: self.dropped_transfers.load(Ordering::Relaxed),
+            dropped_bytes: self.dropped_bytes.load(Ordering::Relaxed),
+        }
+    }
+}
+
+/// The USB side of a bulk stream (held by the transfer-completion code).
+#[derive(Debug)]
+pub struct BulkSender {
+    filled: rtrb::Producer<BulkBuffer>,
+    free: rtrb::Consumer<BulkBuffer>,
+    shared: Arc<Shared>,
+}
+
+/// The consumer side of a bulk stream.
+#[derive(Debug)]
+pub struct BulkReceiver {
+    filled: rtrb::Consumer<BulkBuffer>,
+    free: rtrb::Producer<BulkBuffer>,
+    shared: Arc<Shared>,
+}
+
+/// A bulk stream of `buffers` recycled buffers of `transfer_bytes` each (both at least 1).
+pub fn bulk_channel(buffers: usize, transfer_bytes: usize) -> (BulkSender, BulkReceiver) {
+    let buffers = buffers.max(1);
+    let (filled_tx, filled_rx) = rtrb::RingBuffer::new(buffers);
+    let (mut free_tx, free_rx) = rtrb::RingBuffer::new(buffers);
+    for _ in 0..buffers {
+        // Capacity equals the buffer count, so every push fits.
+        let _ = free_tx.push(BulkBuffer::with_capacity(transfer_bytes.max(2)));
+    }
+    let shared = Arc::new(Shared::default());
+    (
+        BulkSender {
+            filled: filled_tx,
+            free: free_rx,
+            shared: Arc::clone(&shared),
+        },
+        BulkReceiver {
+            filled: filled_rx,
+            free: free_tx,
+            shared,
+        },
+    )
+}
+
+impl BulkSender {
+    /// Delivers one completed transfer: copies `bytes` into a free buffer and publishes it.
+    /// Returns `false`, counting a drop, when the consumer has no free buffer left. Wait-free,
+    /// no allocation.
+    #[inline]
+    pub fn send(&mut self, bytes: &[u8]) -> bool {
+        let Ok(mut buf) = self.free.pop() else {
+            self.count_drop(bytes.len());
+            return false;
+        };
+        let lost = buf.fill_from(bytes);
+        if lost > 0 {
+            self.count_drop(lost);
+        }
+        let len = buf.len;
+        match self.filled.push(buf) {
+            Ok(()) => {
+                self.shared
+                    .delivered_transfers
+                    .fetch_add(1, Ordering::Relaxed);
+                self.shared
+                    .delivered_bytes
+                    .fetch_add(len as u64, Ordering::Relaxed);
+                true
+            }
+            // Cannot happen (the ring holds every buffer); counted rather than lost silently.
+            Err(_) => {
+                self.count_drop(len);
+                false
+            }
+        }
+    }
+
+    fn count_drop(&self, bytes: usize) {
+        self.shared.dropped_transfers.fetch_add(1, Ordering::Relaxed);
+        self.shared
+            .dropped_bytes
+            .fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+
+    /// Free buffers the consumer has handed back, i.e. transfers that can be delivered now.
+    #[inline]
+    pub fn free_buffers(&self) -> usize {
+        self.free.slots()
+    }
+
+    /// Ends the stream with `reason`; the first reason wins. The consumer sees it after it has
+    /// drained the buffers delivered before.
+    pub fn end(&self, reason: UsbError) {
+        if let Ok(mut slot) = self.shared.end.lock()
+            && slot.is_none()
+        {
+            *slot = Some(reason);
+        }
+        self.shared.ended.store(true, Ordering::Release);
+    }
+
+    /// True once [`BulkSender::end`] was called.
+    pub fn is_ended(&self) -> bool {
+        self.shared.ended.load(Ordering::Acquire)
+    }
+
+    /// The stream's counters.
+    pub fn stats(&self) -> BulkStats {
+        self.shared.stats()
+    }
+}
+
+impl Drop for BulkSender {
+    /// A sender that disappears without a reason ends the stream as stopped, so the consumer
+    /// never waits for data that cannot come.
+    fn drop(&mut self) {
+        self.end(UsbError::StreamStopped);
+    }
+}
+
+impl BulkReceiver {
+    /// The next delivered transfer, waiting up to `timeout` (sleeping, not spinning).
+    ///
+    /// `Ok(None)` on timeout; `Err` once the stream has ended and every buffer delivered before
+    /// the end has been taken. Give the buffer back with [`BulkReceiver::recycle`].
+    pub fn recv(&mut self, timeout: Duration) -> Result<Option<BulkBuffer>, UsbError> {
+        let mut deadline: Option<Instant> = None;
+        loop {
+            if let Ok(buf) = self.filled.pop() {
+                return Ok(Some(buf));
+            }
+            if self.shared.ended.load(Ordering::Acquire) {
+                // A buffer may have been pushed between the pop and the flag; look once more.
+                if let Ok(buf) = self.filled.pop() {
+                    return Ok(Some(buf));
+                }
+                return Err(self.end_reason());
+            }
+            let now = Instant::now();
+            let until = *deadline.get_or_insert(now + timeout);
+            if now >= until {
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_micros(RECV_POLL_US).min(until - now));
+        }
+    }
+
+    /// Hands a buffer back for reuse. Wait-free.
+    #[inline]
+    pub fn recycle(&mut self, buf: BulkBuffer) {
+        // Cannot fail: the free ring holds every buffer of the stream.
+        let _ = self.free.push(buf);
+    }
+
+    /// Why the stream ended, if it has.
+    pub fn end_reason(&self) -> UsbError {
+        self.shared
+            .end
+            .lock()
+            .ok()
+            .and_then(|s| s.clone())
+            .unwrap_or(UsbError::StreamStopped)
+    }
+
+    /// True once the stream has ended (buffers may still be waiting).
+    pub fn is_ended(&self) -> bool {
+        self.shared.ended.load(Ordering::Acquire)
+    }
+
+    /// The stream's counters.
+    pub fn stats(&self) -> BulkStats {
+        self.shared.stats()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn buffers_circulate_without_loss() {
+        let (mut tx, mut rx) = bulk_channel(2, 8);
+        assert!(tx.send(&[1, 2, 3]));
+        assert!(tx.send(&[4]));
+        // Both buffers are with the consumer: the third transfer is dropped and counted.
+        assert!(!tx.send(&[5, 6]));
+        let a = rx.recv(Duration::ZERO).unwrap().unwrap();
+        assert_eq!(a.bytes(), &[1, 2, 3]);
+        rx.recycle(a);
+        assert!(tx.send(&[7; 10])); // truncated to the 8-byte capacity, the rest counted
+        let s = rx.stats();
+        assert_eq!(s.delivered_transfers, 3);
+        assert_eq!(s.dropped_transfers, 2);
+        assert_eq!(s.dropped_bytes, 2 + 2);
+        assert_eq!(rx.recv(Duration::ZERO).unwrap().unwrap().bytes(), &[4]);
+        assert_eq!(rx.recv(Duration::ZERO).unwrap().unwrap().bytes(), &[7; 8]);
+        assert!(rx.recv(Duration::from_millis(1)).unwrap().is_none());
+    }
+
+    #[test]
+    fn end_is_seen_after_the_tail_is_drained() {
+        let (mut tx, mut rx) = bulk_channel(4, 8);
+        assert!(tx.send(&[9, 9]));
+        tx.end(UsbError::NoDevice);
+        tx.end(UsbError::Stall); // first reason wins
+        assert_eq!(rx.recv(Duration::ZERO).unwrap().unwrap().bytes(), &[9, 9]);
+        assert_eq!(rx.recv(Duration::ZERO).unwrap_err(), UsbError::NoDevice);
+    }
+
+    #[test]
+    fn dropped_sender_ends_as_stopped() {
+        let (tx, mut rx) = bulk_channel(1, 8);
+        drop(tx);
+        assert_eq!(rx.recv(Duration::ZERO).unwrap_err(), UsbError::StreamStopped);
+    }
+}
