@@ -217,10 +217,7 @@ mod tests {
         assert!(f.serial_matches("00000123"));
         assert!(!f.serial_matches("00000124"));
         assert!(CameraFilter::default().serial_matches("anything"));
-        assert_eq!(
-            f.describe(),
-            " matching serial 00000123XYZ".to_string()
-        );
+        assert_eq!(f.describe(), " matching serial 00000123XYZ".to_string());
     }
 
     #[test]

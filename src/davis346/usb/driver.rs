@@ -108,7 +108,7 @@ impl core::fmt::Display for VersionComponent {
 }
 
 /// Why a driver operation failed.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[derive(Debug, Clone, PartialEq, Error)]
 pub enum DriverError {
     /// A control request failed.
     #[error("{direction} of module {module} param {param} failed: {source}")]
@@ -372,10 +372,12 @@ impl<T: Transport> Driver<T> {
         if self.info.mux_has_statistics {
             d.extinput_dropped =
                 Some(self.read_config_u64(module::MUX, mux::STATISTICS_EXTINPUT_DROPPED)?);
-            d.mux_dvs_dropped = Some(self.read_config_u64(module::MUX, mux::STATISTICS_DVS_DROPPED)?);
+            d.mux_dvs_dropped =
+                Some(self.read_config_u64(module::MUX, mux::STATISTICS_DVS_DROPPED)?);
         }
         if self.info.dvs_has_statistics {
-            d.dvs_dropped = Some(self.read_config_u64(module::DVS, dvs::STATISTICS_EVENTS_DROPPED)?);
+            d.dvs_dropped =
+                Some(self.read_config_u64(module::DVS, dvs::STATISTICS_EVENTS_DROPPED)?);
         }
         Ok(d)
     }
@@ -424,7 +426,8 @@ impl<T: Transport> Driver<T> {
         let mut first: Option<DriverError> = None;
         for w in sequences::SHUTDOWN {
             if let Err(e) = self.write_config(w) {
-                let gone = matches!(&e, DriverError::Control { source, .. } if source.is_disconnect());
+                let gone =
+                    matches!(&e, DriverError::Control { source, .. } if source.is_disconnect());
                 first.get_or_insert(e);
                 if gone {
                     break;
@@ -446,7 +449,10 @@ impl<T: Transport> Driver<T> {
     /// The next bulk transfer, waiting up to `timeout`; `Ok(None)` on timeout. An unplug, stall
     /// or transfer error is returned as [`DriverError::StreamEnded`] once the transfers
     /// delivered before it have been taken.
-    pub fn next_transfer(&mut self, timeout: Duration) -> Result<Option<Transfer<'_>>, DriverError> {
+    pub fn next_transfer(
+        &mut self,
+        timeout: Duration,
+    ) -> Result<Option<Transfer<'_>>, DriverError> {
         let rx = self.stream.as_mut().ok_or(DriverError::NotStreaming)?;
         match rx.recv(timeout) {
             Ok(Some(buf)) => Ok(Some(Transfer {
@@ -496,7 +502,8 @@ impl<T: Transport> Driver<T> {
             BiasValue::decode(bias, word)?;
             self.multi_writes.push(bias_write(bias, word));
         }
-        let (setup, len) = config::multi_write_request(&self.multi_writes, &mut self.multi_payload)?;
+        let (setup, len) =
+            config::multi_write_request(&self.multi_writes, &mut self.multi_payload)?;
         let payload = self.multi_payload.get(..len).unwrap_or(&[]);
         self.transport
             .control_out(&setup, payload)

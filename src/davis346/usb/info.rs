@@ -205,6 +205,12 @@ mod tests {
         info.set(module::DVS, dvs::SIZE_COLUMNS, 346);
         info.set(module::DVS, 200, 7);
         assert_eq!(info.dvs_columns, 346);
-        assert_eq!(info, DeviceInfo { dvs_columns: 346, ..Default::default() });
+        assert_eq!(
+            info,
+            DeviceInfo {
+                dvs_columns: 346,
+                ..Default::default()
+            }
+        );
     }
 }

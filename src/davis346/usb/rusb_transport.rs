@@ -170,11 +170,7 @@ impl Transport for RusbTransport {
             return Err(UsbError::AlreadyStreaming);
         }
         let (sender, receiver) = bulk_channel(config.ring_buffers, config.transfer_bytes);
-        self.bulk = Some(BulkTransfers::submit(
-            self.handle.as_raw(),
-            config,
-            sender,
-        )?);
+        self.bulk = Some(BulkTransfers::submit(self.handle.as_raw(), config, sender)?);
         Ok(receiver)
     }
 

@@ -170,8 +170,16 @@ fn aps_defaults(info: &DeviceInfo, out: &mut Vec<ConfigWrite>) {
     }
     out.push(w(a, aps::START_COLUMN_0, 0));
     out.push(w(a, aps::START_ROW_0, 0));
-    out.push(w(a, aps::END_COLUMN_0, (info.aps_columns as u32).saturating_sub(1)));
-    out.push(w(a, aps::END_ROW_0, (info.aps_rows as u32).saturating_sub(1)));
+    out.push(w(
+        a,
+        aps::END_COLUMN_0,
+        (info.aps_columns as u32).saturating_sub(1),
+    ));
+    out.push(w(
+        a,
+        aps::END_ROW_0,
+        (info.aps_rows as u32).saturating_sub(1),
+    ));
     let adc = info.adc_clock_actual_mhz();
     out.push(w(a, aps::EXPOSURE, cycles(4000.0, adc)));
     out.push(w(a, aps::FRAME_INTERVAL, cycles(40_000.0, adc)));

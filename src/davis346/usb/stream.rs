@@ -178,7 +178,9 @@ impl BulkSender {
     }
 
     fn count_drop(&self, bytes: usize) {
-        self.shared.dropped_transfers.fetch_add(1, Ordering::Relaxed);
+        self.shared
+            .dropped_transfers
+            .fetch_add(1, Ordering::Relaxed);
         self.shared
             .dropped_bytes
             .fetch_add(bytes as u64, Ordering::Relaxed);
@@ -313,6 +315,9 @@ mod tests {
     fn dropped_sender_ends_as_stopped() {
         let (tx, mut rx) = bulk_channel(1, 8);
         drop(tx);
-        assert_eq!(rx.recv(Duration::ZERO).unwrap_err(), UsbError::StreamStopped);
+        assert_eq!(
+            rx.recv(Duration::ZERO).unwrap_err(),
+            UsbError::StreamStopped
+        );
     }
 }

@@ -109,7 +109,9 @@ impl BulkConfig {
     /// as many ring buffers as transfers.
     pub fn validate(&self) -> Result<(), UsbError> {
         if self.transfers == 0 {
-            return Err(UsbError::InvalidBulkConfig("at least one transfer is needed"));
+            return Err(UsbError::InvalidBulkConfig(
+                "at least one transfer is needed",
+            ));
         }
         if self.transfer_bytes == 0 || !self.transfer_bytes.is_multiple_of(512) {
             return Err(UsbError::InvalidBulkConfig(

@@ -1,0 +1,297 @@
+//! The emulated camera's device thread: runs camera time, pulls events from the source, encodes
+//! them into the bulk stream, and applies bias writes at the time they land.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use super::{Pacing, Shared, Unplug};
+use crate::davis346::bias::BiasAddress;
+use crate::davis346::usb::{BulkSender, UsbError};
+use crate::davis346::wire::Encoder;
+use crate::events::Event;
+use crate::source::EventSource;
+
+/// Bits of the run flags the §6.3 start sequence sets.
+pub(super) mod run_flags {
+    /// MUX RUN (0/0).
+    pub const MUX_RUN: u64 = 1;
+    /// MUX TIMESTAMP_RUN (0/1).
+    pub const TIMESTAMP_RUN: u64 = 2;
+    /// USB RUN (9/0).
+    pub const USB_RUN: u64 = 4;
+    /// MUX RUN_CHIP (0/3).
+    pub const CHIP_RUN: u64 = 8;
+    /// DVS RUN (1/3).
+    pub const DVS_RUN: u64 = 16;
+    /// All of them: DVS data flows.
+    pub const STREAMING: u64 = MUX_RUN | TIMESTAMP_RUN | USB_RUN | CHIP_RUN | DVS_RUN;
+    /// The timestamp counter runs.
+    pub const CLOCK: u64 = MUX_RUN | TIMESTAMP_RUN;
+}
+
+/// 2^15 µs: the span of one 15-bit timestamp window.
+const WRAP_US: u64 = 1 << 15;
+/// Sleep of an idle device thread.
+const IDLE_SLEEP: Duration = Duration::from_micros(500);
+/// Sleep while waiting for a free host buffer (as-fast-as-possible pacing).
+const BUFFER_WAIT: Duration = Duration::from_micros(20);
+
+/// Messages from the control path to the device thread. Dropping the sender shuts it down.
+pub(super) enum Command {
+    /// The host submitted its bulk transfers.
+    Attach {
+        sender: BulkSender,
+        transfer_bytes: usize,
+    },
+    /// The host cancelled them; acknowledge once the sender is dropped.
+    Detach(SyncSender<()>),
+    /// A bias write lands at camera time `t_us`.
+    Bias {
+        t_us: u64,
+        bias: BiasAddress,
+        word: u16,
+    },
+    /// A timestamp-reset impulse.
+    TimestampReset,
+}
+
+pub(super) struct Device {
+    shared: Arc<Shared>,
+    source: Box<dyn EventSource>,
+    rx: Receiver<Command>,
+    pacing: Pacing,
+    unplug_at_us: Option<u64>,
+    encoder: Encoder,
+    bulk: Option<(BulkSender, usize)>,
+    events: Vec<Event>,
+    fifo: Vec<u8>,
+    now_us: u64,
+    /// Camera time of the last timestamp reset: device time = now − epoch.
+    epoch_us: u64,
+    pending: VecDeque<(u64, BiasAddress, u16)>,
+    /// Real-time anchor: (host instant, camera time) when the clock (re)started.
+    anchor: Option<(Instant, u64)>,
+}
+
+impl Device {
+    pub(super) fn new(
+        shared: Arc<Shared>,
+        source: Box<dyn EventSource>,
+        rx: Receiver<Command>,
+        pacing: Pacing,
+        unplug: Unplug,
+    ) -> Self {
+        Self {
+            shared,
+            source,
+            rx,
+            pacing,
+            unplug_at_us: match unplug {
+                Unplug::Never => None,
+                Unplug::AtCameraTimeUs(t) => Some(t),
+            },
+            encoder: Encoder::default(),
+            bulk: None,
+            events: Vec::with_capacity(1 << 16),
+            fifo: Vec::with_capacity(1 << 20),
+            now_us: 0,
+            epoch_us: 0,
+            pending: VecDeque::new(),
+            anchor: None,
+        }
+    }
+
+    /// The thread body; returns when the transport is dropped.
+    pub(super) fn run(mut self) {
+        while self.handle_commands() {
+            if self.shared.unplugged.load(Ordering::Acquire) {
+                self.disconnect();
+                thread::sleep(IDLE_SLEEP);
+                continue;
+            }
+            let flags = self.shared.run_flags.load(Ordering::Acquire);
+            let streaming =
+                flags & run_flags::STREAMING == run_flags::STREAMING && self.bulk.is_some();
+            let clock_runs = flags & run_flags::CLOCK == run_flags::CLOCK;
+            let advance = match self.pacing {
+                Pacing::RealTime => clock_runs,
+                Pacing::AsFastAsPossible => streaming,
+            };
+            if !advance {
+                self.anchor = None;
+                thread::sleep(IDLE_SLEEP);
+                continue;
+            }
+            let step = self.shared.early_packet_us.load(Ordering::Acquire).max(1);
+            let target = self.now_us + step;
+            if self.pacing == Pacing::RealTime {
+                let (host, cam) = *self.anchor.get_or_insert((Instant::now(), self.now_us));
+                let due = host + Duration::from_micros(target - cam);
+                let now = Instant::now();
+                if due > now {
+                    thread::sleep(due - now);
+                }
+            }
+            self.advance_to(target, streaming);
+            if streaming {
+                self.flush();
+            }
+        }
+    }
+
+    /// Applies queued commands; `false` once the transport is gone.
+    fn handle_commands(&mut self) -> bool {
+        loop {
+            match self.rx.try_recv() {
+                Ok(Command::Attach {
+                    sender,
+                    transfer_bytes,
+                }) => {
+                    self.fifo.clear();
+                    self.bulk = Some((sender, transfer_bytes.max(2)));
+                }
+                Ok(Command::Detach(ack)) => {
+                    self.bulk = None;
+                    self.fifo.clear();
+                    let _ = ack.send(());
+                }
+                Ok(Command::Bias { t_us, bias, word }) => {
+                    // Writes arrive in order and their times never decrease.
+                    self.pending.push_back((t_us, bias, word));
+                }
+                Ok(Command::TimestampReset) => self.timestamp_reset(),
+                Err(TryRecvError::Empty) => return true,
+                Err(TryRecvError::Disconnected) => return false,
+            }
+        }
+    }
+
+    fn timestamp_reset(&mut self) {
+        let device_now = self.now_us - self.epoch_us;
+        if self.bulk.is_some() {
+            // The encoder only fails on time going backwards, which cannot happen here.
+            let _ = self
+                .encoder
+                .encode_timestamp_reset(device_now, &mut self.fifo);
+        } else {
+            self.encoder = Encoder::default();
+        }
+        self.epoch_us = self.now_us;
+    }
+
+    fn disconnect(&mut self) {
+        if let Some((sender, _)) = self.bulk.take() {
+            sender.end(UsbError::NoDevice);
+        }
+        self.fifo.clear();
+    }
+
+    /// Runs camera time to `target`, in segments that end at bias landings, timestamp wraps
+    /// and the unplug time.
+    fn advance_to(&mut self, target: u64, streaming: bool) {
+        while self.now_us < target {
+            self.apply_due_biases();
+            let device_now = self.now_us - self.epoch_us;
+            let wrap_at = self.epoch_us + (device_now / WRAP_US + 1) * WRAP_US;
+            let mut seg_end = target.min(wrap_at);
+            if let Some(&(t, _, _)) = self.pending.front() {
+                seg_end = seg_end.min(t);
+            }
+            if let Some(u) = self.unplug_at_us {
+                if u <= self.now_us {
+                    self.shared.unplug();
+                    self.disconnect();
+                    return;
+                }
+                seg_end = seg_end.min(u);
+            }
+            self.events.clear();
+            self.source.produce(seg_end, &mut self.events);
+            if streaming {
+                self.encode_segment();
+            }
+            self.now_us = seg_end;
+            self.shared.camera_us.store(seg_end, Ordering::Release);
+            if streaming && seg_end == wrap_at {
+                // The counter overflows even without events: the device sends the wrap word.
+                let _ = self
+                    .encoder
+                    .encode_time(wrap_at - self.epoch_us, &mut self.fifo);
+            }
+        }
+        self.apply_due_biases();
+    }
+
+    fn apply_due_biases(&mut self) {
+        while let Some(&(t, bias, word)) = self.pending.front() {
+            if t > self.now_us {
+                break;
+            }
+            self.pending.pop_front();
+            self.source.apply_bias(self.now_us.max(t), bias, word);
+        }
+    }
+
+    /// Encodes the events of the current segment into the device FIFO, or drops them (counted)
+    /// when real-time pacing finds no room at the host.
+    fn encode_segment(&mut self) {
+        if self.events.is_empty() {
+            return;
+        }
+        let Some((sender, transfer_bytes)) = self.bulk.as_ref() else {
+            return;
+        };
+        let n = self.events.len() as u64;
+        if self.pacing == Pacing::RealTime {
+            let worst = self.fifo.len() + self.events.len() * 6;
+            if sender.free_buffers() * transfer_bytes < worst {
+                self.shared.dvs_dropped.fetch_add(n, Ordering::AcqRel);
+                return;
+            }
+        }
+        if self.epoch_us > 0 {
+            let epoch = self.epoch_us;
+            self.events
+                .iter_mut()
+                .for_each(|e| e.t_us = e.t_us.saturating_sub(epoch));
+        }
+        match self.encoder.encode_events(&self.events, &mut self.fifo) {
+            Ok(()) => {
+                self.shared.dvs_events.fetch_add(n, Ordering::AcqRel);
+            }
+            // A source that breaks its contract (time backwards, off-sensor coordinate):
+            // nothing was written; the events are counted as dropped.
+            Err(_) => {
+                self.shared.dvs_dropped.fetch_add(n, Ordering::AcqRel);
+            }
+        }
+    }
+
+    /// Commits the FIFO: full transfers, then the short remainder (early-packet commit).
+    fn flush(&mut self) {
+        let mut pos = 0;
+        while pos < self.fifo.len() {
+            let Some((sender, transfer_bytes)) = self.bulk.as_mut() else {
+                break;
+            };
+            let end = (pos + *transfer_bytes).min(self.fifo.len());
+            if self.pacing == Pacing::AsFastAsPossible && sender.free_buffers() == 0 {
+                // Lossless pacing: wait for the consumer, but stay responsive to the host.
+                thread::sleep(BUFFER_WAIT);
+                if !self.handle_commands() || self.shared.unplugged.load(Ordering::Acquire) {
+                    break;
+                }
+                continue;
+            }
+            if let Some(chunk) = self.fifo.get(pos..end) {
+                sender.send(chunk);
+            }
+            pos = end;
+        }
+        self.fifo.clear();
+    }
+}
