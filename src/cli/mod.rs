@@ -5,6 +5,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bias;
+mod devices;
+mod record;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
 #[derive(Debug, Parser)]
@@ -18,6 +20,10 @@ struct Cli {
 enum Command {
     /// Inspect bias sets and convert currents to bias words.
     Bias(bias::Args),
+    /// List DAVIS cameras on the USB bus.
+    Devices(devices::Args),
+    /// Record a camera's raw event stream and bias writes to a file.
+    Record(record::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -26,6 +32,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
         Command::Bias(args) => bias::run(args),
+        Command::Devices(args) => devices::run(args),
+        Command::Record(args) => record::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -9,7 +9,9 @@ pub enum RecordingError {
     #[error("not a fastslow recording: bad magic at offset 0")]
     BadMagic,
     /// A version this build does not read.
-    #[error("recording version {found} at offset 8 is not supported (this build reads {supported})")]
+    #[error(
+        "recording version {found} at offset 8 is not supported (this build reads {supported})"
+    )]
     UnsupportedVersion {
         /// Version in the file.
         found: u16,

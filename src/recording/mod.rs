@@ -77,7 +77,9 @@ mod tests {
         for r in records {
             match r {
                 Record::Transfer(b) => w.write_transfer(b).unwrap(),
-                Record::BiasWrite { t_us, bias, word } => w.write_bias(*t_us, *bias, *word).unwrap(),
+                Record::BiasWrite { t_us, bias, word } => {
+                    w.write_bias(*t_us, *bias, *word).unwrap()
+                }
             }
         }
         w.finish().unwrap()
@@ -110,13 +112,22 @@ mod tests {
     fn header_errors_name_the_problem() {
         assert!(!is_recording(b"FSLOW"));
         let e = RecordingReader::new(&b"NOTARECORDING..."[..]).unwrap_err();
-        assert_eq!(e.to_string(), "not a fastslow recording: bad magic at offset 0");
+        assert_eq!(
+            e.to_string(),
+            "not a fastslow recording: bad magic at offset 0"
+        );
         let mut v = MAGIC.to_vec();
         v.extend([2, 0, 0, 0, 0, 0, 0, 0]);
         let e = RecordingReader::new(&v[..]).unwrap_err();
-        assert_eq!(e.to_string(), "recording version 2 at offset 8 is not supported (this build reads 1)");
+        assert_eq!(
+            e.to_string(),
+            "recording version 2 at offset 8 is not supported (this build reads 1)"
+        );
         let e = RecordingReader::new(&MAGIC[..]).unwrap_err();
-        assert_eq!(e.to_string(), "recording truncated at offset 8: file header needs 16 bytes");
+        assert_eq!(
+            e.to_string(),
+            "recording truncated at offset 8: file header needs 16 bytes"
+        );
     }
 
     #[test]
@@ -124,7 +135,10 @@ mod tests {
         let mut bytes = write_all(&[Record::Transfer(vec![1, 2, 3, 4])]);
         bytes.extend([9, 0, 0, 0, 0]);
         let mut r = RecordingReader::new(&bytes[..]).unwrap();
-        assert_eq!(r.next().unwrap().unwrap(), Record::Transfer(vec![1, 2, 3, 4]));
+        assert_eq!(
+            r.next().unwrap().unwrap(),
+            Record::Transfer(vec![1, 2, 3, 4])
+        );
         let e = r.next().unwrap().unwrap_err();
         assert_eq!(e.to_string(), "unknown record kind 9 at offset 25");
         assert!(r.next().is_none(), "the reader stops after an error");
@@ -133,12 +147,26 @@ mod tests {
         bytes.extend([KIND_BIAS_WRITE, 11, 0, 0, 0]);
         bytes.extend([0u8; 8]);
         bytes.extend([5, 0, 0]); // address 5 is not a DAVIS346 bias
-        let e = RecordingReader::new(&bytes[..]).unwrap().next().unwrap().unwrap_err();
-        assert_eq!(e.to_string(), "bias-write record at offset 16: no DAVIS346 bias at address 5");
+        let e = RecordingReader::new(&bytes[..])
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "bias-write record at offset 16: no DAVIS346 bias at address 5"
+        );
 
         let mut bytes = write_all(&[]);
         bytes.extend([KIND_TRANSFER, 10, 0, 0, 0, 1, 2]);
-        let e = RecordingReader::new(&bytes[..]).unwrap().next().unwrap().unwrap_err();
-        assert_eq!(e.to_string(), "recording truncated at offset 16: transfer record needs 10 payload bytes, 2 present");
+        let e = RecordingReader::new(&bytes[..])
+            .unwrap()
+            .next()
+            .unwrap()
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "recording truncated at offset 16: transfer record needs 10 payload bytes, 2 present"
+        );
     }
 }

@@ -67,10 +67,8 @@ impl<R: Read> RecordingReader<R> {
     /// Reads and checks the header.
     pub fn new(mut input: R) -> Result<Self, RecordingError> {
         let mut h = [0u8; HEADER_BYTES];
-        let n = read_full(&mut input, &mut h).map_err(|source| RecordingError::Io {
-            offset: 0,
-            source,
-        })?;
+        let n = read_full(&mut input, &mut h)
+            .map_err(|source| RecordingError::Io { offset: 0, source })?;
         if !h[..n.min(8)].iter().eq(MAGIC[..n.min(8)].iter()) {
             return Err(RecordingError::BadMagic);
         }
@@ -163,8 +161,10 @@ impl<R: Read> RecordingReader<R> {
             buf.get(9).copied().unwrap_or(0),
             buf.get(10).copied().unwrap_or(0),
         ]);
-        let bias = BiasAddress::from_addr(address)
-            .ok_or(RecordingError::UnknownBias { offset: at, address })?;
+        let bias = BiasAddress::from_addr(address).ok_or(RecordingError::UnknownBias {
+            offset: at,
+            address,
+        })?;
         Ok(Some(RecordRef::BiasWrite {
             t_us: u64::from_le_bytes(t),
             bias,

@@ -1,0 +1,111 @@
+//! `fastslow record`: record a camera's raw bulk stream and bias writes to a file.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+
+use fastslow::davis346::emulated::{EmulatorConfig, SyntheticConfig, SyntheticSource, emulate};
+use fastslow::davis346::usb::{
+    BiasWritten, CameraFilter, Driver, DriverOptions, RusbOptions, Transport, open_camera,
+};
+use fastslow::davis346::wire::Sideband;
+use fastslow::recording::RecordingWriter;
+
+/// Records the raw bulk stream (transfer boundaries kept) and every bias write with its device
+/// time, in fastslow's recording format (see `fastslow::recording`).
+#[derive(Debug, Parser)]
+pub struct Args {
+    /// Output file.
+    #[arg(long)]
+    out: PathBuf,
+    /// How long to record, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Record from the emulated DAVIS346 (synthetic moving bar) instead of a camera.
+    #[arg(long)]
+    emulated: bool,
+    /// Event rate of the emulated camera, events/s.
+    #[arg(long, default_value_t = 1_000_000)]
+    rate_hz: u64,
+    /// Serial number of the camera to open (default: the first one found).
+    #[arg(long)]
+    serial: Option<String>,
+}
+
+/// Runs the subcommand.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.seconds.is_finite() && args.seconds > 0.0) {
+        anyhow::bail!("--seconds must be a positive number, got {}", args.seconds);
+    }
+    let transport: Box<dyn Transport> = if args.emulated {
+        let source = SyntheticSource::new(SyntheticConfig {
+            rate_hz: args.rate_hz,
+            ..Default::default()
+        });
+        Box::new(emulate(EmulatorConfig::default(), Box::new(source)).0)
+    } else {
+        let filter = CameraFilter {
+            serial: args.serial.clone(),
+            ..Default::default()
+        };
+        Box::new(open_camera(&filter, RusbOptions::default()).context("cannot open the camera")?)
+    };
+    let options = DriverOptions {
+        journal_bias_writes: true,
+        ..Default::default()
+    };
+    let mut driver = Driver::open(transport, options)?;
+    let file =
+        File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let mut writer = RecordingWriter::new(BufWriter::new(file))?;
+    driver.send_default_config()?;
+    driver.start()?;
+
+    let mut journal: Vec<BiasWritten> = Vec::with_capacity(64);
+    let mut events = Vec::with_capacity(1 << 16);
+    let mut side = Sideband::default();
+    let (mut transfers, mut decoded) = (0u64, 0u64);
+    let deadline = Instant::now() + Duration::from_secs_f64(args.seconds);
+    while Instant::now() < deadline {
+        if let Some(t) = driver.next_transfer(Duration::from_millis(50))? {
+            writer.write_transfer(t.bytes())?;
+            decoded += t.decode(&mut events, &mut side) as u64;
+            transfers += 1;
+            events.clear();
+            side.clear();
+        }
+        write_journal(&mut driver, &mut journal, &mut writer)?;
+    }
+    let host = driver.bulk_stats().unwrap_or_default();
+    driver.stop()?;
+    write_journal(&mut driver, &mut journal, &mut writer)?;
+    let device = driver.device_drops()?;
+    let bytes = writer.bytes_written();
+    writer.finish()?;
+    println!(
+        "recorded {transfers} transfers ({bytes} bytes, {decoded} events) to {}",
+        args.out.display()
+    );
+    println!(
+        "dropped: host {} transfers, device {} DVS events",
+        host.dropped_transfers,
+        device.dvs_dropped.map_or("?".into(), |d| d.to_string())
+    );
+    Ok(())
+}
+
+fn write_journal<T: Transport>(
+    driver: &mut Driver<T>,
+    journal: &mut Vec<BiasWritten>,
+    writer: &mut RecordingWriter<BufWriter<File>>,
+) -> anyhow::Result<()> {
+    driver.drain_bias_journal(journal);
+    for w in journal.drain(..) {
+        writer.write_bias(w.t_us, w.bias, w.word)?;
+    }
+    Ok(())
+}
