@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bias;
+mod decode;
 mod devices;
 mod record;
 
@@ -24,6 +25,8 @@ enum Command {
     Devices(devices::Args),
     /// Record a camera's raw event stream and bias writes to a file.
     Record(record::Args),
+    /// Decode raw DAVIS346 bulk-endpoint bytes into event / special / IMU CSV.
+    Decode(decode::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -34,6 +37,7 @@ pub fn main() -> ExitCode {
         Command::Bias(args) => bias::run(args),
         Command::Devices(args) => devices::run(args),
         Command::Record(args) => record::run(args),
+        Command::Decode(args) => decode::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
