@@ -17,5 +17,6 @@ pub mod aedat;
 pub mod davis346;
 pub mod events;
 pub mod groundtruth;
+pub mod recording;
 pub mod runtime;
 pub mod source;

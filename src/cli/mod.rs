@@ -6,6 +6,8 @@ use clap::{Parser, Subcommand};
 
 mod bias;
 mod decode;
+mod devices;
+mod record;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
 #[derive(Debug, Parser)]
@@ -19,6 +21,10 @@ struct Cli {
 enum Command {
     /// Inspect bias sets and convert currents to bias words.
     Bias(bias::Args),
+    /// List DAVIS cameras on the USB bus.
+    Devices(devices::Args),
+    /// Record a camera's raw event stream and bias writes to a file.
+    Record(record::Args),
     /// Decode raw DAVIS346 bulk-endpoint bytes into event / special / IMU CSV.
     Decode(decode::Args),
 }
@@ -29,6 +35,8 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
         Command::Bias(args) => bias::run(args),
+        Command::Devices(args) => devices::run(args),
+        Command::Record(args) => record::run(args),
         Command::Decode(args) => decode::run(args),
     };
     match result {
