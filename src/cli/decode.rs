@@ -1,4 +1,9 @@
-//! `fastslow decode`: raw DAVIS346 bulk-endpoint bytes → CSV.
+//! `fastslow decode`: DAVIS346 event data → CSV.
+//!
+//! The input format is detected from its first bytes: a fastslow recording (`fastslow record`:
+//! transfers with their boundaries, plus bias writes, which go to `--bias-out`), jAER AEDAT 2.0
+//! (timestamps printed as stored, unwrapped to 64 bit), DV AEDAT 4.0 (timestamps as stored, µs
+//! since the epoch), or else raw bulk-endpoint bytes.
 //!
 //! Polarity events go to stdout as `t_us,x,y,p` (p = 1 ON, 0 OFF); special events to
 //! `--special-out` as `t_us,kind`; IMU samples to `--imu-out`; one summary line to stderr.
@@ -14,7 +19,11 @@ use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use fastslow::aedat::{self, Aedat2Options, Aedat2Reader, Aedat4Reader};
+use fastslow::davis346::bias::BiasAddress;
 use fastslow::davis346::wire::{Decoder, DecoderConfig, Sideband, TimeBase};
+use fastslow::events::Event;
+use fastslow::recording::{self, RecordRef, RecordingReader};
 
 /// Transfer size used when `--transfer-sizes` is not given, bytes.
 pub const DEFAULT_TRANSFER_BYTES: usize = 8192;
@@ -33,6 +42,9 @@ pub struct Args {
     /// Write IMU samples here as CSV `t_us,accel_x_g,...,gyro_z_dps`.
     #[arg(long)]
     imu_out: Option<PathBuf>,
+    /// Write the bias writes of a fastslow recording here as CSV `t_us,bias,word`.
+    #[arg(long)]
+    bias_out: Option<PathBuf>,
     /// Time across timestamp resets: `monotonic` continues, `device` restarts at 0 (libcaer).
     #[arg(long, value_enum, default_value_t = TimeBaseArg::Monotonic)]
     time_base: TimeBaseArg,
@@ -109,62 +121,63 @@ fn push_decimal(buf: &mut Vec<u8>, mut v: u64) {
     buf.extend_from_slice(&digits[n..]);
 }
 
-/// Runs `fastslow decode`.
-pub fn run(args: Args) -> Result<()> {
-    let input = read_input(&args.input)?;
-    let sizes = match &args.transfer_sizes {
-        Some(path) => read_transfer_sizes(path, input.len())?,
-        None => input
-            .chunks(DEFAULT_TRANSFER_BYTES)
-            .map(<[u8]>::len)
-            .collect(),
-    };
-    let mut specials = open_csv(args.special_out.as_deref(), "t_us,kind")?;
-    let mut imu = open_csv(
-        args.imu_out.as_deref(),
-        "t_us,accel_x_g,accel_y_g,accel_z_g,temp_c,gyro_x_dps,gyro_y_dps,gyro_z_dps",
-    )?;
-    let time_base = match args.time_base {
-        TimeBaseArg::Monotonic => TimeBase::Monotonic,
-        TimeBaseArg::Device => TimeBase::Device,
-    };
-    let mut decoder = Decoder::new(DecoderConfig {
-        time_base,
-        ..DecoderConfig::default()
-    });
-    let stdout = std::io::stdout();
-    let mut out = BufWriter::with_capacity(1 << 16, stdout.lock());
-    out.write_all(b"t_us,x,y,p\n").context("writing stdout")?;
-    let mut events = Vec::with_capacity(sizes.iter().copied().max().unwrap_or(0) / 2);
-    let mut side = Sideband::default();
-    let mut line = Vec::with_capacity(1 << 16);
-    let mut offset = 0usize;
-    for size in sizes {
-        let transfer = input
-            .get(offset..offset + size)
-            .context("transfer past the end of the input")?;
-        offset += size;
-        events.clear();
-        side.clear();
-        decoder.decode(transfer, &mut events, &mut side);
-        line.clear();
-        for e in &events {
-            push_decimal(&mut line, e.t_us);
-            line.push(b',');
-            push_decimal(&mut line, e.x as u64);
-            line.push(b',');
-            push_decimal(&mut line, e.y as u64);
-            line.push(b',');
-            line.push(b'0' + e.polarity.bit());
-            line.push(b'\n');
+/// What `INPUT` holds, from its first bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum InputFormat {
+    /// Raw bulk-endpoint bytes (anything unrecognised).
+    Raw,
+    /// A fastslow recording (`fastslow record`): transfers plus bias writes.
+    Recording,
+    /// jAER AEDAT 2.0.
+    Aedat2,
+    /// iniVation DV AEDAT 4.0.
+    Aedat4,
+}
+
+fn detect(input: &[u8]) -> InputFormat {
+    if recording::is_recording(input) {
+        return InputFormat::Recording;
+    }
+    match aedat::detect_format(input) {
+        Some(aedat::Format::Aedat2) => InputFormat::Aedat2,
+        Some(aedat::Format::Aedat4) => InputFormat::Aedat4,
+        None => InputFormat::Raw,
+    }
+}
+
+/// The CSV outputs of one run.
+struct Outputs<W: Write> {
+    events: W,
+    specials: Option<BufWriter<File>>,
+    imu: Option<BufWriter<File>>,
+    bias: Option<BufWriter<File>>,
+    line: Vec<u8>,
+}
+
+impl<W: Write> Outputs<W> {
+    /// Formats `events` as `t_us,x,y,p` lines into one buffer and writes it.
+    fn write_events(&mut self, events: &[Event]) -> Result<()> {
+        self.line.clear();
+        for e in events {
+            push_decimal(&mut self.line, e.t_us);
+            self.line.push(b',');
+            push_decimal(&mut self.line, e.x as u64);
+            self.line.push(b',');
+            push_decimal(&mut self.line, e.y as u64);
+            self.line.push(b',');
+            self.line.push(b'0' + e.polarity.bit());
+            self.line.push(b'\n');
         }
-        out.write_all(&line).context("writing stdout")?;
-        if let Some(w) = specials.as_mut() {
+        self.events.write_all(&self.line).context("writing stdout")
+    }
+
+    fn write_sideband(&mut self, side: &Sideband) -> Result<()> {
+        if let Some(w) = self.specials.as_mut() {
             for s in &side.specials {
                 writeln!(w, "{},{}", s.t_us, s.kind).context("writing special events")?;
             }
         }
-        if let Some(w) = imu.as_mut() {
+        if let Some(w) = self.imu.as_mut() {
             for s in &side.imu {
                 let [ax, ay, az] = s.accel_g;
                 let [gx, gy, gz] = s.gyro_dps;
@@ -172,16 +185,180 @@ pub fn run(args: Args) -> Result<()> {
                     .context("writing IMU samples")?;
             }
         }
-        for frame in side.frames.drain(..) {
-            decoder.recycle_frame(frame);
+        Ok(())
+    }
+
+    fn write_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) -> Result<()> {
+        if let Some(w) = self.bias.as_mut() {
+            writeln!(w, "{t_us},{bias},0x{word:04X}").context("writing bias writes")?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.events.flush().context("writing stdout")?;
+        for w in [
+            self.specials.as_mut(),
+            self.imu.as_mut(),
+            self.bias.as_mut(),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            w.flush().context("writing CSV output")?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs `fastslow decode`.
+pub fn run(args: Args) -> Result<()> {
+    let input = read_input(&args.input)?;
+    let name = args.input.display().to_string();
+    let format = detect(&input);
+    if format != InputFormat::Raw && args.transfer_sizes.is_some() {
+        bail!("{name}: --transfer-sizes applies to raw bulk bytes, but this is a {format:?} file");
+    }
+    let stdout = std::io::stdout();
+    let mut out = Outputs {
+        events: BufWriter::with_capacity(1 << 16, stdout.lock()),
+        specials: open_csv(args.special_out.as_deref(), "t_us,kind")?,
+        imu: open_csv(
+            args.imu_out.as_deref(),
+            "t_us,accel_x_g,accel_y_g,accel_z_g,temp_c,gyro_x_dps,gyro_y_dps,gyro_z_dps",
+        )?,
+        bias: open_csv(args.bias_out.as_deref(), "t_us,bias,word")?,
+        line: Vec::with_capacity(1 << 16),
+    };
+    out.events
+        .write_all(b"t_us,x,y,p\n")
+        .context("writing stdout")?;
+    let time_base = match args.time_base {
+        TimeBaseArg::Monotonic => TimeBase::Monotonic,
+        TimeBaseArg::Device => TimeBase::Device,
+    };
+    let summary = match format {
+        InputFormat::Raw => {
+            let sizes = match &args.transfer_sizes {
+                Some(path) => read_transfer_sizes(path, input.len())?,
+                None => input
+                    .chunks(DEFAULT_TRANSFER_BYTES)
+                    .map(<[u8]>::len)
+                    .collect(),
+            };
+            decode_raw(&input, &sizes, time_base, &mut out)?
+        }
+        InputFormat::Recording => decode_recording(&input, &name, time_base, &mut out)?,
+        InputFormat::Aedat2 => {
+            let mut reader =
+                Aedat2Reader::with_options(&input[..], &name, Aedat2Options::default())?;
+            // AEDAT 2.0 stamps are the camera's µs; print them as stored (unwrapped to 64 bit).
+            let offset = reader.first_raw_timestamp_us().unwrap_or(0) as u64;
+            let mut events = Vec::with_capacity(1 << 16);
+            loop {
+                events.clear();
+                if reader.read_batch(&mut events)? == 0 {
+                    break;
+                }
+                for e in &mut events {
+                    e.t_us += offset;
+                }
+                out.write_events(&events)?;
+            }
+            format!("{:?}", reader.stats())
+        }
+        InputFormat::Aedat4 => {
+            let mut reader = Aedat4Reader::new(&input[..], &name)?;
+            let mut events = Vec::with_capacity(1 << 16);
+            loop {
+                events.clear();
+                if reader.read_batch(&mut events)? == 0 {
+                    break;
+                }
+                out.write_events(&events)?;
+            }
+            format!("{:?}", reader.stats())
+        }
+    };
+    out.flush()?;
+    eprintln!("decode: {summary}");
+    Ok(())
+}
+
+/// Decodes raw bulk bytes cut into transfers of `sizes` bytes.
+fn decode_raw<W: Write>(
+    input: &[u8],
+    sizes: &[usize],
+    time_base: TimeBase,
+    out: &mut Outputs<W>,
+) -> Result<String> {
+    let mut decoder = Decoder::new(DecoderConfig {
+        time_base,
+        ..DecoderConfig::default()
+    });
+    let mut events = Vec::with_capacity(sizes.iter().copied().max().unwrap_or(0) / 2);
+    let mut side = Sideband::default();
+    let mut offset = 0usize;
+    for &size in sizes {
+        let transfer = input
+            .get(offset..offset + size)
+            .context("transfer past the end of the input")?;
+        offset += size;
+        decode_transfer(&mut decoder, transfer, &mut events, &mut side, out)?;
+    }
+    Ok(decoder.stats().to_string())
+}
+
+/// Decodes one transfer and writes what it held.
+fn decode_transfer<W: Write>(
+    decoder: &mut Decoder,
+    transfer: &[u8],
+    events: &mut Vec<Event>,
+    side: &mut Sideband,
+    out: &mut Outputs<W>,
+) -> Result<()> {
+    events.clear();
+    side.clear();
+    decoder.decode(transfer, events, side);
+    out.write_events(events)?;
+    out.write_sideband(side)?;
+    for frame in side.frames.drain(..) {
+        decoder.recycle_frame(frame);
+    }
+    Ok(())
+}
+
+/// Decodes a fastslow recording: its transfers in order, its bias writes to `--bias-out`.
+fn decode_recording<W: Write>(
+    input: &[u8],
+    name: &str,
+    time_base: TimeBase,
+    out: &mut Outputs<W>,
+) -> Result<String> {
+    let mut reader = RecordingReader::new(input).with_context(|| name.to_owned())?;
+    let mut decoder = Decoder::new(DecoderConfig {
+        time_base,
+        ..DecoderConfig::default()
+    });
+    let mut events = Vec::new();
+    let mut side = Sideband::default();
+    let mut buf = Vec::new();
+    let mut bias_writes = 0u64;
+    while let Some(record) = reader
+        .next_into(&mut buf)
+        .with_context(|| name.to_owned())?
+    {
+        match record {
+            RecordRef::Transfer(bytes) => {
+                decode_transfer(&mut decoder, bytes, &mut events, &mut side, out)?
+            }
+            RecordRef::BiasWrite { t_us, bias, word } => {
+                bias_writes += 1;
+                out.write_bias(t_us, bias, word)?;
+            }
         }
     }
-    out.flush().context("writing stdout")?;
-    for w in [specials.as_mut(), imu.as_mut()].into_iter().flatten() {
-        w.flush().context("writing CSV output")?;
-    }
-    eprintln!("decode: {}", decoder.stats());
-    Ok(())
+    Ok(format!("{}, bias writes {bias_writes}", decoder.stats()))
 }
 
 #[cfg(test)]
