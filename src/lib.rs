@@ -13,6 +13,7 @@
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod davis346;
 pub mod events;
 pub mod source;
