@@ -15,4 +15,5 @@
 
 pub mod davis346;
 pub mod events;
+pub mod sim;
 pub mod source;

@@ -1,0 +1,574 @@
+//! A physically grounded, bias-aware DAVIS346 simulator: the camera when none is attached.
+//!
+//! A camera drives down a procedurally generated corridor (or one papered with a PNG); every one
+//! of the 346 × 260 pixels integrates its log photocurrent through a photoreceptor whose
+//! bandwidth follows light and the PrBp/PrSFBp currents, fires ON/OFF events at thresholds set
+//! by OnBn/OffBn relative to DiffBn, is held refractory for a time set by RefrBp, and adds shot
+//! noise, leak and hot-pixel events at the published rates. The simulator takes the same 16-bit
+//! bias words a controller writes to a device. See [`physics`] for every constant and its source.
+//!
+//! Two ways in:
+//! - the [`crate::source::EventSource`] trait (how the emulated USB camera carries it);
+//! - the direct API: [`Simulator::run_until`], [`Simulator::set_biases`],
+//!   [`Simulator::position_m`], for fast offline evaluation.
+//!
+//! Time advances in fixed steps ([`SimConfig::step_us`], default 1 ms) on a grid starting at 0.
+//! A bias write takes effect at the first step boundary at or after its time (the real bias
+//! generator needs milliseconds to settle anyway), so the event stream does not depend on how
+//! callers chunk their `produce`/`run_until` calls. The same configuration and the same
+//! sequence of bias writes give a bit-identical event stream.
+
+pub mod camera;
+pub mod noise;
+pub mod physics;
+pub mod pixel;
+pub mod rng;
+pub mod scene;
+pub mod traversal;
+pub mod world;
+
+use std::sync::Arc;
+
+use thiserror::Error;
+
+use crate::davis346::bias::{BiasAddress, BiasError, BiasSet, CurrentModel};
+use crate::events::{Event, PIXELS};
+use crate::source::EventSource;
+
+use camera::CameraGeometry;
+use noise::{NoiseCounts, NoiseProcesses};
+use physics::{PHOTO_POLE_HZ_PER_A, PixelPhysics, TRANSIENT_SETTLE_US};
+use pixel::{IntegratorCounts, PixelState, StepParams};
+use rng::Rng;
+use scene::SceneSampler;
+use traversal::{Lighting, SpeedProfile, Trajectory};
+use world::{WallImage, World};
+
+/// What can go wrong building or driving a simulator.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SimError {
+    /// A configuration value out of range.
+    #[error("simulator configuration: {0}")]
+    Config(String),
+    /// A wall image that cannot be used.
+    #[error("wall image {path}: {reason}")]
+    Image {
+        /// File name.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A bias word that is not legal for its bias.
+    #[error(transparent)]
+    Bias(#[from] BiasError),
+}
+
+/// Scene light level: the paper's aperture settings, as a gain on every photocurrent.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Brightness {
+    /// Aperture open: gain 1 (a mid-grey wall gives 125 fA).
+    #[default]
+    High,
+    /// Three stops closed: gain 1/8.
+    Medium,
+    /// Six stops closed: gain 1/64 (a mid-grey wall gives 2 fA, dark surfaces approach the dark
+    /// current; with jAER's default biases most signal events are lost).
+    Low,
+    /// Any other gain (> 0).
+    Gain(f64),
+}
+
+impl Brightness {
+    /// The light gain relative to high brightness.
+    pub fn gain(self) -> f64 {
+        match self {
+            Brightness::High => 1.0,
+            Brightness::Medium => 1.0 / 8.0,
+            Brightness::Low => 1.0 / 64.0,
+            Brightness::Gain(g) => g,
+        }
+    }
+}
+
+impl core::str::FromStr for Brightness {
+    type Err = SimError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "high" => Ok(Self::High),
+            "medium" => Ok(Self::Medium),
+            "low" => Ok(Self::Low),
+            _ => Err(SimError::Config(format!(
+                "unknown brightness '{s}' (expected high, medium or low)"
+            ))),
+        }
+    }
+}
+
+/// Where the corridor's appearance comes from.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum WorldSource {
+    /// Generated from [`SimConfig::world_seed`].
+    #[default]
+    Procedural,
+    /// Walls papered with an image; floor and ceiling still from the world seed.
+    Image(Arc<WallImage>),
+}
+
+/// One traversal: the world, the drive, the light, the sensor and its initial biases.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    /// Seed of the corridor's appearance; equal seeds give the same places.
+    pub world_seed: u64,
+    /// Seed of this traversal's nuisance: speed profile, lateral offset, flicker, noise.
+    pub noise_seed: u64,
+    /// Seed of the sensor's fixed pattern (threshold mismatch, hot pixels): one physical camera.
+    pub sensor_seed: u64,
+    /// Light level.
+    pub brightness: Brightness,
+    /// Nominal speed, m/s (> 0).
+    pub speed_mps: f64,
+    /// How the speed varies.
+    pub speed_profile: SpeedProfile,
+    /// Route (and world) length, metres.
+    pub route_length_m: f64,
+    /// Where along the route the traversal starts, metres.
+    pub start_m: f64,
+    /// Camera offset from the corridor centre, metres (positive = right); `None` draws it
+    /// uniformly in ±0.15 m from the noise seed.
+    pub lateral_offset_m: Option<f64>,
+    /// Slow lamp brightness variation on/off.
+    pub flicker: bool,
+    /// 100 Hz mains ripple of the lamps, ln units (0 = LED lighting).
+    pub mains_flicker: f64,
+    /// Biases at t = 0.
+    pub biases: BiasSet,
+    /// How bias codes become currents.
+    pub current_model: CurrentModel,
+    /// Integration step, µs (100..=10000).
+    pub step_us: u32,
+    /// Shot noise, leak and hot pixels on/off (off isolates signal events).
+    pub noise: bool,
+    /// The corridor's appearance.
+    pub world: WorldSource,
+}
+
+impl Default for SimConfig {
+    /// World 1, traversal 1, high brightness, 1 m/s varied drive over 100 m, jAER default biases.
+    fn default() -> Self {
+        Self {
+            world_seed: 1,
+            noise_seed: 1,
+            sensor_seed: 346,
+            brightness: Brightness::High,
+            speed_mps: 1.0,
+            speed_profile: SpeedProfile::Varied,
+            route_length_m: 100.0,
+            start_m: 0.0,
+            lateral_offset_m: None,
+            flicker: true,
+            mains_flicker: 0.0,
+            biases: BiasSet::jaer_defaults(),
+            current_model: CurrentModel::Jaer,
+            step_us: 1000,
+            noise: true,
+            world: WorldSource::Procedural,
+        }
+    }
+}
+
+/// Counters since construction.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SimStats {
+    /// Steps simulated.
+    pub steps: u64,
+    /// Events from the scene (and bias-change transients).
+    pub signal_events: u64,
+    /// Shot-noise events.
+    pub shot_noise_events: u64,
+    /// Leak events.
+    pub leak_events: u64,
+    /// Hot-pixel events.
+    pub hot_pixel_events: u64,
+    /// Noise events that fell in a refractory period and were not emitted.
+    pub refractory_suppressed_noise: u64,
+    /// Crossings dropped because a pixel hit the per-step event cap.
+    pub capped_crossings: u64,
+    /// Groups of 8 pixels integrated in sub-steps.
+    pub substepped_groups: u64,
+    /// Bias writes applied.
+    pub bias_writes_applied: u64,
+    /// Bias writes refused (illegal word for the bias).
+    pub bias_writes_rejected: u64,
+}
+
+impl SimStats {
+    /// All events emitted.
+    pub fn total_events(&self) -> u64 {
+        self.signal_events + self.shot_noise_events + self.leak_events + self.hot_pixel_events
+    }
+}
+
+/// The simulated DAVIS346 on its traversal.
+pub struct Simulator {
+    config: SimConfig,
+    world: Arc<World>,
+    geometry: CameraGeometry,
+    sampler: SceneSampler,
+    pixels: PixelState,
+    noise: NoiseProcesses,
+    trajectory: Trajectory,
+    lighting: Lighting,
+    biases: BiasSet,
+    phys: PixelPhysics,
+    kick: f32,
+    now_us: u64,
+    next_input: Vec<f32>,
+    step_events: Vec<Event>,
+    pending: Vec<Event>,
+    pending_head: usize,
+    bias_queue: Vec<(u64, BiasAddress, u16)>,
+    integrator: IntegratorCounts,
+    noise_counts: NoiseCounts,
+    bias_applied: u64,
+    bias_rejected: u64,
+}
+
+/// Noise-seed streams.
+mod stream {
+    pub const TRAJECTORY: u64 = 1;
+    pub const LATERAL: u64 = 2;
+    pub const LIGHTING: u64 = 3;
+    pub const INITIAL: u64 = 4;
+}
+
+impl Simulator {
+    /// Builds the world of `config` (seconds of work for a 100 m route; share it across
+    /// traversals with [`Simulator::with_world`]).
+    pub fn build_world(config: &SimConfig) -> Result<Arc<World>, SimError> {
+        let w = match &config.world {
+            WorldSource::Procedural => World::procedural(config.world_seed, config.route_length_m)?,
+            WorldSource::Image(img) => {
+                World::from_image(img, config.world_seed, config.route_length_m)?
+            }
+        };
+        Ok(Arc::new(w))
+    }
+
+    /// A simulator for `config`, building its world.
+    pub fn new(config: SimConfig) -> Result<Self, SimError> {
+        let world = Self::build_world(&config)?;
+        Self::with_world(config, world)
+    }
+
+    /// A simulator for `config` in an already built `world` (which must have been built for the
+    /// same world seed and route length for the traversal to mean what the config says).
+    pub fn with_world(config: SimConfig, world: Arc<World>) -> Result<Self, SimError> {
+        validate(&config)?;
+        let mut lat_rng = Rng::for_stream(config.noise_seed, stream::LATERAL);
+        let lateral = config
+            .lateral_offset_m
+            .unwrap_or_else(|| lat_rng.range(-0.15, 0.15));
+        let geometry = CameraGeometry::new(lateral);
+        let gain = config.brightness.gain();
+        let sampler = SceneSampler::new(&world, &geometry, gain);
+        let trajectory = Trajectory::new(
+            config.start_m,
+            config.route_length_m.min(world.length_m),
+            config.speed_mps,
+            config.speed_profile,
+            &mut Rng::for_stream(config.noise_seed, stream::TRAJECTORY),
+        );
+        let lighting = Lighting::new(
+            &mut Rng::for_stream(config.noise_seed, stream::LIGHTING),
+            config.flicker,
+            config.mains_flicker,
+        );
+        let mut initial = vec![0.0f32; PIXELS];
+        sampler.sample(
+            trajectory.position_m(0),
+            lighting.log_offset(0.0) as f32,
+            &mut initial,
+        );
+        let seed = config.noise_seed;
+        let pixels = PixelState::new(config.sensor_seed, &initial, |p| {
+            rng::unit_f64(rng::hash3(seed, stream::INITIAL, p as u64)) as f32
+        });
+        let noise = NoiseProcesses::new(config.sensor_seed, config.noise_seed, gain, config.noise);
+        let biases = config.biases;
+        let phys = PixelPhysics::from_biases(&biases, config.current_model);
+        let mut sim = Self {
+            config,
+            world,
+            geometry,
+            sampler,
+            pixels,
+            noise,
+            trajectory,
+            lighting,
+            biases,
+            phys,
+            kick: 0.0,
+            now_us: 0,
+            next_input: vec![0.0; PIXELS],
+            step_events: Vec::with_capacity(1 << 16),
+            pending: Vec::with_capacity(1 << 16),
+            pending_head: 0,
+            bias_queue: Vec::new(),
+            integrator: IntegratorCounts::default(),
+            noise_counts: NoiseCounts::default(),
+            bias_applied: 0,
+            bias_rejected: 0,
+        };
+        sim.install_physics(phys, false);
+        Ok(sim)
+    }
+
+    /// The configuration this traversal was built from (its `biases` are the initial ones).
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// The world being traversed.
+    pub fn world(&self) -> &Arc<World> {
+        &self.world
+    }
+
+    /// The camera geometry (including the traversal's lateral offset).
+    pub fn geometry(&self) -> &CameraGeometry {
+        &self.geometry
+    }
+
+    /// Camera time up to which the pixels have been integrated, µs.
+    pub fn now_us(&self) -> u64 {
+        self.now_us
+    }
+
+    /// The biases in effect now.
+    pub fn biases(&self) -> &BiasSet {
+        &self.biases
+    }
+
+    /// The pixel physics of the biases in effect now.
+    pub fn physics(&self) -> &PixelPhysics {
+        &self.phys
+    }
+
+    /// Ground truth at `t_us`: (metres along the route, metres right of the corridor centre).
+    pub fn position_m(&self, t_us: u64) -> (f64, f64) {
+        (
+            self.trajectory.position_m(t_us),
+            self.geometry.lateral_offset_m,
+        )
+    }
+
+    /// The traversal's motion (position and speed at any time).
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    /// Camera time at which the route end is reached, µs (the camera then stands still).
+    pub fn route_end_us(&self) -> u64 {
+        self.trajectory.end_us()
+    }
+
+    /// Ground-truth trace: (t_us, metres along the route) every `every_us` from `t0_us` to
+    /// `t1_us` inclusive.
+    pub fn ground_truth(&self, t0_us: u64, t1_us: u64, every_us: u64) -> Vec<(u64, f64)> {
+        let every = every_us.max(1);
+        (t0_us..=t1_us)
+            .step_by(every as usize)
+            .map(|t| (t, self.trajectory.position_m(t)))
+            .collect()
+    }
+
+    /// Counters since construction.
+    pub fn stats(&self) -> SimStats {
+        SimStats {
+            steps: self.now_us / self.config.step_us as u64,
+            signal_events: self.integrator.events,
+            shot_noise_events: self.noise_counts.shot,
+            leak_events: self.noise_counts.leak,
+            hot_pixel_events: self.noise_counts.hot,
+            refractory_suppressed_noise: self.noise_counts.refractory_suppressed,
+            capped_crossings: self.integrator.capped,
+            substepped_groups: self.integrator.substepped_groups,
+            bias_writes_applied: self.bias_applied,
+            bias_writes_rejected: self.bias_rejected,
+        }
+    }
+
+    /// Indices (`y · 346 + x`) of the sensor's hot pixels.
+    pub fn hot_pixels(&self) -> Vec<usize> {
+        self.noise.hot_pixels().collect()
+    }
+
+    /// Replaces all biases now (at the current step boundary), as a controller writing every
+    /// changed word at once would.
+    pub fn set_biases(&mut self, biases: &BiasSet) {
+        self.bias_applied += biases.diff(&self.biases).count() as u64;
+        self.install_biases(*biases);
+    }
+
+    /// Sets one bias word now; refuses a word that is illegal for `bias`.
+    pub fn set_bias(&mut self, bias: BiasAddress, word: u16) -> Result<(), SimError> {
+        let mut b = self.biases;
+        b.set_word(bias, word)?;
+        self.bias_applied += 1;
+        self.install_biases(b);
+        Ok(())
+    }
+
+    /// Schedules a bias write that lands on the device at camera time `t_us`; it takes effect
+    /// at the first step boundary ≥ `t_us` (immediately if that boundary has been passed).
+    pub fn schedule_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
+        let at = self.bias_queue.partition_point(|&(t, _, _)| t <= t_us);
+        self.bias_queue.insert(at, (t_us, bias, word));
+    }
+
+    /// Appends every event with `t_us < until_us` not produced before to `out`, in timestamp
+    /// order (ties by row, column, polarity).
+    pub fn run_until(&mut self, until_us: u64, out: &mut Vec<Event>) {
+        loop {
+            let rest = &self.pending[self.pending_head..];
+            let n = rest.partition_point(|e| e.t_us < until_us);
+            out.extend_from_slice(&rest[..n]);
+            self.pending_head += n;
+            if self.pending_head < self.pending.len() || self.now_us >= until_us {
+                return;
+            }
+            self.pending.clear();
+            self.pending_head = 0;
+            self.apply_due_biases();
+            self.step();
+        }
+    }
+
+    fn apply_due_biases(&mut self) {
+        let due = self
+            .bias_queue
+            .partition_point(|&(t, _, _)| t <= self.now_us);
+        if due == 0 {
+            return;
+        }
+        let mut b = self.biases;
+        for &(_, bias, word) in &self.bias_queue[..due] {
+            match b.set_word(bias, word) {
+                Ok(()) => self.bias_applied += 1,
+                Err(_) => self.bias_rejected += 1,
+            }
+        }
+        self.bias_queue.drain(..due);
+        if b != self.biases {
+            self.install_biases(b);
+        }
+    }
+
+    fn install_biases(&mut self, b: BiasSet) {
+        let phys = PixelPhysics::from_biases(&b, self.config.current_model);
+        self.biases = b;
+        self.install_physics(phys, true);
+    }
+
+    fn install_physics(&mut self, phys: PixelPhysics, transient: bool) {
+        if transient {
+            self.kick += self.phys.transient_kick(&phys) as f32;
+        }
+        self.phys = phys;
+        self.pixels.set_thresholds(phys.theta_on, phys.theta_off);
+        let (lo, hi) = self.sampler.log_range();
+        let flick = self.lighting.max_abs_offset();
+        self.noise.retune(
+            self.now_us as f64,
+            &self.phys,
+            &self.pixels,
+            (lo as f64 - flick - 0.1).exp() * 1e-15,
+            (hi as f64 + flick + 0.1).exp() * 1e-15,
+        );
+    }
+
+    /// One step of `step_us` from `now_us`: sample the scene, integrate, add noise, sort.
+    fn step(&mut self) {
+        let h_us = self.config.step_us as f64;
+        let t0 = self.now_us as f64;
+        let t1_us = self.now_us + self.config.step_us as u64;
+        let s1 = self.trajectory.position_m(t1_us);
+        let offset = self.lighting.log_offset(t1_us as f64) as f32;
+        self.sampler.sample(s1, offset, &mut self.next_input);
+        let h_s = h_us * 1e-6;
+        let tau = core::f64::consts::TAU;
+        let kick_decay = (-h_us / TRANSIENT_SETTLE_US).exp();
+        let params = StepParams {
+            t0_us: t0,
+            h_us,
+            beta_bias: (1.0 / (tau * h_s * self.phys.bias_bandwidth_hz)) as f32,
+            beta_photo: (1.0 / (tau * h_s * PHOTO_POLE_HZ_PER_A * 1e-15)) as f32,
+            kick0: self.kick,
+            kick_tau_us: TRANSIENT_SETTLE_US,
+            kick_decay: kick_decay as f32,
+            refractory_us: self.phys.refractory_us,
+        };
+        self.step_events.clear();
+        self.pixels.step(
+            &params,
+            &self.next_input,
+            &mut self.step_events,
+            &mut self.integrator,
+        );
+        self.kick *= kick_decay as f32;
+        if self.kick.abs() < 1e-5 {
+            self.kick = 0.0;
+        }
+        self.noise.step(
+            t0,
+            t1_us as f64,
+            &self.phys,
+            &mut self.pixels,
+            self.kick,
+            self.config.sensor_seed,
+            &mut self.step_events,
+            &mut self.noise_counts,
+        );
+        self.step_events
+            .sort_unstable_by_key(|e| (e.t_us, e.y, e.x, e.polarity));
+        self.pending.extend_from_slice(&self.step_events);
+        self.now_us = t1_us;
+    }
+}
+
+fn validate(c: &SimConfig) -> Result<(), SimError> {
+    let bad = |m: String| Err(SimError::Config(m));
+    if !(c.speed_mps > 0.0 && c.speed_mps <= 20.0) {
+        return bad(format!("speed {} m/s is outside (0, 20]", c.speed_mps));
+    }
+    if !(100..=10_000).contains(&c.step_us) {
+        return bad(format!("step {} µs is outside 100..=10000", c.step_us));
+    }
+    let g = c.brightness.gain();
+    if !(g > 0.0 && g <= 1e4) {
+        return bad(format!("brightness gain {g} is outside (0, 1e4]"));
+    }
+    if !(0.0..c.route_length_m).contains(&c.start_m) {
+        return bad(format!(
+            "start {} m is outside the route 0..{} m",
+            c.start_m, c.route_length_m
+        ));
+    }
+    if !c.mains_flicker.is_finite() || c.mains_flicker.abs() > 1.0 {
+        return bad(format!(
+            "mains flicker {} is outside ±1 ln unit",
+            c.mains_flicker
+        ));
+    }
+    Ok(())
+}
+
+impl EventSource for Simulator {
+    fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool {
+        self.run_until(until_us, out);
+        true
+    }
+
+    fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
+        self.schedule_bias(t_us, bias, word);
+    }
+}

@@ -1,0 +1,254 @@
+//! Noise events that do not come from the scene: photoreceptor shot noise, leak, hot pixels.
+//!
+//! Shot noise and leak are Poisson processes per pixel whose rates depend on the pixel's light
+//! and threshold. Rather than drawing a random number per pixel per step, each is simulated by
+//! thinning: candidates arrive for the whole array at N·r_max (r_max bounds every pixel's rate),
+//! each picks a pixel uniformly and is kept with probability r_pixel / r_max. The cost is per
+//! candidate, not per pixel-step, and the statistics are those of independent per-pixel
+//! processes.
+//!
+//! - **Shot noise** (both polarities): rate f3dB · G(θ/σn) with σn the photocurrent shot noise
+//!   over the pixel bandwidth (see [`super::physics::shot_noise_sigma`]). After a noise event the
+//!   memorised level is reset to the photoreceptor output (v2e's convention).
+//! - **Leak** (ON): a drift of the memorised level that fires at [`super::physics::LEAK_HZ_FLOOR`]
+//!   + gain · [`super::physics::LEAK_HZ_PER_GAIN`] per pixel at θ_ON = 0.2, ∝ 1/θ_ON, log-normal
+//!   spread across pixels. (A drift is deterministic per pixel; its phase is random across
+//!   pixels, so a Poisson process of the same rate gives the same array statistics.)
+//! - **Hot pixels**: a few pixels (fixed by the sensor seed) with leak rates 10–1000× higher.
+//!
+//! All noise events obey the pixel's refractory period.
+
+use super::physics::{
+    LEAK_HZ_FLOOR, LEAK_HZ_PER_GAIN, LEAK_SPREAD_DECADES, LEAK_THETA_REF, NoiseTable, PixelPhysics,
+};
+use super::pixel::{PixelState, fixed_pattern, pattern_normal};
+use super::rng::{Rng, hash3, unit_f64};
+use crate::events::{Event, PIXELS, Polarity, WIDTH};
+
+/// Hot pixels per sensor.
+pub const HOT_PIXELS: usize = 12;
+/// Median hot-pixel rate at θ_ON = 0.2, Hz (log-uniform over one decade either side).
+pub const HOT_PIXEL_MEDIAN_HZ: f64 = 50.0;
+
+/// Where the noise events of a step went.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NoiseCounts {
+    /// Shot-noise events emitted.
+    pub shot: u64,
+    /// Leak events emitted.
+    pub leak: u64,
+    /// Hot-pixel events emitted.
+    pub hot: u64,
+    /// Noise events suppressed because their pixel was refractory.
+    pub refractory_suppressed: u64,
+}
+
+#[derive(Debug, Clone)]
+struct HotPixel {
+    pixel: usize,
+    rate_hz: f64,
+    next_us: f64,
+}
+
+/// The noise generators of one simulator.
+#[derive(Debug, Clone)]
+pub struct NoiseProcesses {
+    rng: Rng,
+    table: NoiseTable,
+    enabled: bool,
+    shot_max_on_hz: f64,
+    shot_max_off_hz: f64,
+    next_shot_us: f64,
+    leak_hz: f64,
+    leak_max_hz: f64,
+    next_leak_us: f64,
+    hot: Vec<HotPixel>,
+}
+
+/// Largest per-pixel leak factor used (4σ of the log-normal spread).
+const LEAK_FACTOR_MAX_SIGMA: f64 = 4.0;
+
+impl NoiseProcesses {
+    /// Noise for a sensor with fixed pattern `sensor_seed`, randomness from `noise_seed`, light
+    /// gain `gain` (1 = high brightness). `enabled = false` produces no noise at all.
+    pub fn new(sensor_seed: u64, noise_seed: u64, gain: f64, enabled: bool) -> Self {
+        let mut pick = Rng::for_stream(sensor_seed, fixed_pattern::HOT);
+        let hot = (0..HOT_PIXELS)
+            .map(|_| HotPixel {
+                pixel: pick.below(PIXELS as u64) as usize,
+                rate_hz: HOT_PIXEL_MEDIAN_HZ * 10f64.powf(pick.range(-1.0, 1.0)),
+                next_us: f64::INFINITY,
+            })
+            .collect();
+        Self {
+            rng: Rng::for_stream(noise_seed, 0x401_5E),
+            table: NoiseTable::new(),
+            enabled,
+            shot_max_on_hz: 0.0,
+            shot_max_off_hz: 0.0,
+            next_shot_us: f64::INFINITY,
+            leak_hz: LEAK_HZ_FLOOR + LEAK_HZ_PER_GAIN * gain,
+            leak_max_hz: 0.0,
+            next_leak_us: f64::INFINITY,
+            hot,
+        }
+    }
+
+    /// The hot pixels' indices.
+    pub fn hot_pixels(&self) -> impl Iterator<Item = usize> + '_ {
+        self.hot.iter().map(|h| h.pixel)
+    }
+
+    /// Recomputes the rate bounds after a bias change at `now_us`, for photocurrents in
+    /// `[photo_min_a, photo_max_a]`, and restarts the candidate clocks (Poisson processes are
+    /// memoryless, so restarting is exact).
+    pub fn retune(
+        &mut self,
+        now_us: f64,
+        phys: &PixelPhysics,
+        pixels: &PixelState,
+        photo_min_a: f64,
+        photo_max_a: f64,
+    ) {
+        if !self.enabled {
+            return;
+        }
+        let (th_on, th_off) = pixels.min_thresholds();
+        let (mut on, mut off) = (0.0f64, 0.0f64);
+        let (l_lo, l_hi) = (photo_min_a.ln(), photo_max_a.ln());
+        let n = 400;
+        for i in 0..=n {
+            let i_a = (l_lo + (l_hi - l_lo) * i as f64 / n as f64).exp();
+            on = on.max(self.table.rate_hz(phys, i_a, th_on as f64));
+            off = off.max(self.table.rate_hz(phys, i_a, th_off as f64));
+        }
+        // Margin for interpolation between the scanned intensities.
+        self.shot_max_on_hz = on * 1.05;
+        self.shot_max_off_hz = off * 1.05;
+        let total = (self.shot_max_on_hz + self.shot_max_off_hz) * PIXELS as f64;
+        self.next_shot_us = self.next_time(now_us, total);
+        let factor_max = 10f64.powf(LEAK_SPREAD_DECADES * LEAK_FACTOR_MAX_SIGMA);
+        self.leak_max_hz = self.leak_hz * factor_max * LEAK_THETA_REF / th_on as f64;
+        self.next_leak_us = self.next_time(now_us, self.leak_max_hz * PIXELS as f64);
+        for k in 0..self.hot.len() {
+            let p = self.hot[k].pixel;
+            let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.theta_on[p] as f64;
+            self.hot[k].next_us = self.next_time(now_us, rate);
+        }
+    }
+
+    fn next_time(&mut self, now_us: f64, rate_hz: f64) -> f64 {
+        if rate_hz > 0.0 {
+            now_us + self.rng.exponential(1e6 / rate_hz)
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// Emits the noise events of the step [`t0_us`, `t1_us`) into `out` and updates the pixels
+    /// they reset. `phys` gives the bandwidth; `photo_a(p)` the pixel's photocurrent; `kick` the
+    /// transient amplitude at the step end.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        t0_us: f64,
+        t1_us: f64,
+        phys: &PixelPhysics,
+        pixels: &mut PixelState,
+        kick: f32,
+        sensor_seed: u64,
+        out: &mut Vec<Event>,
+        counts: &mut NoiseCounts,
+    ) {
+        if !self.enabled {
+            return;
+        }
+        let shot_total = (self.shot_max_on_hz + self.shot_max_off_hz) * PIXELS as f64;
+        while self.next_shot_us < t1_us {
+            let t = self.next_shot_us.max(t0_us);
+            self.next_shot_us = self.next_time(self.next_shot_us, shot_total);
+            let p = self.rng.below(PIXELS as u64) as usize;
+            let on = self.rng.unit() * (self.shot_max_on_hz + self.shot_max_off_hz)
+                < self.shot_max_on_hz;
+            let (theta, max) = if on {
+                (pixels.theta_on[p], self.shot_max_on_hz)
+            } else {
+                (pixels.theta_off[p], self.shot_max_off_hz)
+            };
+            let photo_a = (pixels.input[p] as f64).exp() * 1e-15;
+            let rate = self.table.rate_hz(phys, photo_a, theta as f64);
+            if self.rng.unit() * max < rate {
+                let pol = if on { Polarity::On } else { Polarity::Off };
+                if fire(pixels, p, t, t1_us, phys, kick, pol, out) {
+                    counts.shot += 1;
+                } else {
+                    counts.refractory_suppressed += 1;
+                }
+            }
+        }
+        while self.next_leak_us < t1_us {
+            let t = self.next_leak_us.max(t0_us);
+            self.next_leak_us = self.next_time(self.next_leak_us, self.leak_max_hz * PIXELS as f64);
+            let p = self.rng.below(PIXELS as u64) as usize;
+            let spread = pattern_normal(sensor_seed, fixed_pattern::LEAK, p)
+                .clamp(-LEAK_FACTOR_MAX_SIGMA, LEAK_FACTOR_MAX_SIGMA);
+            let rate = self.leak_hz * 10f64.powf(LEAK_SPREAD_DECADES * spread) * LEAK_THETA_REF
+                / pixels.theta_on[p] as f64;
+            if self.rng.unit() * self.leak_max_hz < rate {
+                if fire(pixels, p, t, t1_us, phys, kick, Polarity::On, out) {
+                    counts.leak += 1;
+                } else {
+                    counts.refractory_suppressed += 1;
+                }
+            }
+        }
+        for k in 0..self.hot.len() {
+            while self.hot[k].next_us < t1_us {
+                let p = self.hot[k].pixel;
+                let t = self.hot[k].next_us.max(t0_us);
+                let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.theta_on[p] as f64;
+                let polarity = if unit_f64(hash3(sensor_seed, fixed_pattern::HOT, p as u64)) < 0.7 {
+                    Polarity::On
+                } else {
+                    Polarity::Off
+                };
+                self.hot[k].next_us = self.next_time(self.hot[k].next_us, rate);
+                if fire(pixels, p, t, t1_us, phys, kick, polarity, out) {
+                    counts.hot += 1;
+                } else {
+                    counts.refractory_suppressed += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Emits a noise event of pixel `p` at `t_us` unless the pixel is refractory (or fired later in
+/// this step), resetting its memorised level and starting its refractory period.
+#[allow(clippy::too_many_arguments)]
+fn fire(
+    pixels: &mut PixelState,
+    p: usize,
+    t_us: f64,
+    t1_us: f64,
+    phys: &PixelPhysics,
+    kick: f32,
+    polarity: Polarity,
+    out: &mut Vec<Event>,
+) -> bool {
+    let refractory = phys.refractory_us * pixels.refr_factor[p] as f64;
+    let last = pixels.last_event_us[p];
+    if last > t_us || t_us < last + refractory {
+        return false;
+    }
+    out.push(Event::new(
+        t_us as u64,
+        (p % WIDTH as usize) as u16,
+        (p / WIDTH as usize) as u16,
+        polarity,
+    ));
+    pixels.last_event_us[p] = t_us;
+    pixels.reference[p] = pixels.lp[p] + pixels.coupling[p] * kick;
+    pixels.refr_rem_us[p] = ((t_us + refractory) - t1_us).max(0.0) as f32;
+    true
+}

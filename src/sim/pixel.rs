@@ -1,0 +1,583 @@
+//! The pixel array: structure-of-arrays state of all 346 × 260 pixels and its exact integration.
+//!
+//! Each pixel is a first-order low-pass of its log photocurrent (the photoreceptor), a memorised
+//! level (the differencing amplifier's reset value) and ON/OFF comparators. Between two step
+//! boundaries the input is a straight line in time, for which the low-pass has the closed form
+//!
+//! `lp(t) = L0 + ṡ·t − τ·ṡ + (lp0 − L0 + τ·ṡ)·e^(−t/τ)`,
+//!
+//! so the update is exact for any step; the cutoff τ = 1/(2π·f3dB) is taken at the step's mean
+//! intensity, and a step whose input changes by more than [`SUBSTEP_LOG_CHANGE`] ln units is cut
+//! into sub-steps, because f3dB follows the photocurrent and must not change much within one.
+//! The vector pass (8 pixels per `f32x8`) finds pixels that cross a threshold or leave their
+//! refractory period; only those run the scalar path, which locates each crossing on the exact
+//! trajectory (regula falsi) and applies the refractory period: after an event the pixel is held
+//! in reset for T_refr, and on release memorises whatever the photoreceptor then says (changes
+//! during the refractory period are lost, as on the chip).
+
+use wide::f32x8;
+
+use super::rng::{hash3, normal_from_bits};
+use crate::events::{Event, PIXELS, Polarity, WIDTH};
+
+/// Input change (ln units) above which a step is split into sub-steps.
+pub const SUBSTEP_LOG_CHANGE: f32 = 0.25;
+/// Most sub-steps per step.
+pub const MAX_SUBSTEPS: usize = 16;
+/// Most events one pixel may emit in one (sub-)step; further crossings are counted as capped.
+pub const MAX_EVENTS_PER_PIXEL_STEP: usize = 256;
+
+const LANES: usize = 8;
+const _: () = assert!(PIXELS % LANES == 0);
+
+/// Per-pixel state, one entry per pixel in row-major order.
+#[derive(Debug, Clone)]
+pub struct PixelState {
+    /// Photoreceptor output: low-passed log photocurrent, ln(I / 1 fA).
+    pub lp: Vec<f32>,
+    /// Input log photocurrent at the last step boundary, ln(I / 1 fA).
+    pub input: Vec<f32>,
+    /// Memorised level of the differencing amplifier, same units.
+    pub reference: Vec<f32>,
+    /// ON threshold of each pixel (nominal + mismatch), ln units.
+    pub theta_on: Vec<f32>,
+    /// OFF threshold magnitude of each pixel, ln units.
+    pub theta_off: Vec<f32>,
+    /// Refractory time left after the last step boundary, µs (0 = free).
+    pub refr_rem_us: Vec<f32>,
+    /// Time of the pixel's last event, µs (−∞ before the first).
+    pub last_event_us: Vec<f64>,
+    /// Fixed-pattern ON threshold offset, ln units.
+    pub mismatch_on: Vec<f32>,
+    /// Fixed-pattern OFF threshold offset, ln units.
+    pub mismatch_off: Vec<f32>,
+    /// Fixed-pattern factor on the refractory period.
+    pub refr_factor: Vec<f32>,
+    /// Fixed-pattern coupling of bias-change transients.
+    pub coupling: Vec<f32>,
+}
+
+/// Streams of the sensor seed for fixed-pattern values.
+pub mod fixed_pattern {
+    /// ON threshold offsets.
+    pub const THETA_ON: u64 = 11;
+    /// OFF threshold offsets.
+    pub const THETA_OFF: u64 = 12;
+    /// Refractory factors.
+    pub const REFRACTORY: u64 = 13;
+    /// Transient couplings.
+    pub const COUPLING: u64 = 14;
+    /// Leak-rate factors.
+    pub const LEAK: u64 = 15;
+    /// Hot pixels.
+    pub const HOT: u64 = 16;
+}
+
+/// A standard normal fixed-pattern value of pixel `p`.
+pub fn pattern_normal(seed: u64, stream: u64, p: usize) -> f64 {
+    normal_from_bits(
+        hash3(seed, stream, 2 * p as u64),
+        hash3(seed, stream, 2 * p as u64 + 1),
+    )
+}
+
+/// Scalars of one (sub-)step shared by all pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct StepParams {
+    /// Start of the (sub-)step, µs.
+    pub t0_us: f64,
+    /// Length, µs.
+    pub h_us: f64,
+    /// τ/h contributed by the bias-limited poles: 1 / (2π·h·f_bias).
+    pub beta_bias: f32,
+    /// τ/h contributed by the photoreceptor pole per unit photocurrent: multiply by e^(−L).
+    pub beta_photo: f32,
+    /// Bias-change transient amplitude at the step start, ln units.
+    pub kick0: f32,
+    /// Transient settling time constant, µs.
+    pub kick_tau_us: f64,
+    /// e^(−h/τ_kick): the transient's decay over this (sub-)step.
+    pub kick_decay: f32,
+    /// Nominal refractory period, µs.
+    pub refractory_us: f64,
+}
+
+/// Counters of the integrator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct IntegratorCounts {
+    /// Signal events emitted.
+    pub events: u64,
+    /// Threshold crossings not emitted because a pixel hit [`MAX_EVENTS_PER_PIXEL_STEP`].
+    pub capped: u64,
+    /// Groups of 8 pixels that needed sub-steps.
+    pub substepped_groups: u64,
+}
+
+impl PixelState {
+    /// State for a sensor with fixed pattern from `sensor_seed`, every pixel at rest at
+    /// log intensity `initial[p]` with its memorised level spread uniformly inside its
+    /// thresholds by `spread(p) ∈ [0, 1)` (a sensor that has been running).
+    pub fn new(sensor_seed: u64, initial: &[f32], spread: impl Fn(usize) -> f32) -> Self {
+        let n = PIXELS;
+        let mut s = Self {
+            lp: initial.to_vec(),
+            input: initial.to_vec(),
+            reference: vec![0.0; n],
+            theta_on: vec![0.0; n],
+            theta_off: vec![0.0; n],
+            refr_rem_us: vec![0.0; n],
+            last_event_us: vec![f64::NEG_INFINITY; n],
+            mismatch_on: (0..n)
+                .map(|p| {
+                    (super::physics::THETA_MISMATCH_SIGMA
+                        * pattern_normal(sensor_seed, fixed_pattern::THETA_ON, p))
+                        as f32
+                })
+                .collect(),
+            mismatch_off: (0..n)
+                .map(|p| {
+                    (super::physics::THETA_MISMATCH_SIGMA
+                        * pattern_normal(sensor_seed, fixed_pattern::THETA_OFF, p))
+                        as f32
+                })
+                .collect(),
+            refr_factor: (0..n)
+                .map(|p| {
+                    (super::physics::REFRACTORY_MISMATCH_SIGMA
+                        * pattern_normal(sensor_seed, fixed_pattern::REFRACTORY, p))
+                    .exp() as f32
+                })
+                .collect(),
+            coupling: (0..n)
+                .map(|p| {
+                    (1.0 + super::physics::TRANSIENT_COUPLING_SPREAD
+                        * pattern_normal(sensor_seed, fixed_pattern::COUPLING, p))
+                        as f32
+                })
+                .collect(),
+        };
+        s.set_thresholds(0.2, 0.2);
+        for p in 0..n {
+            let u = spread(p);
+            let d = -s.theta_off[p] + u * (s.theta_on[p] + s.theta_off[p]);
+            s.reference[p] = s.lp[p] - 0.9 * d;
+        }
+        s
+    }
+
+    /// Applies nominal thresholds (ln units) plus each pixel's mismatch.
+    pub fn set_thresholds(&mut self, theta_on: f64, theta_off: f64) {
+        let min = super::physics::THETA_MIN as f32;
+        for (t, m) in self.theta_on.iter_mut().zip(&self.mismatch_on) {
+            *t = (theta_on as f32 + m).max(min);
+        }
+        for (t, m) in self.theta_off.iter_mut().zip(&self.mismatch_off) {
+            *t = (theta_off as f32 + m).max(min);
+        }
+    }
+
+    /// Smallest ON and OFF thresholds in the array, ln units.
+    pub fn min_thresholds(&self) -> (f32, f32) {
+        let m = |v: &[f32]| v.iter().copied().fold(f32::INFINITY, f32::min);
+        (m(&self.theta_on), m(&self.theta_off))
+    }
+
+    /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
+    /// `self.input` to `next_input`; signal events are appended to `out` (unsorted).
+    pub fn step(
+        &mut self,
+        p: &StepParams,
+        next_input: &[f32],
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let groups = PIXELS / LANES;
+        for g in 0..groups {
+            let o = g * LANES;
+            let l0 = load(&self.input, o);
+            let l1 = load(next_input, o);
+            let dl = l1 - l0;
+            let big = dl.abs().simd_gt(f32x8::splat(SUBSTEP_LOG_CHANGE));
+            let n = if big.any() {
+                let max_change = dl.abs().to_array().into_iter().fold(0.0f32, f32::max);
+                counts.substepped_groups += 1;
+                ((max_change / SUBSTEP_LOG_CHANGE).ceil() as usize).min(MAX_SUBSTEPS)
+            } else {
+                1
+            };
+            if n == 1 {
+                self.group_step(o, p, l0, l1, out, counts);
+            } else {
+                let h = p.h_us / n as f64;
+                let decay = (-h / p.kick_tau_us).exp() as f32;
+                let mut sub = StepParams {
+                    h_us: h,
+                    beta_bias: p.beta_bias * n as f32,
+                    beta_photo: p.beta_photo * n as f32,
+                    kick_decay: decay,
+                    ..*p
+                };
+                for k in 0..n {
+                    let a = l0 + dl * f32x8::splat(k as f32 / n as f32);
+                    let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
+                    sub.t0_us = p.t0_us + k as f64 * h;
+                    self.group_step(o, &sub, a, b, out, counts);
+                    sub.kick0 *= decay;
+                }
+            }
+            store(&mut self.input, o, l1);
+        }
+    }
+
+    /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`.
+    #[inline]
+    fn group_step(
+        &mut self,
+        o: usize,
+        p: &StepParams,
+        l0: f32x8,
+        l1: f32x8,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let lp0 = load(&self.lp, o);
+        let lm = (l0 + l1) * f32x8::splat(0.5);
+        let beta = f32x8::splat(p.beta_bias) + f32x8::splat(p.beta_photo) * (-lm).exp();
+        let alpha = (-(f32x8::ONE / beta)).exp();
+        let bdl = beta * (l1 - l0);
+        let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
+        let reference = load(&self.reference, o);
+        let theta_on = load(&self.theta_on, o);
+        let theta_off = load(&self.theta_off, o);
+        let (y1, kicked) = if p.kick0 != 0.0 {
+            // A decaying kick is largest at the step start: test both ends.
+            let c = load(&self.coupling, o);
+            let y0 = lp0 + c * f32x8::splat(p.kick0);
+            let kicked = (y0 - reference).simd_ge(theta_on) | (reference - y0).simd_ge(theta_off);
+            (lp1 + c * f32x8::splat(p.kick0 * p.kick_decay), kicked)
+        } else {
+            (lp1, f32x8::ZERO)
+        };
+        let rem = load(&self.refr_rem_us, o);
+        let h = f32x8::splat(p.h_us as f32);
+        let rem1 = rem - h;
+        let free = rem.simd_le(f32x8::ZERO);
+        let release = rem.simd_gt(f32x8::ZERO) & rem1.simd_le(f32x8::ZERO);
+        let cross =
+            (y1 - reference).simd_ge(theta_on) | (reference - y1).simd_ge(theta_off) | kicked;
+        let mask = (free & cross) | release;
+        store(&mut self.lp, o, lp1);
+        store(&mut self.refr_rem_us, o, rem1.max(f32x8::ZERO));
+        let bits = mask.to_bitmask();
+        if bits != 0 {
+            let (lp0a, l0a, l1a, betaa) = (
+                lp0.to_array(),
+                l0.to_array(),
+                l1.to_array(),
+                beta.to_array(),
+            );
+            let rema = rem.to_array();
+            for lane in 0..LANES {
+                if bits & (1 << lane) != 0 {
+                    let traj = Trajectory {
+                        l0: l0a[lane] as f64,
+                        dl: (l1a[lane] - l0a[lane]) as f64,
+                        beta: betaa[lane] as f64,
+                        a0: (lp0a[lane] - l0a[lane]) as f64
+                            + betaa[lane] as f64 * (l1a[lane] - l0a[lane]) as f64,
+                        kick: self.coupling[o + lane] as f64 * p.kick0 as f64,
+                        kick_rate: p.h_us / p.kick_tau_us,
+                    };
+                    self.lane_events(o + lane, p, &traj, rema[lane] as f64, out, counts);
+                }
+            }
+        }
+    }
+
+    /// The scalar path of one pixel: release from refractory, threshold crossings on the exact
+    /// trajectory, refractory after each event.
+    fn lane_events(
+        &mut self,
+        px: usize,
+        p: &StepParams,
+        traj: &Trajectory,
+        rem_us: f64,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let theta_on = self.theta_on[px] as f64;
+        let theta_off = self.theta_off[px] as f64;
+        let refractory = p.refractory_us * self.refr_factor[px] as f64;
+        let mut u = 0.0;
+        let mut reference = self.reference[px] as f64;
+        if rem_us > 0.0 {
+            u = (rem_us / p.h_us).min(1.0);
+            reference = traj.y(u);
+        }
+        let y_end = traj.y(1.0);
+        let mut emitted = 0;
+        let mut rem_after = 0.0;
+        loop {
+            // The signal may already be past a threshold at u (a kick, a lowered threshold).
+            let y_u = traj.y(u);
+            let hi = y_end.max(y_u);
+            let lo = y_end.min(y_u);
+            let (level, polarity) = if hi - reference >= theta_on {
+                (reference + theta_on, Polarity::On)
+            } else if reference - lo >= theta_off {
+                (reference - theta_off, Polarity::Off)
+            } else {
+                break;
+            };
+            if emitted == MAX_EVENTS_PER_PIXEL_STEP {
+                counts.capped += 1;
+                reference = y_end;
+                break;
+            }
+            let uc = traj.crossing(u, level, polarity == Polarity::On);
+            let t_us = p.t0_us + uc * p.h_us;
+            out.push(Event::new(
+                t_us as u64,
+                (px % WIDTH as usize) as u16,
+                (px / WIDTH as usize) as u16,
+                polarity,
+            ));
+            emitted += 1;
+            counts.events += 1;
+            self.last_event_us[px] = t_us;
+            let release = uc + refractory / p.h_us;
+            if release >= 1.0 {
+                rem_after = (release - 1.0) * p.h_us;
+                reference = level;
+                break;
+            }
+            u = release;
+            reference = traj.y(u);
+        }
+        self.reference[px] = reference as f32;
+        self.refr_rem_us[px] = rem_after as f32;
+    }
+}
+
+/// The exact photoreceptor trajectory of one pixel within one (sub-)step, u ∈ [0, 1] the
+/// fraction of the step: y(u) = L0 + ΔL·u − β·ΔL + a0·e^(−u/β) + kick·e^(−u·h/τ_kick).
+struct Trajectory {
+    l0: f64,
+    dl: f64,
+    beta: f64,
+    a0: f64,
+    kick: f64,
+    kick_rate: f64,
+}
+
+impl Trajectory {
+    #[inline]
+    fn y(&self, u: f64) -> f64 {
+        let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * (-u / self.beta).exp();
+        if self.kick != 0.0 {
+            v += self.kick * (-u * self.kick_rate).exp();
+        }
+        v
+    }
+
+    /// First u in [`lo`, 1] where y crosses `level` upwards (`up`) or downwards (y(1) is past
+    /// `level` unless y(lo) already is): regula falsi with
+    /// the Illinois modification, a few iterations (the trajectory is smooth and nearly linear
+    /// over a step). Returns `lo` when y(lo) is already past the level (a threshold that moved
+    /// onto the signal, e.g. after a bias change).
+    fn crossing(&self, lo: f64, level: f64, up: bool) -> f64 {
+        let f = |u: f64| {
+            let d = self.y(u) - level;
+            if up { d } else { -d }
+        };
+        let (mut a, mut b) = (lo, 1.0);
+        let (mut fa, mut fb) = (f(a), f(b));
+        if fa >= 0.0 {
+            return lo;
+        }
+        let mut side = 0;
+        for _ in 0..4 {
+            let c = ((a * fb - b * fa) / (fb - fa)).clamp(a, b);
+            let fc = f(c);
+            if fc >= 0.0 {
+                b = c;
+                fb = fc;
+                if side == 1 {
+                    fa *= 0.5;
+                }
+                side = 1;
+            } else {
+                a = c;
+                fa = fc;
+                if side == -1 {
+                    fb *= 0.5;
+                }
+                side = -1;
+            }
+            if (b - a) < 1e-6 {
+                break;
+            }
+        }
+        let c = (a * fb - b * fa) / (fb - fa);
+        if c.is_finite() {
+            c.clamp(lo, 1.0 - 1e-9)
+        } else {
+            b
+        }
+    }
+}
+
+#[inline]
+fn load(v: &[f32], o: usize) -> f32x8 {
+    let mut a = [0.0f32; LANES];
+    a.copy_from_slice(&v[o..o + LANES]);
+    f32x8::new(a)
+}
+
+#[inline]
+fn store(v: &mut [f32], o: usize, x: f32x8) {
+    v[o..o + LANES].copy_from_slice(&x.to_array());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A state whose pixels all start at log intensity `l`, memorised level equal to it.
+    fn flat(l: f32, theta: f64) -> PixelState {
+        let init = vec![l; PIXELS];
+        let mut s = PixelState::new(1, &init, |_| 0.5);
+        s.mismatch_on.iter_mut().for_each(|m| *m = 0.0);
+        s.mismatch_off.iter_mut().for_each(|m| *m = 0.0);
+        s.refr_factor.iter_mut().for_each(|m| *m = 1.0);
+        s.set_thresholds(theta, theta);
+        s.reference.copy_from_slice(&init);
+        s
+    }
+
+    fn params(h_us: f64, f_bias_hz: f64, refractory_us: f64) -> StepParams {
+        let h_s = h_us * 1e-6;
+        StepParams {
+            t0_us: 0.0,
+            h_us,
+            beta_bias: (1.0 / (core::f64::consts::TAU * h_s * f_bias_hz)) as f32,
+            beta_photo: 0.0,
+            kick0: 0.0,
+            kick_tau_us: 1000.0,
+            kick_decay: (-h_us / 1000.0f64).exp() as f32,
+            refractory_us,
+        }
+    }
+
+    /// Drives pixel 0 with a ramp of `rate` ln units/s for `ms` steps of 1 ms.
+    fn ramp(s: &mut PixelState, rate: f64, ms: usize, f_bias: f64, refr: f64) -> Vec<Event> {
+        let mut out = Vec::new();
+        let mut c = IntegratorCounts::default();
+        let mut next = s.input.clone();
+        for k in 0..ms {
+            let mut p = params(1000.0, f_bias, refr);
+            p.t0_us = k as f64 * 1000.0;
+            next[0] += (rate * 1e-3) as f32;
+            s.step(&p, &next, &mut out, &mut c);
+        }
+        out.retain(|e| e.x == 0 && e.y == 0);
+        out
+    }
+
+    #[test]
+    fn ideal_pixel_counts_contrast_over_threshold() {
+        // Fast photoreceptor, no refractory: a rise of 1.0 ln gives floor(1.0 / 0.2) = 5 ON events.
+        let mut s = flat(5.0, 0.2);
+        let ev = ramp(&mut s, 10.0, 100, 1e6, 0.0);
+        assert_eq!(ev.len(), 5);
+        assert!(ev.iter().all(|e| e.polarity == Polarity::On));
+        // Halving θ doubles the count.
+        let mut s = flat(5.0, 0.1);
+        assert_eq!(ramp(&mut s, 10.0, 100, 1e6, 0.0).len(), 10);
+    }
+
+    #[test]
+    fn crossing_times_are_accurate_within_a_step() {
+        // Ramp of 10 ln/s through a fast photoreceptor (τ = 0.16 µs): the k-th crossing of
+        // θ = 0.2 happens at k · 20 ms (+ lag τ); timestamps must be within a few µs.
+        let mut s = flat(5.0, 0.2);
+        let ev = ramp(&mut s, 10.0, 100, 1e6, 0.0);
+        for (k, e) in ev.iter().enumerate() {
+            let expect = (k + 1) as f64 * 20_000.0;
+            assert!(
+                (e.t_us as f64 - expect).abs() <= 3.0,
+                "event {k} at {} µs",
+                e.t_us
+            );
+        }
+        // A slow photoreceptor (f3dB = 20 Hz, τ = 7.96 ms) lags a ramp by τ in steady state.
+        let mut s = flat(5.0, 0.2);
+        let ev = ramp(&mut s, 10.0, 300, 20.0, 0.0);
+        let tau_us = 1e6 / (core::f64::consts::TAU * 20.0);
+        let last = ev.last().unwrap();
+        let k = ev.len() as f64;
+        // Exact solution for a ramp from rest: lp(t) − L0 = r(t − τ(1 − e^(−t/τ))).
+        let t = last.t_us as f64;
+        let lp = 10.0 * (t - tau_us * (1.0 - (-t / tau_us).exp())) * 1e-6;
+        assert!((lp - 0.2 * k).abs() < 1e-3, "lp {lp} vs {}", 0.2 * k);
+    }
+
+    #[test]
+    fn step_response_reaches_63_percent_after_tau() {
+        let f = 50.0;
+        let tau_us = 1e6 / (core::f64::consts::TAU * f);
+        let mut s = flat(5.0, 10.0);
+        let mut next = s.input.clone();
+        next.iter_mut().for_each(|v| *v += 1.0);
+        let mut out = Vec::new();
+        let mut c = IntegratorCounts::default();
+        // First step carries the jump (sub-stepped), then hold.
+        let mut t = 0.0;
+        let h = 100.0f64;
+        while t < tau_us - 1e-9 {
+            let mut p = params(h.min(tau_us - t), f, 0.0);
+            p.t0_us = t;
+            p.beta_bias = (1.0 / (core::f64::consts::TAU * p.h_us * 1e-6 * f)) as f32;
+            s.step(&p, &next, &mut out, &mut c);
+            t += p.h_us;
+        }
+        // The jump happened within the first 100 µs, so compare with 1 − e^(−(τ − 50 µs)/τ).
+        let got = s.lp[0] - 5.0;
+        let expect = 1.0 - (-(tau_us - 50.0) / tau_us).exp();
+        assert!((got as f64 - expect).abs() < 0.01, "{got} vs {expect}");
+    }
+
+    #[test]
+    fn refractory_caps_the_rate_and_loses_change() {
+        // 100 ln/s with θ 0.2 wants 500 ev/s; a 10 ms refractory allows ≤ 100 ev/s.
+        let mut s = flat(5.0, 0.2);
+        let ev = ramp(&mut s, 100.0, 200, 1e6, 10_000.0);
+        assert!(ev.len() <= 21, "{}", ev.len());
+        assert!(ev.len() >= 15, "{}", ev.len());
+        for w in ev.windows(2) {
+            assert!(w[1].t_us - w[0].t_us >= 9_999, "{:?}", w);
+        }
+        let mut s = flat(5.0, 0.2);
+        assert!(ramp(&mut s, 100.0, 200, 1e6, 0.0).len() >= 99);
+    }
+
+    #[test]
+    fn transient_kick_fires_pixels_near_threshold() {
+        let mut s = flat(5.0, 0.2);
+        // Half the pixels sit 0.15 above their memorised level.
+        for p in 0..PIXELS / 2 {
+            s.reference[p] -= 0.15;
+        }
+        s.coupling.iter_mut().for_each(|c| *c = 1.0);
+        let next = s.input.clone();
+        let mut p = params(1000.0, 1e3, 0.0);
+        p.kick0 = 0.1;
+        p.kick_tau_us = 3000.0;
+        p.kick_decay = (-1000.0f64 / 3000.0).exp() as f32;
+        let mut out = Vec::new();
+        let mut c = IntegratorCounts::default();
+        s.step(&p, &next, &mut out, &mut c);
+        assert_eq!(out.len(), PIXELS / 2);
+        assert!(out.iter().all(|e| e.t_us < 5));
+    }
+}
