@@ -16,4 +16,5 @@
 pub mod control;
 pub mod davis346;
 pub mod events;
+pub mod sim;
 pub mod source;
