@@ -14,9 +14,11 @@
 #![warn(missing_docs)]
 
 pub mod aedat;
+pub mod control;
 pub mod davis346;
 pub mod events;
 pub mod groundtruth;
 pub mod recording;
 pub mod runtime;
+pub mod sim;
 pub mod source;

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bias;
+mod control;
 mod decode;
 mod devices;
 mod record;
@@ -27,6 +28,8 @@ enum Command {
     Record(record::Args),
     /// Decode raw DAVIS346 bulk-endpoint bytes into event / special / IMU CSV.
     Decode(decode::Args),
+    /// Run a bias controller in closed loop with the simulator; CSV per 300 ms window.
+    Control(control::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -38,6 +41,7 @@ pub fn main() -> ExitCode {
         Command::Devices(args) => devices::run(args),
         Command::Record(args) => record::run(args),
         Command::Decode(args) => decode::run(args),
+        Command::Control(args) => control::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
