@@ -16,3 +16,4 @@
 pub mod davis346;
 pub mod events;
 pub mod source;
+pub mod vpr;

@@ -1,0 +1,254 @@
+//! SIMD kernels behind one safe API: sum of absolute differences (SAD) and 8 × 8 patch
+//! normalisation.
+//!
+//! # Kernels and how AVX2 is selected
+//!
+//! Every function takes a [`Kernel`]:
+//!
+//! - [`Kernel::Scalar`]: plain loops, the definition the others are tested against.
+//! - [`Kernel::Portable`]: the `wide` crate. `wide` picks its instruction set **at compile time**
+//!   from the enabled target features: a default x86-64 build gets SSE2 (a `f32x8` is two 128-bit
+//!   halves), aarch64 gets NEON (baseline there), and `RUSTFLAGS="-C target-cpu=native"` on an
+//!   AVX2 machine makes it use AVX2.
+//! - [`Kernel::Avx2`]: hand-written `std::arch::x86_64` SAD kernels compiled with
+//!   `#[target_feature(enable = "avx2")]`, so a **default build** uses AVX2 at run time when
+//!   `is_x86_feature_detected!("avx2")` says the CPU has it. Patch normalisation has no separate
+//!   AVX2 kernel (it costs a few µs per frame through `wide`); under `Kernel::Avx2` it runs the
+//!   portable path. On other architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls
+//!   back to the portable path, so every kernel value is safe to pass everywhere.
+//!
+//! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
+//! `.cargo/config.toml` changes the build; users who want `wide` itself on AVX2/AVX-512 build
+//! with `RUSTFLAGS="-C target-cpu=native"`.
+//!
+//! Lengths: SAD functions compare the common prefix of their inputs (the shorter length);
+//! patch normalisation reports short buffers as [`KernelError`].
+
+mod portable;
+mod scalar;
+#[cfg(target_arch = "x86_64")]
+mod x86;
+
+/// Which implementation of the kernels to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// Plain scalar loops: the reference definitions.
+    Scalar,
+    /// `wide` SIMD (SSE2 on a default x86-64 build, NEON on aarch64).
+    Portable,
+    /// AVX2 intrinsics chosen at run time (x86-64 with AVX2 only; else the portable path).
+    Avx2,
+}
+
+impl Kernel {
+    /// The fastest kernel the running CPU supports.
+    pub fn detect() -> Self {
+        if Self::Avx2.is_native() {
+            Self::Avx2
+        } else {
+            Self::Portable
+        }
+    }
+
+    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2,
+    /// which then runs the portable path).
+    pub fn is_native(self) -> bool {
+        match self {
+            Self::Scalar | Self::Portable => true,
+            Self::Avx2 => avx2_available(),
+        }
+    }
+
+    /// Short name for reports and benchmark labels: `scalar`, `wide-sse2`, `wide-neon`,
+    /// `wide-avx2`, `avx2`, or `avx2-fallback`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Scalar => "scalar",
+            Self::Portable => portable_name(),
+            Self::Avx2 if avx2_available() => "avx2",
+            Self::Avx2 => "avx2-fallback",
+        }
+    }
+
+    /// All kernels, for tests and benchmarks.
+    pub const ALL: [Kernel; 3] = [Self::Scalar, Self::Portable, Self::Avx2];
+}
+
+const fn portable_name() -> &'static str {
+    if cfg!(target_feature = "avx2") {
+        "wide-avx2"
+    } else if cfg!(target_arch = "aarch64") {
+        "wide-neon"
+    } else if cfg!(target_feature = "sse2") {
+        "wide-sse2"
+    } else {
+        "wide-scalar"
+    }
+}
+
+#[inline]
+fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// A buffer handed to a kernel is smaller than the image it must hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum KernelError {
+    /// The input image has fewer than `width · height` pixels.
+    #[error("input image holds {got} pixels, {needed} needed")]
+    ShortInput {
+        /// Pixels needed.
+        needed: usize,
+        /// Pixels given.
+        got: usize,
+    },
+    /// The output has fewer than `width · height` elements.
+    #[error("output holds {got} values, {needed} needed")]
+    ShortOutput {
+        /// Values needed.
+        needed: usize,
+        /// Values given.
+        got: usize,
+    },
+}
+
+/// Sum of |a − b| over the common prefix, f32 accumulators (order differs per kernel).
+#[inline]
+pub fn sad_f32(kernel: Kernel, a: &[f32], b: &[f32]) -> f32 {
+    match kernel {
+        Kernel::Scalar => scalar::sad_f32(a, b),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::sad_f32(a, b) }
+        }
+        _ => portable::sad_f32(a, b),
+    }
+}
+
+/// SAD of one reference `r` against four queries at once (one load of `r` per four
+/// comparisons); compares the common prefix of all five slices.
+#[inline]
+pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
+    match kernel {
+        Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::sad_f32_x4(r, q) }
+        }
+        _ => portable::sad_f32_x4(r, q),
+    }
+}
+
+/// Sum of |a − b| over the common prefix in f64 (for the parity path).
+#[inline]
+pub fn sad_f64(kernel: Kernel, a: &[f64], b: &[f64]) -> f64 {
+    match kernel {
+        Kernel::Scalar => scalar::sad_f64(a, b),
+        _ => portable::sad_f64(a, b),
+    }
+}
+
+/// Sum of |a − b| over the common prefix of two u8 vectors (exact).
+#[inline]
+pub fn sad_u8(kernel: Kernel, a: &[u8], b: &[u8]) -> u64 {
+    match kernel {
+        Kernel::Scalar => scalar::sad_u8(a, b),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::sad_u8(a, b) }
+        }
+        _ => portable::sad_u8(a, b),
+    }
+}
+
+/// u8 SAD of one reference against four queries at once (exact).
+#[inline]
+pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
+    match kernel {
+        Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::sad_u8_x4(r, q) }
+        }
+        _ => q.map(|q| portable::sad_u8(r, q)),
+    }
+}
+
+fn check_shape(input: usize, output: usize, width: usize, height: usize) -> Result<(), KernelError> {
+    let needed = width * height;
+    if input < needed {
+        return Err(KernelError::ShortInput { needed, got: input });
+    }
+    if output < needed {
+        return Err(KernelError::ShortOutput { needed, got: output });
+    }
+    Ok(())
+}
+
+/// 8 × 8 patch normalisation of a row-major `width × height` u8 image into f64, the reference
+/// definition: each full tile becomes (v − mean)/std (population std, true division; a constant
+/// tile becomes 0.0); pixels outside full tiles keep their raw value. `out[row · width + col]`.
+/// Every kernel gives bit-identical results (all sums before the square root are exact).
+pub fn patch_norm_f64(
+    kernel: Kernel,
+    image: &[u8],
+    width: usize,
+    height: usize,
+    out: &mut [f64],
+) -> Result<(), KernelError> {
+    check_shape(image.len(), out.len(), width, height)?;
+    copy_border(image, width, height, out);
+    match kernel {
+        Kernel::Scalar => scalar::patch_norm_tiles_f64(image, width, height, out),
+        _ => portable::patch_norm_tiles_f64(image, width, height, out),
+    }
+    Ok(())
+}
+
+/// [`patch_norm_f64`] in f32 (results within a few ulp of the f64 definition).
+pub fn patch_norm_f32(
+    kernel: Kernel,
+    image: &[u8],
+    width: usize,
+    height: usize,
+    out: &mut [f32],
+) -> Result<(), KernelError> {
+    check_shape(image.len(), out.len(), width, height)?;
+    copy_border(image, width, height, out);
+    match kernel {
+        Kernel::Scalar => scalar::patch_norm_tiles_f32(image, width, height, out),
+        _ => portable::patch_norm_tiles_f32(image, width, height, out),
+    }
+    Ok(())
+}
+
+/// Copies the pixels outside full 8 × 8 tiles (right columns, bottom rows) unchanged.
+fn copy_border<T: From<u8> + Copy>(image: &[u8], width: usize, height: usize, out: &mut [T]) {
+    let tiled_w = width / 8 * 8;
+    let tiled_h = height / 8 * 8;
+    for (row, (src, dst)) in image
+        .chunks_exact(width)
+        .zip(out.chunks_exact_mut(width))
+        .take(height)
+        .enumerate()
+    {
+        let from = if row < tiled_h { tiled_w } else { 0 };
+        for (d, &s) in dst[from..].iter_mut().zip(&src[from..]) {
+            *d = T::from(s);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

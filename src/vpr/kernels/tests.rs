@@ -1,0 +1,169 @@
+use super::*;
+
+/// Deterministic xorshift64 stream for test inputs.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn f32(&mut self) -> f32 {
+        (self.next() % 20_000) as f32 / 1000.0 - 10.0
+    }
+    fn u8(&mut self) -> u8 {
+        self.next() as u8
+    }
+}
+
+const LENS: [usize; 8] = [0, 1, 7, 8, 31, 33, 5590, 5632];
+
+#[test]
+fn sad_f32_every_kernel_matches_scalar() {
+    let mut rng = Rng(1);
+    for n in LENS {
+        let a: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
+        let b: Vec<f32> = (0..n + 3).map(|_| rng.f32()).collect();
+        let want = f64::from(scalar::sad_f32(&a, &b));
+        for k in Kernel::ALL {
+            let got = f64::from(sad_f32(k, &a, &b));
+            assert!((got - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}: {got} vs {want}");
+        }
+    }
+}
+
+#[test]
+fn sad_f32_x4_every_kernel_matches_single() {
+    let mut rng = Rng(2);
+    for n in LENS {
+        let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
+        let q: Vec<Vec<f32>> = (0..4).map(|_| (0..n).map(|_| rng.f32()).collect()).collect();
+        let qs = [&q[0][..], &q[1][..], &q[2][..], &q[3][..]];
+        for k in Kernel::ALL {
+            let got = sad_f32_x4(k, &r, qs);
+            for (g, q) in got.iter().zip(qs) {
+                let want = scalar::sad_f32(&r, q);
+                assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
+            }
+        }
+    }
+}
+
+#[test]
+fn sad_u8_every_kernel_is_exact() {
+    let mut rng = Rng(3);
+    for n in LENS.iter().copied().chain([100_000]) {
+        let a: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
+        let b: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
+        let c: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
+        let want = scalar::sad_u8(&a, &b);
+        for k in Kernel::ALL {
+            assert_eq!(sad_u8(k, &a, &b), want, "{k:?} n={n}");
+            let got = sad_u8_x4(k, &a, [&b, &a, &c, &b]);
+            assert_eq!(got, [want, 0, scalar::sad_u8(&a, &c), want], "{k:?} n={n}");
+        }
+    }
+    // Worst case per byte: 255 everywhere, long enough to overflow any u16 lane if not flushed.
+    let (a, b) = (vec![255u8; 70_000], vec![0u8; 70_000]);
+    for k in Kernel::ALL {
+        assert_eq!(sad_u8(k, &a, &b), 255 * 70_000);
+    }
+}
+
+#[test]
+fn sad_f64_every_kernel_matches_scalar_closely() {
+    let mut rng = Rng(4);
+    for n in LENS {
+        let a: Vec<f64> = (0..n).map(|_| f64::from(rng.f32())).collect();
+        let b: Vec<f64> = (0..n).map(|_| f64::from(rng.f32())).collect();
+        let want = scalar::sad_f64(&a, &b);
+        for k in Kernel::ALL {
+            assert!((sad_f64(k, &a, &b) - want).abs() <= 1e-12 * want.max(1.0));
+        }
+    }
+}
+
+fn random_image(rng: &mut Rng, w: usize, h: usize, max: u8) -> Vec<u8> {
+    (0..w * h).map(|_| rng.u8() % (max + 1)).collect()
+}
+
+#[test]
+fn patch_norm_f64_is_bit_identical_across_kernels() {
+    let mut rng = Rng(5);
+    for (w, h) in [(86, 65), (16, 8), (9, 17), (346, 260)] {
+        let mut img = random_image(&mut rng, w, h, 105);
+        // A constant tile and a two-valued tile exercise the std == 0 and exact paths.
+        for r in 0..8 {
+            img[r * w..r * w + 8].fill(42);
+        }
+        let mut want = vec![0.0; w * h];
+        patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
+        for k in Kernel::ALL {
+            let mut got = vec![1.0; w * h];
+            patch_norm_f64(k, &img, w, h, &mut got).unwrap();
+            assert!(
+                got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{k:?} {w}x{h}"
+            );
+        }
+        assert!(want[..8].iter().all(|&v| v == 0.0));
+    }
+}
+
+#[test]
+fn patch_norm_f32_matches_f64_definition() {
+    let mut rng = Rng(6);
+    let (w, h) = (86, 65);
+    let img = random_image(&mut rng, w, h, 105);
+    let mut want = vec![0.0; w * h];
+    patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
+    for k in Kernel::ALL {
+        let mut got = vec![0.0f32; w * h];
+        patch_norm_f32(k, &img, w, h, &mut got).unwrap();
+        for (g, w) in got.iter().zip(&want) {
+            assert!((f64::from(*g) - w).abs() < 1e-5, "{k:?}: {g} vs {w}");
+        }
+    }
+}
+
+#[test]
+fn patch_norm_known_answer() {
+    // 8 × 9 image: one tile with columns alternating 0 and 2 (mean 1, std 1), plus a raw column.
+    let (w, h) = (9, 8);
+    let img: Vec<u8> = (0..w * h)
+        .map(|i| if i % w == 8 { 77 } else if (i % w) % 2 == 0 { 0 } else { 2 })
+        .collect();
+    for k in Kernel::ALL {
+        let mut out = vec![0.0; w * h];
+        patch_norm_f64(k, &img, w, h, &mut out).unwrap();
+        for (i, v) in out.iter().enumerate() {
+            let want = if i % w == 8 { 77.0 } else if (i % w) % 2 == 0 { -1.0 } else { 1.0 };
+            assert_eq!(*v, want, "{k:?} index {i}");
+        }
+    }
+}
+
+#[test]
+fn patch_norm_rejects_short_buffers() {
+    let img = [0u8; 10];
+    let mut out = [0.0f64; 64];
+    assert_eq!(
+        patch_norm_f64(Kernel::Portable, &img, 8, 8, &mut out),
+        Err(KernelError::ShortInput { needed: 64, got: 10 })
+    );
+    let img = [0u8; 64];
+    let mut out = [0.0f32; 3];
+    assert_eq!(
+        patch_norm_f32(Kernel::Portable, &img, 8, 8, &mut out),
+        Err(KernelError::ShortOutput { needed: 64, got: 3 })
+    );
+}
+
+#[test]
+fn kernel_names_say_which_path_runs() {
+    assert_eq!(Kernel::Scalar.name(), "scalar");
+    assert!(Kernel::Portable.name().starts_with("wide-"));
+    assert_eq!(Kernel::Avx2.is_native(), Kernel::Avx2.name() == "avx2");
+    assert!(Kernel::detect().is_native());
+}

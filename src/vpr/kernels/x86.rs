@@ -1,0 +1,132 @@
+//! AVX2 kernels (`std::arch::x86_64`), compiled with `#[target_feature(enable = "avx2")]` so a
+//! default build carries them; callers check `is_x86_feature_detected!("avx2")` first.
+
+use std::arch::x86_64::*;
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn hsum_ps(v: __m256) -> f32 {
+    let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+    let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
+    let s = _mm_add_ss(s, _mm_shuffle_ps::<0b01>(s, s));
+    _mm_cvtss_f32(s)
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn hsum_epi64(v: __m256i) -> u64 {
+    let s = _mm_add_epi64(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+    (_mm_cvtsi128_si64(s) as u64).wrapping_add(_mm_extract_epi64::<1>(s) as u64)
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn load_ps(chunk: &[f32; 8]) -> __m256 {
+    // SAFETY: `chunk` is 8 readable f32; loadu has no alignment requirement.
+    unsafe { _mm256_loadu_ps(chunk.as_ptr()) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn load_si(chunk: &[u8; 32]) -> __m256i {
+    // SAFETY: `chunk` is 32 readable bytes; loadu has no alignment requirement.
+    unsafe { _mm256_loadu_si256(chunk.as_ptr().cast()) }
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+fn absdiff_ps(x: __m256, y: __m256) -> __m256 {
+    let sign_clear = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
+    _mm256_and_ps(_mm256_sub_ps(x, y), sign_clear)
+}
+
+/// f32 SAD with four independent 8-lane accumulators (32 floats per iteration).
+#[target_feature(enable = "avx2")]
+pub(super) fn sad_f32(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a8, a_tail) = a[..n].as_chunks::<8>();
+    let (b8, b_tail) = b[..n].as_chunks::<8>();
+    let (a32, a_rest) = a8.as_chunks::<4>();
+    let (b32, b_rest) = b8.as_chunks::<4>();
+    let mut acc = [_mm256_setzero_ps(); 4];
+    for (x, y) in a32.iter().zip(b32) {
+        for ((acc, x), y) in acc.iter_mut().zip(x).zip(y) {
+            *acc = _mm256_add_ps(*acc, absdiff_ps(load_ps(x), load_ps(y)));
+        }
+    }
+    for (x, y) in a_rest.iter().zip(b_rest) {
+        acc[0] = _mm256_add_ps(acc[0], absdiff_ps(load_ps(x), load_ps(y)));
+    }
+    let total = _mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]));
+    hsum_ps(total) + super::scalar::sad_f32(a_tail, b_tail)
+}
+
+/// One reference against four queries: each reference vector is loaded once and compared with
+/// four query vectors; two vectors per iteration give eight accumulators.
+#[target_feature(enable = "avx2")]
+pub(super) fn sad_f32_x4(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let (r8, r_tail) = r[..n].as_chunks::<8>();
+    let [(q0, t0), (q1, t1), (q2, t2), (q3, t3)] = q.map(|q| q[..n].as_chunks::<8>());
+    let mut acc = [_mm256_setzero_ps(); 8];
+    let pairs = r8.len() / 2;
+    for i in 0..pairs {
+        let (j, k) = (2 * i, 2 * i + 1);
+        let (ra, rb) = (load_ps(&r8[j]), load_ps(&r8[k]));
+        for (m, qs) in [q0, q1, q2, q3].iter().enumerate() {
+            acc[m] = _mm256_add_ps(acc[m], absdiff_ps(ra, load_ps(&qs[j])));
+            acc[m + 4] = _mm256_add_ps(acc[m + 4], absdiff_ps(rb, load_ps(&qs[k])));
+        }
+    }
+    if r8.len() % 2 == 1 {
+        let j = r8.len() - 1;
+        let ra = load_ps(&r8[j]);
+        for (m, qs) in [q0, q1, q2, q3].iter().enumerate() {
+            acc[m] = _mm256_add_ps(acc[m], absdiff_ps(ra, load_ps(&qs[j])));
+        }
+    }
+    let tails = [t0, t1, t2, t3];
+    let mut out = [0.0f32; 4];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = hsum_ps(_mm256_add_ps(acc[m], acc[m + 4])) + super::scalar::sad_f32(r_tail, tails[m]);
+    }
+    out
+}
+
+/// u8 SAD with `_mm256_sad_epu8` (PSADBW): 32 bytes → four u64 partial sums per instruction.
+#[target_feature(enable = "avx2")]
+pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
+    let n = a.len().min(b.len());
+    let (a32, a_tail) = a[..n].as_chunks::<32>();
+    let (b32, b_tail) = b[..n].as_chunks::<32>();
+    let (a64, a_rest) = a32.as_chunks::<2>();
+    let (b64, b_rest) = b32.as_chunks::<2>();
+    let mut acc = [_mm256_setzero_si256(); 2];
+    for (x, y) in a64.iter().zip(b64) {
+        for ((acc, x), y) in acc.iter_mut().zip(x).zip(y) {
+            *acc = _mm256_add_epi64(*acc, _mm256_sad_epu8(load_si(x), load_si(y)));
+        }
+    }
+    for (x, y) in a_rest.iter().zip(b_rest) {
+        acc[0] = _mm256_add_epi64(acc[0], _mm256_sad_epu8(load_si(x), load_si(y)));
+    }
+    hsum_epi64(_mm256_add_epi64(acc[0], acc[1])) + super::scalar::sad_u8(a_tail, b_tail)
+}
+
+/// One u8 reference against four queries (reference vector loaded once per four PSADBW).
+#[target_feature(enable = "avx2")]
+pub(super) fn sad_u8_x4(r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let (r32, r_tail) = r[..n].as_chunks::<32>();
+    let [(q0, t0), (q1, t1), (q2, t2), (q3, t3)] = q.map(|q| q[..n].as_chunks::<32>());
+    let mut acc = [_mm256_setzero_si256(); 4];
+    for ((((rv, a), b), c), d) in r32.iter().zip(q0).zip(q1).zip(q2).zip(q3) {
+        let rv = load_si(rv);
+        acc[0] = _mm256_add_epi64(acc[0], _mm256_sad_epu8(rv, load_si(a)));
+        acc[1] = _mm256_add_epi64(acc[1], _mm256_sad_epu8(rv, load_si(b)));
+        acc[2] = _mm256_add_epi64(acc[2], _mm256_sad_epu8(rv, load_si(c)));
+        acc[3] = _mm256_add_epi64(acc[3], _mm256_sad_epu8(rv, load_si(d)));
+    }
+    let tails = [t0, t1, t2, t3];
+    std::array::from_fn(|m| hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, tails[m]))
+}
