@@ -1,1 +1,465 @@
-//! todo
+//! The reference database: descriptors stored as one contiguous, 64-byte-aligned array of rows
+//! padded to a multiple of 64 values (5,590 → 5,632), with a simple binary file format.
+//!
+//! # File format (version 1, little-endian)
+//!
+//! | Offset | Size | Field |
+//! | --- | --- | --- |
+//! | 0 | 8 | magic `FSVPRDB\0` |
+//! | 8 | 4 | version, u32 = 1 |
+//! | 12 | 4 | element type, u32: 1 = f32 |
+//! | 16 | 4 | descriptor length `dim`, u32 (> 0) |
+//! | 20 | 4 | reserved, u32 = 0 |
+//! | 24 | 8 | number of descriptors `count`, u64 |
+//! | 32 | count · dim · 4 | descriptors, row-major f32, unpadded |
+//!
+//! The file length must be exactly 32 + count · dim · 4 bytes and every value finite; anything
+//! else is a [`DatabaseError`] naming the file and the byte offset.
+
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::Path;
+
+use crate::vpr::aligned::AlignedBuf;
+
+/// The file magic.
+pub const MAGIC: [u8; 8] = *b"FSVPRDB\0";
+/// The file format version written and read.
+pub const VERSION: u32 = 1;
+/// Element-type code of f32 descriptors.
+pub const ELEMENT_F32: u32 = 1;
+/// Header length, bytes.
+pub const HEADER_LEN: usize = 32;
+/// Row padding granularity, values: rows are padded with zeros to a multiple of this.
+pub const ROW_ALIGN_VALUES: usize = 64;
+
+/// Errors of the database: bad files (with file name and offset) and mismatched descriptors.
+#[derive(Debug, thiserror::Error)]
+pub enum DatabaseError {
+    /// The file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// File name.
+        path: String,
+        /// Underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The first 8 bytes are not `FSVPRDB\0`.
+    #[error("{path}: offset 0: not a fastslow VPR database (bad magic)")]
+    BadMagic {
+        /// File name.
+        path: String,
+    },
+    /// A header field has a value this version cannot read.
+    #[error("{path}: offset {offset}: unsupported {field} {value}")]
+    BadHeader {
+        /// File name.
+        path: String,
+        /// Byte offset of the field.
+        offset: u64,
+        /// Field name.
+        field: &'static str,
+        /// Value found.
+        value: u64,
+    },
+    /// The file ends before the header or the data it announces.
+    #[error("{path}: offset {offset}: file truncated ({expected} bytes expected in total)")]
+    Truncated {
+        /// File name.
+        path: String,
+        /// Where the data ran out.
+        offset: u64,
+        /// Bytes the header announces.
+        expected: u64,
+    },
+    /// There are bytes after the announced data.
+    #[error("{path}: offset {offset}: unexpected trailing bytes")]
+    TrailingBytes {
+        /// File name.
+        path: String,
+        /// First extra byte.
+        offset: u64,
+    },
+    /// A stored value is NaN or infinite.
+    #[error("{path}: offset {offset}: non-finite descriptor value")]
+    NonFinite {
+        /// File name.
+        path: String,
+        /// Offset of the value.
+        offset: u64,
+    },
+    /// A descriptor's length differs from the database's.
+    #[error("descriptor has {got} values, the database holds {expected}-value descriptors")]
+    DimensionMismatch {
+        /// Database descriptor length.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+}
+
+/// Row stride for descriptors of `dim` values.
+pub fn padded_len(dim: usize) -> usize {
+    dim.div_ceil(ROW_ALIGN_VALUES).max(1) * ROW_ALIGN_VALUES
+}
+
+/// f32 reference descriptors, one aligned padded row each.
+#[derive(Debug, Clone)]
+pub struct Database {
+    dim: usize,
+    stride: usize,
+    rows: usize,
+    data: AlignedBuf<f32>,
+}
+
+impl Database {
+    /// An empty database of `dim`-value descriptors.
+    pub fn new(dim: usize) -> Self {
+        Self { dim, stride: padded_len(dim), rows: 0, data: AlignedBuf::default() }
+    }
+
+    /// Descriptor length.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Row stride in values (≥ dim, multiple of 64; the padding is zero).
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// Number of descriptors.
+    pub fn len(&self) -> usize {
+        self.rows
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.rows == 0
+    }
+
+    /// Bytes of descriptor data scanned per query (rows × stride × 4).
+    pub fn scan_bytes(&self) -> usize {
+        self.rows * self.stride * 4
+    }
+
+    /// Reserves room for `additional` more rows.
+    pub fn reserve(&mut self, additional: usize) {
+        self.data.reserve(additional * self.stride);
+    }
+
+    /// Appends a descriptor; returns its index.
+    pub fn push(&mut self, descriptor: &[f32]) -> Result<usize, DatabaseError> {
+        self.push_with(descriptor.len(), |row| row.copy_from_slice(descriptor))
+    }
+
+    /// Appends an f64 descriptor (rounded to f32); returns its index.
+    pub fn push_f64(&mut self, descriptor: &[f64]) -> Result<usize, DatabaseError> {
+        self.push_with(descriptor.len(), |row| {
+            for (d, &s) in row.iter_mut().zip(descriptor) {
+                *d = s as f32;
+            }
+        })
+    }
+
+    fn push_with(&mut self, len: usize, fill: impl FnOnce(&mut [f32])) -> Result<usize, DatabaseError> {
+        if len != self.dim {
+            return Err(DatabaseError::DimensionMismatch { expected: self.dim, got: len });
+        }
+        let start = self.rows * self.stride;
+        self.data.resize(start + self.stride);
+        fill(&mut self.data.as_mut_slice()[start..start + self.dim]);
+        self.rows += 1;
+        Ok(self.rows - 1)
+    }
+
+    /// Padded row `index` (stride values), or `None` past the end.
+    pub fn row(&self, index: usize) -> Option<&[f32]> {
+        (index < self.rows).then(|| &self.data.as_slice()[index * self.stride..(index + 1) * self.stride])
+    }
+
+    /// All padded rows, contiguous (rows × stride values).
+    pub fn as_slice(&self) -> &[f32] {
+        self.data.as_slice()
+    }
+
+    /// Writes the database to `path` in the documented format.
+    pub fn save(&self, path: &Path) -> Result<(), DatabaseError> {
+        let name = path.display().to_string();
+        let io = |source| DatabaseError::Io { path: name.clone(), source };
+        let file = std::fs::File::create(path).map_err(io)?;
+        let mut w = BufWriter::new(file);
+        self.write_to(&mut w).map_err(io)?;
+        w.flush().map_err(io)
+    }
+
+    /// Writes the documented format to `w`.
+    pub fn write_to(&self, w: &mut impl Write) -> std::io::Result<()> {
+        w.write_all(&MAGIC)?;
+        w.write_all(&VERSION.to_le_bytes())?;
+        w.write_all(&ELEMENT_F32.to_le_bytes())?;
+        w.write_all(&(self.dim as u32).to_le_bytes())?;
+        w.write_all(&0u32.to_le_bytes())?;
+        w.write_all(&(self.rows as u64).to_le_bytes())?;
+        let mut bytes = Vec::with_capacity(self.dim * 4);
+        for r in 0..self.rows {
+            bytes.clear();
+            for v in self.row(r).unwrap_or_default().iter().take(self.dim) {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+            w.write_all(&bytes)?;
+        }
+        Ok(())
+    }
+
+    /// Reads a database file written by [`Database::save`].
+    pub fn load(path: &Path) -> Result<Self, DatabaseError> {
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|source| DatabaseError::Io { path: name.clone(), source })?;
+        Self::read_from(BufReader::new(file), &name)
+    }
+
+    /// Reads the documented format from `r`; `name` labels errors.
+    pub fn read_from(mut r: impl Read, name: &str) -> Result<Self, DatabaseError> {
+        let path = || name.to_string();
+        let mut header = [0u8; HEADER_LEN];
+        let got = read_full(&mut r, &mut header, name)?;
+        if got < MAGIC.len() || header[..8] != MAGIC {
+            return Err(DatabaseError::BadMagic { path: path() });
+        }
+        if got < HEADER_LEN {
+            return Err(DatabaseError::Truncated { path: path(), offset: got as u64, expected: HEADER_LEN as u64 });
+        }
+        let u32_at = |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
+        let bad = |offset: u64, field: &'static str, value: u64| DatabaseError::BadHeader { path: path(), offset, field, value };
+        let version = u32_at(8);
+        if version != VERSION {
+            return Err(bad(8, "version", version.into()));
+        }
+        let element = u32_at(12);
+        if element != ELEMENT_F32 {
+            return Err(bad(12, "element type", element.into()));
+        }
+        let dim = u32_at(16) as usize;
+        if dim == 0 {
+            return Err(bad(16, "descriptor length", 0));
+        }
+        let mut count_bytes = [0u8; 8];
+        count_bytes.copy_from_slice(&header[24..32]);
+        let count = u64::from_le_bytes(count_bytes);
+        let row_bytes = dim as u64 * 4;
+        let expected = count
+            .checked_mul(row_bytes)
+            .and_then(|b| b.checked_add(HEADER_LEN as u64))
+            .ok_or_else(|| bad(24, "descriptor count", count))?;
+        let mut db = Self::new(dim);
+        let mut bytes = vec![0u8; dim * 4];
+        let mut offset = HEADER_LEN as u64;
+        for _ in 0..count {
+            let got = read_full(&mut r, &mut bytes, name)?;
+            if got < bytes.len() {
+                return Err(DatabaseError::Truncated { path: path(), offset: offset + got as u64, expected });
+            }
+            let start = db.rows * db.stride;
+            db.data.resize(start + db.stride);
+            let row = &mut db.data.as_mut_slice()[start..start + dim];
+            for (i, (d, b)) in row.iter_mut().zip(bytes.chunks_exact(4)).enumerate() {
+                *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                if !d.is_finite() {
+                    return Err(DatabaseError::NonFinite { path: path(), offset: offset + 4 * i as u64 });
+                }
+            }
+            db.rows += 1;
+            offset += row_bytes;
+        }
+        let mut extra = [0u8; 1];
+        if read_full(&mut r, &mut extra, name)? > 0 {
+            return Err(DatabaseError::TrailingBytes { path: path(), offset });
+        }
+        Ok(db)
+    }
+
+    /// The u8-quantised copy of this database (see [`Quantizer`]).
+    pub fn quantize(&self, quantizer: Quantizer) -> QuantizedDatabase {
+        let mut data = AlignedBuf::<u8>::zeroed(self.rows * self.stride);
+        for (dst, src) in data.as_mut_slice().chunks_exact_mut(self.stride).zip(self.data.as_slice().chunks_exact(self.stride)) {
+            quantizer.quantize_into(&src[..self.dim], dst);
+        }
+        QuantizedDatabase { dim: self.dim, stride: self.stride, rows: self.rows, data, quantizer }
+    }
+}
+
+/// Reads until `buf` is full or the input ends; returns the bytes read.
+fn read_full(r: &mut impl Read, buf: &mut [u8], name: &str) -> Result<usize, DatabaseError> {
+    let mut got = 0;
+    while got < buf.len() {
+        match r.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(source) => return Err(DatabaseError::Io { path: name.to_string(), source }),
+        }
+    }
+    Ok(got)
+}
+
+/// Linear u8 quantisation of descriptor values: q = clamp(offset + round(scale · v), 0, 255)
+/// (round half away from zero). The default (128 + round(16 · z)) covers z-scores in
+/// [−8, +7.94] in steps of 1/16; the seed descriptor's raw border values (0..105) saturate at
+/// 255 for grey ≥ 8. A u8 SAD divided by scale · dim estimates the f32 mean absolute difference.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quantizer {
+    /// Code of the value 0.
+    pub offset: f32,
+    /// Codes per unit of value.
+    pub scale: f32,
+}
+
+impl Default for Quantizer {
+    fn default() -> Self {
+        Self { offset: 128.0, scale: 16.0 }
+    }
+}
+
+impl Quantizer {
+    /// The code of `v`.
+    #[inline]
+    pub fn quantize(&self, v: f32) -> u8 {
+        (self.offset + (self.scale * v).round()).clamp(0.0, 255.0) as u8
+    }
+
+    /// Quantises `src` into the start of `dst` (common length).
+    pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
+        for (d, &s) in dst.iter_mut().zip(src) {
+            *d = self.quantize(s);
+        }
+    }
+}
+
+/// u8-quantised reference descriptors (rows padded like [`Database`], padding = 0 in both the
+/// rows and the matcher's query so it adds nothing to the SAD).
+#[derive(Debug, Clone)]
+pub struct QuantizedDatabase {
+    dim: usize,
+    stride: usize,
+    rows: usize,
+    data: AlignedBuf<u8>,
+    quantizer: Quantizer,
+}
+
+impl QuantizedDatabase {
+    /// Descriptor length.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// Row stride, bytes.
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+    /// Number of descriptors.
+    pub fn len(&self) -> usize {
+        self.rows
+    }
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.rows == 0
+    }
+    /// The quantiser used.
+    pub fn quantizer(&self) -> Quantizer {
+        self.quantizer
+    }
+    /// Bytes scanned per query.
+    pub fn scan_bytes(&self) -> usize {
+        self.rows * self.stride
+    }
+    /// Padded row `index`, or `None` past the end.
+    pub fn row(&self, index: usize) -> Option<&[u8]> {
+        (index < self.rows).then(|| &self.data.as_slice()[index * self.stride..(index + 1) * self.stride])
+    }
+    /// All rows, contiguous.
+    pub fn as_slice(&self) -> &[u8] {
+        self.data.as_slice()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Database {
+        let mut db = Database::new(5);
+        db.push(&[1.0, -2.0, 3.5, 0.0, 7.25]).unwrap();
+        db.push_f64(&[0.5, 0.25, -0.125, 1e-3, 9.0]).unwrap();
+        db
+    }
+
+    fn bytes_of(db: &Database) -> Vec<u8> {
+        let mut v = Vec::new();
+        db.write_to(&mut v).unwrap();
+        v
+    }
+
+    #[test]
+    fn rows_are_padded_aligned_and_round_trip() {
+        let db = sample();
+        assert_eq!((db.stride(), db.len()), (64, 2));
+        assert_eq!(db.row(1).unwrap().as_ptr() as usize % 64, 0);
+        assert!(db.row(0).unwrap()[5..].iter().all(|&v| v == 0.0));
+        assert!(db.row(2).is_none());
+        let bytes = bytes_of(&db);
+        assert_eq!(bytes.len(), HEADER_LEN + 2 * 5 * 4);
+        let back = Database::read_from(&bytes[..], "mem").unwrap();
+        assert_eq!(back.as_slice(), db.as_slice());
+        assert_eq!(padded_len(5590), 5632);
+        assert!(matches!(db.clone().push(&[1.0]), Err(DatabaseError::DimensionMismatch { expected: 5, got: 1 })));
+    }
+
+    #[test]
+    fn save_and_load_file() {
+        let dir = std::env::temp_dir().join(format!("fastslow-db-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("refs.fsdb");
+        sample().save(&path).unwrap();
+        assert_eq!(Database::load(&path).unwrap().as_slice(), sample().as_slice());
+        let err = Database::load(&dir.join("missing.fsdb")).unwrap_err().to_string();
+        assert!(err.contains("missing.fsdb"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn corrupt_files_name_file_and_offset() {
+        let good = bytes_of(&sample());
+        let err = |b: &[u8]| Database::read_from(b, "refs.fsdb").unwrap_err().to_string();
+        assert_eq!(err(b"NOTADB"), "refs.fsdb: offset 0: not a fastslow VPR database (bad magic)");
+        let mut v = good.clone();
+        v[8] = 2;
+        assert_eq!(err(&v), "refs.fsdb: offset 8: unsupported version 2");
+        let mut v = good.clone();
+        v[12] = 7;
+        assert_eq!(err(&v), "refs.fsdb: offset 12: unsupported element type 7");
+        assert_eq!(err(&good[..20]), "refs.fsdb: offset 20: file truncated (32 bytes expected in total)");
+        assert_eq!(err(&good[..50]), "refs.fsdb: offset 50: file truncated (72 bytes expected in total)");
+        let mut v = good.clone();
+        v.push(0);
+        assert_eq!(err(&v), "refs.fsdb: offset 72: unexpected trailing bytes");
+        let mut v = good.clone();
+        v[HEADER_LEN + 8..HEADER_LEN + 12].copy_from_slice(&f32::NAN.to_le_bytes());
+        assert_eq!(err(&v), "refs.fsdb: offset 40: non-finite descriptor value");
+        let mut v = good.clone();
+        v[24..32].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(err(&v).starts_with("refs.fsdb: offset 24: unsupported descriptor count"));
+    }
+
+    #[test]
+    fn quantizer_codes() {
+        let q = Quantizer::default();
+        assert_eq!(q.quantize(0.0), 128);
+        assert_eq!(q.quantize(1.0), 144);
+        assert_eq!(q.quantize(-0.03125), 127); // −0.5 rounds away from zero
+        assert_eq!(q.quantize(100.0), 255);
+        assert_eq!(q.quantize(-100.0), 0);
+        let qdb = sample().quantize(q);
+        assert_eq!(&qdb.row(0).unwrap()[..5], &[144, 96, 184, 128, 244]);
+        assert!(qdb.row(0).unwrap()[5..].iter().all(|&v| v == 0));
+    }
+}
