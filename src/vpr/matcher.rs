@@ -1,1 +1,331 @@
-//! todo
+//! Query → reference matching by mean absolute difference (the reference's "SAD" / dim):
+//! distances to every reference, top-1, top-k, batched queries sharing one pass over the
+//! database, a u8-quantised path, and the f64 parity distance matrix.
+
+use crate::vpr::aligned::AlignedBuf;
+use crate::vpr::database::{Database, QuantizedDatabase};
+use crate::vpr::kernels::{self, Kernel};
+
+/// Queries handled per pass over the database by the batched functions.
+pub const BATCH: usize = 8;
+/// References per block of the batched pass (their chunks stay in L1 with the queries').
+const REF_BLOCK: usize = 4;
+/// Values per chunk of the batched pass: 512 f32 = 2 KiB per row.
+const CHUNK: usize = 512;
+
+/// One reference and its distance to a query.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// Reference index in the database.
+    pub reference: usize,
+    /// Mean absolute difference.
+    pub distance: f32,
+}
+
+/// A query or output has the wrong size.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum MatchError {
+    /// The query length differs from the database's descriptor length.
+    #[error("query {query} has {got} values, the database holds {expected}-value descriptors")]
+    QueryLength {
+        /// Index of the query in the call.
+        query: usize,
+        /// Its length.
+        got: usize,
+        /// The database's descriptor length.
+        expected: usize,
+    },
+    /// The output slice is too short.
+    #[error("distance output holds {got} values, {needed} needed")]
+    ShortOutput {
+        /// Values given.
+        got: usize,
+        /// Values needed.
+        needed: usize,
+    },
+    /// Reference and query descriptor sets disagree on the descriptor length.
+    #[error("descriptor length mismatch: {what}")]
+    Shape {
+        /// What disagrees.
+        what: String,
+    },
+}
+
+/// Matches queries against a [`Database`] with pre-allocated scratch (no allocation once the
+/// scratch has grown to the database size).
+#[derive(Debug, Clone)]
+pub struct Matcher {
+    kernel: Kernel,
+    queries: AlignedBuf<f32>,
+    qqueries: AlignedBuf<u8>,
+    scores: Vec<f32>,
+}
+
+impl Matcher {
+    /// A matcher running `kernel`.
+    pub fn new(kernel: Kernel) -> Self {
+        Self { kernel, queries: AlignedBuf::default(), qqueries: AlignedBuf::default(), scores: Vec::new() }
+    }
+
+    /// The kernel in use.
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    fn check(dim: usize, queries: &[&[f32]], out: usize, needed: usize) -> Result<(), MatchError> {
+        if let Some((i, q)) = queries.iter().enumerate().find(|(_, q)| q.len() != dim) {
+            return Err(MatchError::QueryLength { query: i, got: q.len(), expected: dim });
+        }
+        if out < needed {
+            return Err(MatchError::ShortOutput { got: out, needed });
+        }
+        Ok(())
+    }
+
+    /// Copies `queries` (≤ BATCH) into zero-padded aligned rows of `stride` values.
+    fn stage(&mut self, queries: &[&[f32]], stride: usize) {
+        self.queries.resize(BATCH * stride);
+        let buf = self.queries.as_mut_slice();
+        for (dst, q) in buf.chunks_exact_mut(stride).zip(queries) {
+            dst[..q.len()].copy_from_slice(q);
+            dst[q.len()..].fill(0.0);
+        }
+    }
+
+    /// Distance from `query` to every reference: `out[r]` = mean |ref_r − query|.
+    pub fn distances(&mut self, db: &Database, query: &[f32], out: &mut [f32]) -> Result<(), MatchError> {
+        Self::check(db.dim(), &[query], out.len(), db.len())?;
+        let stride = db.stride();
+        self.stage(&[query], stride);
+        let q = &self.queries.as_slice()[..stride];
+        let inv = db.dim() as f32;
+        for (o, r) in out.iter_mut().zip(db.as_slice().chunks_exact(stride)) {
+            *o = kernels::sad_f32(self.kernel, r, q) / inv;
+        }
+        Ok(())
+    }
+
+    /// Distances from up to any number of queries, [`BATCH`] per pass over the database:
+    /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
+    /// 2 KiB chunk against all queries of the batch while it is in L1.
+    pub fn distances_batch(&mut self, db: &Database, queries: &[&[f32]], out: &mut [f32]) -> Result<(), MatchError> {
+        let n = db.len();
+        Self::check(db.dim(), queries, out.len(), n * queries.len())?;
+        let (stride, dim) = (db.stride(), db.dim() as f32);
+        for (g, group) in queries.chunks(BATCH).enumerate() {
+            self.stage(group, stride);
+            let qs = self.queries.as_slice();
+            let q = |i: usize| &qs[i * stride..(i + 1) * stride];
+            let groups4 = group.len().div_ceil(4);
+            let base = g * BATCH * n;
+            for (b, block) in db.as_slice().chunks(REF_BLOCK * stride).enumerate() {
+                let mut acc = [[0.0f32; BATCH]; REF_BLOCK];
+                for c in (0..stride).step_by(CHUNK) {
+                    let end = (c + CHUNK).min(stride);
+                    for (row, acc) in block.chunks_exact(stride).zip(&mut acc) {
+                        let r = &row[c..end];
+                        for k in 0..groups4 {
+                            // Unused lanes of a partial group repeat query 0; their sums are dropped.
+                            let pick = |j: usize| if 4 * k + j < group.len() { 4 * k + j } else { 0 };
+                            let s = kernels::sad_f32_x4(self.kernel, r, [0, 1, 2, 3].map(|j| &q(pick(j))[c..end]));
+                            for (j, s) in s.into_iter().enumerate() {
+                                acc[(4 * k + j) % BATCH] += s;
+                            }
+                        }
+                    }
+                }
+                for (i, acc) in acc.iter().enumerate().take(block.len() / stride) {
+                    for (j, &a) in acc.iter().enumerate().take(group.len()) {
+                        out[base + j * n + b * REF_BLOCK + i] = a / dim;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Quantises queries into zero-padded u8 rows.
+    fn stage_u8(&mut self, db: &QuantizedDatabase, queries: &[&[f32]]) {
+        let stride = db.stride();
+        self.qqueries.resize(BATCH * stride);
+        let quantizer = db.quantizer();
+        for (dst, q) in self.qqueries.as_mut_slice().chunks_exact_mut(stride).zip(queries) {
+            quantizer.quantize_into(q, dst);
+            dst[q.len()..].fill(0);
+        }
+    }
+
+    /// Distance estimates on the u8-quantised database: SAD of codes / (scale · dim).
+    pub fn distances_quantized(&mut self, db: &QuantizedDatabase, query: &[f32], out: &mut [f32]) -> Result<(), MatchError> {
+        Self::check(db.dim(), &[query], out.len(), db.len())?;
+        self.stage_u8(db, &[query]);
+        let stride = db.stride();
+        let q = &self.qqueries.as_slice()[..stride];
+        let norm = db.quantizer().scale * db.dim() as f32;
+        for (o, r) in out.iter_mut().zip(db.as_slice().chunks_exact(stride)) {
+            *o = kernels::sad_u8(self.kernel, r, q) as f32 / norm;
+        }
+        Ok(())
+    }
+
+    /// Batched [`Matcher::distances_quantized`]: `out[q · db.len() + r]`, [`BATCH`] queries per
+    /// pass; each u8 reference row (5.5 KiB) stays in L1 while all queries of the batch see it.
+    pub fn distances_batch_quantized(&mut self, db: &QuantizedDatabase, queries: &[&[f32]], out: &mut [f32]) -> Result<(), MatchError> {
+        let n = db.len();
+        Self::check(db.dim(), queries, out.len(), n * queries.len())?;
+        let stride = db.stride();
+        let norm = db.quantizer().scale * db.dim() as f32;
+        for (g, group) in queries.chunks(BATCH).enumerate() {
+            self.stage_u8(db, group);
+            let qs = self.qqueries.as_slice();
+            let q = |i: usize| &qs[i * stride..(i + 1) * stride];
+            let base = g * BATCH * n;
+            for (r, row) in db.as_slice().chunks_exact(stride).enumerate() {
+                for k in 0..group.len().div_ceil(4) {
+                    let pick = |j: usize| if 4 * k + j < group.len() { 4 * k + j } else { 0 };
+                    let s = kernels::sad_u8_x4(self.kernel, row, [0, 1, 2, 3].map(|j| q(pick(j))));
+                    for (j, s) in s.into_iter().enumerate().filter(|(j, _)| 4 * k + j < group.len()) {
+                        out[base + (4 * k + j) * n + r] = s as f32 / norm;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The closest reference (first on ties), or `None` for an empty database.
+    pub fn top1(&mut self, db: &Database, query: &[f32]) -> Result<Option<Match>, MatchError> {
+        let mut scores = std::mem::take(&mut self.scores);
+        scores.resize(db.len(), 0.0);
+        let r = self.distances(db, query, &mut scores);
+        let best = top1_of(&scores);
+        self.scores = scores;
+        r.map(|()| best)
+    }
+
+    /// The `k` closest references, closest first, into `out` (cleared first).
+    pub fn top_k(&mut self, db: &Database, query: &[f32], k: usize, out: &mut Vec<Match>) -> Result<(), MatchError> {
+        let mut scores = std::mem::take(&mut self.scores);
+        scores.resize(db.len(), 0.0);
+        let r = self.distances(db, query, &mut scores);
+        top_k_of(&scores, k, out);
+        self.scores = scores;
+        r
+    }
+}
+
+/// Index and value of the smallest distance (first on ties; NaN sorts last).
+pub fn top1_of(distances: &[f32]) -> Option<Match> {
+    let mut best: Option<Match> = None;
+    for (i, &d) in distances.iter().enumerate() {
+        if best.is_none_or(|b| d.total_cmp(&b.distance).is_lt()) {
+            best = Some(Match { reference: i, distance: d });
+        }
+    }
+    best
+}
+
+/// The `k` smallest distances, smallest first (earlier index first on ties), into `out`.
+pub fn top_k_of(distances: &[f32], k: usize, out: &mut Vec<Match>) {
+    out.clear();
+    if k == 0 {
+        return;
+    }
+    for (i, &d) in distances.iter().enumerate() {
+        if out.len() == k && out.last().is_some_and(|w| !d.total_cmp(&w.distance).is_lt()) {
+            continue;
+        }
+        let at = out.partition_point(|m| !d.total_cmp(&m.distance).is_lt());
+        if out.len() == k {
+            out.pop();
+        }
+        out.insert(at, Match { reference: i, distance: d });
+    }
+}
+
+/// An n_ref × n_query matrix of distances, row-major by reference as the reference pipeline's
+/// (R, Q) array: `get(r, q)` = distance between reference r and query q.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DistanceMatrix {
+    n_ref: usize,
+    n_query: usize,
+    values: Vec<f64>,
+}
+
+impl DistanceMatrix {
+    /// A matrix from `values[r · n_query + q]`; `None` when the length is not n_ref · n_query.
+    pub fn new(n_ref: usize, n_query: usize, values: Vec<f64>) -> Option<Self> {
+        (values.len() == n_ref * n_query).then_some(Self { n_ref, n_query, values })
+    }
+
+    /// A matrix from query-major f32 distances `d[q · n_ref + r]` (the batched matcher's
+    /// output).
+    pub fn from_query_major(n_ref: usize, n_query: usize, d: &[f32]) -> Option<Self> {
+        if d.len() != n_ref * n_query {
+            return None;
+        }
+        let mut values = vec![0.0; d.len()];
+        for (q, row) in d.chunks_exact(n_ref.max(1)).enumerate().take(n_query) {
+            for (r, &v) in row.iter().enumerate() {
+                values[r * n_query + q] = f64::from(v);
+            }
+        }
+        Some(Self { n_ref, n_query, values })
+    }
+
+    /// Number of references (rows).
+    pub fn n_ref(&self) -> usize {
+        self.n_ref
+    }
+
+    /// Number of queries (columns).
+    pub fn n_query(&self) -> usize {
+        self.n_query
+    }
+
+    /// Distance between reference `r` and query `q` (NaN out of range).
+    pub fn get(&self, r: usize, q: usize) -> f64 {
+        if r < self.n_ref && q < self.n_query { self.values[r * self.n_query + q] } else { f64::NAN }
+    }
+
+    /// All values, row-major by reference.
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Best reference of query `q` and its distance (first on ties), `None` without references.
+    pub fn top1(&self, q: usize) -> Option<(usize, f64)> {
+        let mut best: Option<(usize, f64)> = None;
+        for r in 0..self.n_ref {
+            let d = self.get(r, q);
+            if best.is_none_or(|(_, b)| d.total_cmp(&b).is_lt()) {
+                best = Some((r, d));
+            }
+        }
+        best
+    }
+}
+
+/// The reference's f64 distance matrix: D[r, q] = (1/dim) Σ |ref_r − query_q|, for row-major
+/// descriptor sets of `dim` values (within ~1e-14 of numpy's pairwise sums).
+pub fn distance_matrix_f64(kernel: Kernel, refs: &[f64], queries: &[f64], dim: usize) -> Result<DistanceMatrix, MatchError> {
+    if dim == 0 || refs.len() % dim != 0 || queries.len() % dim != 0 {
+        return Err(MatchError::Shape {
+            what: format!("{} reference and {} query values are not multiples of {dim}", refs.len(), queries.len()),
+        });
+    }
+    let (n_ref, n_query) = (refs.len() / dim, queries.len() / dim);
+    let mut values = vec![0.0; n_ref * n_query];
+    // Blocks of 16 references (≈ 700 KiB) stay in L2 while every query passes over them.
+    for (b, block) in refs.chunks(16 * dim).enumerate() {
+        for (q, query) in queries.chunks_exact(dim).enumerate() {
+            for (i, r) in block.chunks_exact(dim).enumerate() {
+                values[(b * 16 + i) * n_query + q] = kernels::sad_f64(kernel, r, query) / dim as f64;
+            }
+        }
+    }
+    Ok(DistanceMatrix { n_ref, n_query, values })
+}
+
+#[cfg(test)]
+mod tests;
