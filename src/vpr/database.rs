@@ -303,35 +303,69 @@ fn read_full(r: &mut impl Read, buf: &mut [u8], name: &str) -> Result<usize, Dat
     Ok(got)
 }
 
-/// Linear u8 quantisation of descriptor values: q = clamp(offset + round(scale · v), 0, 255)
-/// (round half away from zero). The default (128 + round(16 · z)) covers z-scores in
-/// [−8, +7.94] in steps of 1/16; the seed descriptor's raw border values (0..105) saturate at
-/// 255 for grey ≥ 8. A u8 SAD divided by scale · dim estimates the f32 mean absolute difference.
+/// u8 quantisation of descriptor values.
+///
+/// Z-scores: q = clamp(offset + round(scale · v), 0, 255) (round half away from zero); the
+/// default 128 + round(16 · z) covers z ∈ [−8, +7.94] in steps of 1/16.
+///
+/// Seed-layout descriptors (5,590 values) carry 470 raw grey values (0..105) outside the full
+/// patches, which the z-score code would saturate (and so drop from the distance). With
+/// `raw_border` (the default) those are stored exactly as round(v) clamped to 0..255 in a
+/// separate segment after the 5,120 z-score codes (row = 5,120 z codes, then 470 raw codes,
+/// zero padding to 5,632). The distance estimate is
+/// (SAD_z / scale + SAD_raw) / dim, the f32 mean absolute difference up to rounding.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Quantizer {
-    /// Code of the value 0.
+    /// Code of the z-score 0.
     pub offset: f32,
-    /// Codes per unit of value.
+    /// Codes per unit of z-score.
     pub scale: f32,
+    /// Keep the seed layout's raw border values exact in their own segment (only applies to
+    /// 5,590-value descriptors).
+    pub raw_border: bool,
 }
 
 impl Default for Quantizer {
     fn default() -> Self {
-        Self { offset: 128.0, scale: 16.0 }
+        Self { offset: 128.0, scale: 16.0, raw_border: true }
     }
 }
 
+/// Values of the seed layout inside full 8 × 8 patches.
+const SEED_TILED: usize = 64 * 80;
+
+fn is_seed_border(k: usize) -> bool {
+    k / crate::vpr::SMALL_WIDTH >= 64 || k % crate::vpr::SMALL_WIDTH >= 80
+}
+
 impl Quantizer {
-    /// The code of `v`.
+    /// The z-score code of `v`.
     #[inline]
     pub fn quantize(&self, v: f32) -> u8 {
         (self.offset + (self.scale * v).round()).clamp(0.0, 255.0) as u8
     }
 
-    /// Quantises `src` into the start of `dst` (common length).
+    /// Where the raw segment starts in a quantised row of `dim` values (`None`: one uniform
+    /// segment).
+    pub fn raw_segment_start(&self, dim: usize) -> Option<usize> {
+        (self.raw_border && dim == crate::vpr::SEED_DESCRIPTOR_LEN).then_some(SEED_TILED)
+    }
+
+    /// Quantises a `src` descriptor into the row layout described above (`dst` ≥ src length).
     pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
-        for (d, &s) in dst.iter_mut().zip(src) {
-            *d = self.quantize(s);
+        if self.raw_segment_start(src.len()).is_some() {
+            let (mut z, mut raw) = (0, SEED_TILED);
+            for (k, &v) in src.iter().enumerate() {
+                let slot = if is_seed_border(k) { &mut raw } else { &mut z };
+                if let Some(d) = dst.get_mut(*slot) {
+                    *d = if is_seed_border(k) { v.round().clamp(0.0, 255.0) as u8 } else { self.quantize(v) };
+                }
+                *slot += 1;
+            }
+        } else {
+            for (d, &s) in dst.iter_mut().zip(src) {
+                *d = self.quantize(s);
+            }
         }
     }
 }
@@ -458,6 +492,18 @@ mod tests {
         assert_eq!(q.quantize(-0.03125), 127); // −0.5 rounds away from zero
         assert_eq!(q.quantize(100.0), 255);
         assert_eq!(q.quantize(-100.0), 0);
+        // Seed layout: z codes first, raw border values (exact) after them.
+        let mut seed = vec![0.5f32; crate::vpr::SEED_DESCRIPTOR_LEN];
+        seed[80] = 42.0; // row 0, column 80: border
+        seed[64 * 86] = 105.0; // row 64: border
+        let mut row = vec![0u8; 5632];
+        q.quantize_into(&seed, &mut row);
+        assert!(row[..SEED_TILED].iter().all(|&c| c == 136));
+        // 64 rows × 6 border columns precede row 64; 0.5 rounds away from zero.
+        assert_eq!((row[SEED_TILED], row[SEED_TILED + 6], row[SEED_TILED + 384]), (42, 1, 105));
+        assert!(row[5590..].iter().all(|&c| c == 0));
+        assert_eq!(q.raw_segment_start(5590), Some(5120));
+        assert_eq!(Quantizer { raw_border: false, ..q }.raw_segment_start(5590), None);
         let qdb = sample().quantize(q);
         assert_eq!(&qdb.row(0).unwrap()[..5], &[144, 96, 184, 128, 244]);
         assert!(qdb.row(0).unwrap()[5..].iter().all(|&v| v == 0));

@@ -161,9 +161,12 @@ impl Matcher {
         self.stage_u8(db, &[query]);
         let stride = db.stride();
         let q = &self.qqueries.as_slice()[..stride];
-        let norm = db.quantizer().scale * db.dim() as f32;
+        let split = split_of(db);
+        let (scale, dim) = (db.quantizer().scale, db.dim() as f32);
         for (o, r) in out.iter_mut().zip(db.as_slice().chunks_exact(stride)) {
-            *o = kernels::sad_u8(self.kernel, r, q) as f32 / norm;
+            let z = kernels::sad_u8(self.kernel, &r[..split], &q[..split]);
+            let raw = kernels::sad_u8(self.kernel, &r[split..], &q[split..]);
+            *o = (z as f32 / scale + raw as f32) / dim;
         }
         Ok(())
     }
@@ -174,7 +177,8 @@ impl Matcher {
         let n = db.len();
         Self::check(db.dim(), queries, out.len(), n * queries.len())?;
         let stride = db.stride();
-        let norm = db.quantizer().scale * db.dim() as f32;
+        let split = split_of(db);
+        let (scale, dim) = (db.quantizer().scale, db.dim() as f32);
         for (g, group) in queries.chunks(BATCH).enumerate() {
             self.stage_u8(db, group);
             let qs = self.qqueries.as_slice();
@@ -183,9 +187,11 @@ impl Matcher {
             for (r, row) in db.as_slice().chunks_exact(stride).enumerate() {
                 for k in 0..group.len().div_ceil(4) {
                     let pick = |j: usize| if 4 * k + j < group.len() { 4 * k + j } else { 0 };
-                    let s = kernels::sad_u8_x4(self.kernel, row, [0, 1, 2, 3].map(|j| q(pick(j))));
-                    for (j, s) in s.into_iter().enumerate().filter(|(j, _)| 4 * k + j < group.len()) {
-                        out[base + (4 * k + j) * n + r] = s as f32 / norm;
+                    let qk = [0, 1, 2, 3].map(|j| q(pick(j)));
+                    let z = kernels::sad_u8_x4(self.kernel, &row[..split], qk.map(|q| &q[..split]));
+                    let raw = kernels::sad_u8_x4(self.kernel, &row[split..], qk.map(|q| &q[split..]));
+                    for j in (0..4).filter(|j| 4 * k + j < group.len()) {
+                        out[base + (4 * k + j) * n + r] = (z[j] as f32 / scale + raw[j] as f32) / dim;
                     }
                 }
             }
@@ -212,6 +218,11 @@ impl Matcher {
         self.scores = scores;
         r
     }
+}
+
+/// Where the exact raw segment of a quantised row starts (the stride when there is none).
+fn split_of(db: &QuantizedDatabase) -> usize {
+    db.quantizer().raw_segment_start(db.dim()).unwrap_or(db.stride()).min(db.stride())
 }
 
 /// Index and value of the smallest distance (first on ties; NaN sorts last).
