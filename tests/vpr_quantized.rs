@@ -33,7 +33,11 @@ fn observe(signal: &[f64], rng: &mut Rng, noise: f64) -> Vec<f32> {
         .enumerate()
         .map(|(k, s)| {
             let v = s + noise * rng.normal();
-            if is_border(k) { (20.0 + 8.0 * v).round().clamp(0.0, 105.0) as f32 } else { v as f32 }
+            if is_border(k) {
+                (20.0 + 8.0 * v).round().clamp(0.0, 105.0) as f32
+            } else {
+                v as f32
+            }
         })
         .collect()
 }
@@ -58,16 +62,30 @@ fn quantized_recall_at_1_within_0_005_of_f32() {
     }
     let qdb = db.quantize(Quantizer::default());
     let positions: Vec<[f64; 2]> = (0..places).map(|i| [i as f64, 0.0]).collect();
-    let gt = GroundTruth { references_m: &positions, queries_m: &positions, tolerance_m: 1.5 };
+    let gt = GroundTruth {
+        references_m: &positions,
+        queries_m: &positions,
+        tolerance_m: 1.5,
+    };
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
     let mut m = Matcher::new(Kernel::detect());
     let mut d32 = vec![0.0; places * places];
     let mut d8 = vec![0.0; places * places];
     m.distances_batch(&db, &qs, &mut d32).unwrap();
     m.distances_batch_quantized(&qdb, &qs, &mut d8).unwrap();
-    let r1 = |d: &[f32]| recall_at_n(&DistanceMatrix::from_query_major(places, places, d).unwrap(), &gt, &[1]).unwrap()[0];
+    let r1 = |d: &[f32]| {
+        recall_at_n(
+            &DistanceMatrix::from_query_major(places, places, d).unwrap(),
+            &gt,
+            &[1],
+        )
+        .unwrap()[0]
+    };
     let (r32, r8) = (r1(&d32), r1(&d8));
     eprintln!("Recall@1 f32 = {r32:.4}, u8 = {r8:.4}");
-    assert!((0.3..0.97).contains(&r32), "the synthetic task must be neither trivial nor hopeless: {r32}");
+    assert!(
+        (0.3..0.97).contains(&r32),
+        "the synthetic task must be neither trivial nor hopeless: {r32}"
+    );
     assert!((r32 - r8).abs() <= 0.005, "f32 {r32} vs u8 {r8}");
 }

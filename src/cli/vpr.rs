@@ -54,7 +54,12 @@ enum VprCommand {
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         VprCommand::Descriptors { frames, out } => descriptors(&frames, &out),
-        VprCommand::Distances { reference, query, out, top1 } => distances(&reference, &query, &out, top1.as_deref()),
+        VprCommand::Distances {
+            reference,
+            query,
+            out,
+            top1,
+        } => distances(&reference, &query, &out, top1.as_deref()),
     }
 }
 
@@ -72,17 +77,30 @@ fn descriptors(frames: &[PathBuf], out: &Path) -> anyhow::Result<()> {
         let h = npy::read_header(&mut r, &name)?;
         let want = [HEIGHT as usize, WIDTH as usize, 3];
         if h.dtype != Dtype::U8 || h.shape.len() != 4 || h.shape[1..] != want {
-            bail!("{name}: need a uint8 array of shape (N, 260, 346, 3), found {:?} {:?}", h.dtype, h.shape);
+            bail!(
+                "{name}: need a uint8 array of shape (N, 260, 346, 3), found {:?} {:?}",
+                h.dtype,
+                h.shape
+            );
         }
         all.reserve(h.shape[0] * SEED_DESCRIPTOR_LEN);
         for i in 0..h.shape[0] {
-            r.read_exact(&mut image)
-                .with_context(|| format!("{name}: truncated at frame {i} (offset {})", h.data_offset + i * FRAME_BYTES))?;
-            extractor.seed_from_image(&image, &mut desc).with_context(|| format!("{name}: frame {i}"))?;
+            r.read_exact(&mut image).with_context(|| {
+                format!(
+                    "{name}: truncated at frame {i} (offset {})",
+                    h.data_offset + i * FRAME_BYTES
+                )
+            })?;
+            extractor
+                .seed_from_image(&image, &mut desc)
+                .with_context(|| format!("{name}: frame {i}"))?;
             all.extend_from_slice(&desc);
         }
         let mut extra = [0u8; 1];
-        if r.read(&mut extra).with_context(|| format!("{name}: read error"))? > 0 {
+        if r.read(&mut extra)
+            .with_context(|| format!("{name}: read error"))?
+            > 0
+        {
             bail!("{name}: data longer than its shape");
         }
     }
@@ -105,7 +123,9 @@ fn load_descriptors(paths: &[PathBuf], what: &str) -> anyhow::Result<(Vec<f64>, 
             bail!("{name}: need a 2-D array (n, d), found shape {:?}", a.shape);
         };
         match &dim {
-            Some((d0, first)) if *d0 != d => bail!("{name}: descriptors have {d} values, {first} has {d0}"),
+            Some((d0, first)) if *d0 != d => {
+                bail!("{name}: descriptors have {d} values, {first} has {d0}")
+            }
             None => dim = Some((d, name.clone())),
             _ => {}
         }
@@ -118,7 +138,12 @@ fn load_descriptors(paths: &[PathBuf], what: &str) -> anyhow::Result<(Vec<f64>, 
     Ok((values, d))
 }
 
-fn distances(reference: &[PathBuf], query: &[PathBuf], out: &Path, top1: Option<&Path>) -> anyhow::Result<()> {
+fn distances(
+    reference: &[PathBuf],
+    query: &[PathBuf],
+    out: &Path,
+    top1: Option<&Path>,
+) -> anyhow::Result<()> {
     let (refs, dr) = load_descriptors(reference, "reference")?;
     let (queries, dq) = load_descriptors(query, "query")?;
     if dr != dq {
@@ -127,7 +152,9 @@ fn distances(reference: &[PathBuf], query: &[PathBuf], out: &Path, top1: Option<
     let d = distance_matrix_f64(Kernel::detect(), &refs, &queries, dr)?;
     npy::write_npy_f64(out, &[d.n_ref(), d.n_query()], d.values())?;
     if let Some(path) = top1 {
-        let best: Vec<i64> = (0..d.n_query()).map(|q| d.top1(q).map_or(-1, |(r, _)| r as i64)).collect();
+        let best: Vec<i64> = (0..d.n_query())
+            .map(|q| d.top1(q).map_or(-1, |(r, _)| r as i64))
+            .collect();
         npy::write_npy_i64(path, &[best.len()], &best)?;
     }
     Ok(())

@@ -115,7 +115,12 @@ pub struct Database {
 impl Database {
     /// An empty database of `dim`-value descriptors.
     pub fn new(dim: usize) -> Self {
-        Self { dim, stride: padded_len(dim), rows: 0, data: AlignedBuf::default() }
+        Self {
+            dim,
+            stride: padded_len(dim),
+            rows: 0,
+            data: AlignedBuf::default(),
+        }
     }
 
     /// Descriptor length.
@@ -162,9 +167,16 @@ impl Database {
         })
     }
 
-    fn push_with(&mut self, len: usize, fill: impl FnOnce(&mut [f32])) -> Result<usize, DatabaseError> {
+    fn push_with(
+        &mut self,
+        len: usize,
+        fill: impl FnOnce(&mut [f32]),
+    ) -> Result<usize, DatabaseError> {
         if len != self.dim {
-            return Err(DatabaseError::DimensionMismatch { expected: self.dim, got: len });
+            return Err(DatabaseError::DimensionMismatch {
+                expected: self.dim,
+                got: len,
+            });
         }
         let start = self.rows * self.stride;
         self.data.resize(start + self.stride);
@@ -175,7 +187,8 @@ impl Database {
 
     /// Padded row `index` (stride values), or `None` past the end.
     pub fn row(&self, index: usize) -> Option<&[f32]> {
-        (index < self.rows).then(|| &self.data.as_slice()[index * self.stride..(index + 1) * self.stride])
+        (index < self.rows)
+            .then(|| &self.data.as_slice()[index * self.stride..(index + 1) * self.stride])
     }
 
     /// All padded rows, contiguous (rows × stride values).
@@ -186,7 +199,10 @@ impl Database {
     /// Writes the database to `path` in the documented format.
     pub fn save(&self, path: &Path) -> Result<(), DatabaseError> {
         let name = path.display().to_string();
-        let io = |source| DatabaseError::Io { path: name.clone(), source };
+        let io = |source| DatabaseError::Io {
+            path: name.clone(),
+            source,
+        };
         let file = std::fs::File::create(path).map_err(io)?;
         let mut w = BufWriter::new(file);
         self.write_to(&mut w).map_err(io)?;
@@ -215,7 +231,10 @@ impl Database {
     /// Reads a database file written by [`Database::save`].
     pub fn load(path: &Path) -> Result<Self, DatabaseError> {
         let name = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|source| DatabaseError::Io { path: name.clone(), source })?;
+        let file = std::fs::File::open(path).map_err(|source| DatabaseError::Io {
+            path: name.clone(),
+            source,
+        })?;
         Self::read_from(BufReader::new(file), &name)
     }
 
@@ -228,10 +247,20 @@ impl Database {
             return Err(DatabaseError::BadMagic { path: path() });
         }
         if got < HEADER_LEN {
-            return Err(DatabaseError::Truncated { path: path(), offset: got as u64, expected: HEADER_LEN as u64 });
+            return Err(DatabaseError::Truncated {
+                path: path(),
+                offset: got as u64,
+                expected: HEADER_LEN as u64,
+            });
         }
-        let u32_at = |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
-        let bad = |offset: u64, field: &'static str, value: u64| DatabaseError::BadHeader { path: path(), offset, field, value };
+        let u32_at =
+            |o: usize| u32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
+        let bad = |offset: u64, field: &'static str, value: u64| DatabaseError::BadHeader {
+            path: path(),
+            offset,
+            field,
+            value,
+        };
         let version = u32_at(8);
         if version != VERSION {
             return Err(bad(8, "version", version.into()));
@@ -258,7 +287,11 @@ impl Database {
         for _ in 0..count {
             let got = read_full(&mut r, &mut bytes, name)?;
             if got < bytes.len() {
-                return Err(DatabaseError::Truncated { path: path(), offset: offset + got as u64, expected });
+                return Err(DatabaseError::Truncated {
+                    path: path(),
+                    offset: offset + got as u64,
+                    expected,
+                });
             }
             let start = db.rows * db.stride;
             db.data.resize(start + db.stride);
@@ -266,7 +299,10 @@ impl Database {
             for (i, (d, b)) in row.iter_mut().zip(bytes.chunks_exact(4)).enumerate() {
                 *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
                 if !d.is_finite() {
-                    return Err(DatabaseError::NonFinite { path: path(), offset: offset + 4 * i as u64 });
+                    return Err(DatabaseError::NonFinite {
+                        path: path(),
+                        offset: offset + 4 * i as u64,
+                    });
                 }
             }
             db.rows += 1;
@@ -274,7 +310,10 @@ impl Database {
         }
         let mut extra = [0u8; 1];
         if read_full(&mut r, &mut extra, name)? > 0 {
-            return Err(DatabaseError::TrailingBytes { path: path(), offset });
+            return Err(DatabaseError::TrailingBytes {
+                path: path(),
+                offset,
+            });
         }
         Ok(db)
     }
@@ -282,10 +321,20 @@ impl Database {
     /// The u8-quantised copy of this database (see [`Quantizer`]).
     pub fn quantize(&self, quantizer: Quantizer) -> QuantizedDatabase {
         let mut data = AlignedBuf::<u8>::zeroed(self.rows * self.stride);
-        for (dst, src) in data.as_mut_slice().chunks_exact_mut(self.stride).zip(self.data.as_slice().chunks_exact(self.stride)) {
+        for (dst, src) in data
+            .as_mut_slice()
+            .chunks_exact_mut(self.stride)
+            .zip(self.data.as_slice().chunks_exact(self.stride))
+        {
             quantizer.quantize_into(&src[..self.dim], dst);
         }
-        QuantizedDatabase { dim: self.dim, stride: self.stride, rows: self.rows, data, quantizer }
+        QuantizedDatabase {
+            dim: self.dim,
+            stride: self.stride,
+            rows: self.rows,
+            data,
+            quantizer,
+        }
     }
 }
 
@@ -297,7 +346,12 @@ fn read_full(r: &mut impl Read, buf: &mut [u8], name: &str) -> Result<usize, Dat
             Ok(0) => break,
             Ok(n) => got += n,
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(source) => return Err(DatabaseError::Io { path: name.to_string(), source }),
+            Err(source) => {
+                return Err(DatabaseError::Io {
+                    path: name.to_string(),
+                    source,
+                });
+            }
         }
     }
     Ok(got)
@@ -327,7 +381,11 @@ pub struct Quantizer {
 
 impl Default for Quantizer {
     fn default() -> Self {
-        Self { offset: 128.0, scale: 16.0, raw_border: true }
+        Self {
+            offset: 128.0,
+            scale: 16.0,
+            raw_border: true,
+        }
     }
 }
 
@@ -358,7 +416,11 @@ impl Quantizer {
             for (k, &v) in src.iter().enumerate() {
                 let slot = if is_seed_border(k) { &mut raw } else { &mut z };
                 if let Some(d) = dst.get_mut(*slot) {
-                    *d = if is_seed_border(k) { v.round().clamp(0.0, 255.0) as u8 } else { self.quantize(v) };
+                    *d = if is_seed_border(k) {
+                        v.round().clamp(0.0, 255.0) as u8
+                    } else {
+                        self.quantize(v)
+                    };
                 }
                 *slot += 1;
             }
@@ -408,7 +470,8 @@ impl QuantizedDatabase {
     }
     /// Padded row `index`, or `None` past the end.
     pub fn row(&self, index: usize) -> Option<&[u8]> {
-        (index < self.rows).then(|| &self.data.as_slice()[index * self.stride..(index + 1) * self.stride])
+        (index < self.rows)
+            .then(|| &self.data.as_slice()[index * self.stride..(index + 1) * self.stride])
     }
     /// All rows, contiguous.
     pub fn as_slice(&self) -> &[u8] {
@@ -445,7 +508,13 @@ mod tests {
         let back = Database::read_from(&bytes[..], "mem").unwrap();
         assert_eq!(back.as_slice(), db.as_slice());
         assert_eq!(padded_len(5590), 5632);
-        assert!(matches!(db.clone().push(&[1.0]), Err(DatabaseError::DimensionMismatch { expected: 5, got: 1 })));
+        assert!(matches!(
+            db.clone().push(&[1.0]),
+            Err(DatabaseError::DimensionMismatch {
+                expected: 5,
+                got: 1
+            })
+        ));
     }
 
     #[test]
@@ -454,8 +523,13 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("refs.fsdb");
         sample().save(&path).unwrap();
-        assert_eq!(Database::load(&path).unwrap().as_slice(), sample().as_slice());
-        let err = Database::load(&dir.join("missing.fsdb")).unwrap_err().to_string();
+        assert_eq!(
+            Database::load(&path).unwrap().as_slice(),
+            sample().as_slice()
+        );
+        let err = Database::load(&dir.join("missing.fsdb"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("missing.fsdb"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -464,15 +538,24 @@ mod tests {
     fn corrupt_files_name_file_and_offset() {
         let good = bytes_of(&sample());
         let err = |b: &[u8]| Database::read_from(b, "refs.fsdb").unwrap_err().to_string();
-        assert_eq!(err(b"NOTADB"), "refs.fsdb: offset 0: not a fastslow VPR database (bad magic)");
+        assert_eq!(
+            err(b"NOTADB"),
+            "refs.fsdb: offset 0: not a fastslow VPR database (bad magic)"
+        );
         let mut v = good.clone();
         v[8] = 2;
         assert_eq!(err(&v), "refs.fsdb: offset 8: unsupported version 2");
         let mut v = good.clone();
         v[12] = 7;
         assert_eq!(err(&v), "refs.fsdb: offset 12: unsupported element type 7");
-        assert_eq!(err(&good[..20]), "refs.fsdb: offset 20: file truncated (32 bytes expected in total)");
-        assert_eq!(err(&good[..50]), "refs.fsdb: offset 50: file truncated (72 bytes expected in total)");
+        assert_eq!(
+            err(&good[..20]),
+            "refs.fsdb: offset 20: file truncated (32 bytes expected in total)"
+        );
+        assert_eq!(
+            err(&good[..50]),
+            "refs.fsdb: offset 50: file truncated (72 bytes expected in total)"
+        );
         let mut v = good.clone();
         v.push(0);
         assert_eq!(err(&v), "refs.fsdb: offset 72: unexpected trailing bytes");
@@ -500,10 +583,20 @@ mod tests {
         q.quantize_into(&seed, &mut row);
         assert!(row[..SEED_TILED].iter().all(|&c| c == 136));
         // 64 rows × 6 border columns precede row 64; 0.5 rounds away from zero.
-        assert_eq!((row[SEED_TILED], row[SEED_TILED + 6], row[SEED_TILED + 384]), (42, 1, 105));
+        assert_eq!(
+            (row[SEED_TILED], row[SEED_TILED + 6], row[SEED_TILED + 384]),
+            (42, 1, 105)
+        );
         assert!(row[5590..].iter().all(|&c| c == 0));
         assert_eq!(q.raw_segment_start(5590), Some(5120));
-        assert_eq!(Quantizer { raw_border: false, ..q }.raw_segment_start(5590), None);
+        assert_eq!(
+            Quantizer {
+                raw_border: false,
+                ..q
+            }
+            .raw_segment_start(5590),
+            None
+        );
         let qdb = sample().quantize(q);
         assert_eq!(&qdb.row(0).unwrap()[..5], &[144, 96, 184, 128, 244]);
         assert!(qdb.row(0).unwrap()[5..].iter().all(|&v| v == 0));

@@ -16,7 +16,10 @@ pub struct OccupancyRule {
 
 impl Default for OccupancyRule {
     fn default() -> Self {
-        Self { min_percent: 1.0, max_percent: 100.0 }
+        Self {
+            min_percent: 1.0,
+            max_percent: 100.0,
+        }
     }
 }
 
@@ -41,7 +44,11 @@ fn mean_std(values: &[usize]) -> (f64, f64) {
     }
     let n = values.len() as f64;
     let mean = values.iter().map(|&v| v as f64).sum::<f64>() / n;
-    let var = values.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
+    let var = values
+        .iter()
+        .map(|&v| (v as f64 - mean).powi(2))
+        .sum::<f64>()
+        / n;
     (mean, var.sqrt())
 }
 
@@ -75,7 +82,11 @@ impl Running {
         self.m2 += d * (x - self.mean);
     }
     fn limit(&self, k: f64) -> f64 {
-        let std = if self.n == 0 { 0.0 } else { (self.m2 / self.n as f64).sqrt() };
+        let std = if self.n == 0 {
+            0.0
+        } else {
+            (self.m2 / self.n as f64).sqrt()
+        };
         self.mean + k * std
     }
 }
@@ -95,7 +106,13 @@ pub struct RunningBurstFilter {
 impl RunningBurstFilter {
     /// A filter with threshold `k_sigma` standard deviations (reference: 3).
     pub fn new(k_sigma: f64, warmup_frames: u64) -> Self {
-        Self { k_sigma, warmup_frames, off: Running::default(), on: Running::default(), rejected: 0 }
+        Self {
+            k_sigma,
+            warmup_frames,
+            off: Running::default(),
+            on: Running::default(),
+            rejected: 0,
+        }
     }
 
     /// Judges a frame from its (OFF, ON) active-pixel counts; true = keep.
@@ -138,7 +155,13 @@ pub struct HotPixelConfig {
 
 impl Default for HotPixelConfig {
     fn default() -> Self {
-        Self { alpha: 0.05, k_sigma: 6.0, min_events_per_frame: 0.5, warmup_frames: 30, update_every_frames: 10 }
+        Self {
+            alpha: 0.05,
+            k_sigma: 6.0,
+            min_events_per_frame: 0.5,
+            warmup_frames: 30,
+            update_every_frames: 10,
+        }
     }
 }
 
@@ -159,7 +182,14 @@ pub struct HotPixelFilter {
 impl HotPixelFilter {
     /// A filter with no pixel marked yet.
     pub fn new(config: HotPixelConfig) -> Self {
-        Self { config, rate: vec![0.0; PIXELS], hot: vec![false; PIXELS], hot_pixels: 0, frames: 0, removed_events: 0 }
+        Self {
+            config,
+            rate: vec![0.0; PIXELS],
+            hot: vec![false; PIXELS],
+            hot_pixels: 0,
+            frames: 0,
+            removed_events: 0,
+        }
     }
 
     /// Learns from one (unfiltered) frame.
@@ -170,7 +200,9 @@ impl HotPixelFilter {
         }
         self.frames += 1;
         if self.frames >= self.config.warmup_frames
-            && self.frames % self.config.update_every_frames.max(1) == 0
+            && self
+                .frames
+                .is_multiple_of(self.config.update_every_frames.max(1))
         {
             self.update_mask();
         }
@@ -179,7 +211,12 @@ impl HotPixelFilter {
     fn update_mask(&mut self) {
         let n = self.rate.len() as f64;
         let mean = self.rate.iter().map(|&r| f64::from(r)).sum::<f64>() / n;
-        let var = self.rate.iter().map(|&r| (f64::from(r) - mean).powi(2)).sum::<f64>() / n;
+        let var = self
+            .rate
+            .iter()
+            .map(|&r| (f64::from(r) - mean).powi(2))
+            .sum::<f64>()
+            / n;
         let limit = (mean + f64::from(self.config.k_sigma) * var.sqrt())
             .max(f64::from(self.config.min_events_per_frame));
         self.hot_pixels = 0;
@@ -228,7 +265,10 @@ impl HotPixelFilter {
 /// reference's resolution (values printed with 3 decimals, i.e. millimetres).
 pub fn stationary_keep_mask(positions_m: &[[f64; 2]]) -> Vec<bool> {
     let key = |p: &[f64; 2]| (format!("{:.3}", p[0]), format!("{:.3}", p[1]));
-    let mut keep: Vec<bool> = positions_m.windows(2).map(|w| key(&w[0]) != key(&w[1])).collect();
+    let mut keep: Vec<bool> = positions_m
+        .windows(2)
+        .map(|w| key(&w[0]) != key(&w[1]))
+        .collect();
     if !positions_m.is_empty() {
         keep.push(false);
     }
@@ -275,7 +315,12 @@ mod tests {
         assert!(rule.accepts_nnz(PIXELS - 1));
         assert!(!rule.accepts_nnz(PIXELS));
         let events: Vec<Event> = (0..1000u16)
-            .flat_map(|i| [Event::new(0, i % 346, i / 346, Polarity::On), Event::new(0, i % 346, i / 346, Polarity::Off)])
+            .flat_map(|i| {
+                [
+                    Event::new(0, i % 346, i / 346, Polarity::On),
+                    Event::new(0, i % 346, i / 346, Polarity::Off),
+                ]
+            })
             .collect();
         let (frames, _) = reference_frames(&events, 66_000, CountMode::Wrap);
         assert!(rule.keeps(&frames[0]));
@@ -300,7 +345,10 @@ mod tests {
     fn running_burst_filter_rejects_spike_after_warmup() {
         let mut f = RunningBurstFilter::new(3.0, 5);
         for i in 0..50 {
-            assert!(f.keep_nnz(1000 + (i % 7) * 10, 800 + (i % 5) * 10), "frame {i}");
+            assert!(
+                f.keep_nnz(1000 + (i % 7) * 10, 800 + (i % 5) * 10),
+                "frame {i}"
+            );
         }
         assert!(!f.keep_nnz(5000, 800));
         assert!(f.keep_nnz(1020, 810));
@@ -319,11 +367,21 @@ mod tests {
                 s ^= s >> 7;
                 s ^= s << 17;
                 let i = (s % PIXELS as u64) as usize;
-                events.push(Event::new(k, (i % 346) as u16, (i / 346) as u16, Polarity::from_bit(s as u8 >> 7)));
+                events.push(Event::new(
+                    k,
+                    (i % 346) as u16,
+                    (i / 346) as u16,
+                    Polarity::from_bit(s as u8 >> 7),
+                ));
             }
             for &i in &hot {
                 for _ in 0..4 {
-                    events.push(Event::new(k, (i % 346) as u16, (i / 346) as u16, Polarity::On));
+                    events.push(Event::new(
+                        k,
+                        (i % 346) as u16,
+                        (i / 346) as u16,
+                        Polarity::On,
+                    ));
                 }
             }
             let (mut frames, _) = reference_frames(&events, 66_000, CountMode::Saturate);
@@ -342,14 +400,25 @@ mod tests {
 
     #[test]
     fn stationary_mask_drops_repeats_and_last() {
-        let p = [[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0004, 0.0], [2.0, 0.0]];
-        assert_eq!(stationary_keep_mask(&p), vec![false, true, false, true, false]);
+        let p = [
+            [0.0, 0.0],
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [1.0004, 0.0],
+            [2.0, 0.0],
+        ];
+        assert_eq!(
+            stationary_keep_mask(&p),
+            vec![false, true, false, true, false]
+        );
         assert!(stationary_keep_mask(&[]).is_empty());
     }
 
     #[test]
     fn motion_gate() {
-        let g = MotionGate { min_speed_m_per_s: 0.05 };
+        let g = MotionGate {
+            min_speed_m_per_s: 0.05,
+        };
         assert!(g.is_moving(0.03, 0.04));
         assert!(!g.is_moving(0.01, 0.0));
         assert!(g.is_moving_between([0.0, 0.0], [0.0, 0.01], 0.066));

@@ -221,7 +221,8 @@ impl FrameBuilder {
                 self.stats.dropped_out_of_bounds += 1;
                 continue;
             }
-            self.frame.add(e.pixel_index(), e.polarity, self.config.count_mode);
+            self.frame
+                .add(e.pixel_index(), e.polarity, self.config.count_mode);
             self.stats.events += 1;
         }
     }
@@ -244,7 +245,10 @@ impl FrameBuilder {
                 emitted += 1;
             }
         }
-        let start = self.frame.start_us.max(t_us - (t_us - self.frame.start_us) % w);
+        let start = self
+            .frame
+            .start_us
+            .max(t_us - (t_us - self.frame.start_us) % w);
         self.frame.reset(start);
     }
 }
@@ -304,11 +308,13 @@ mod tests {
             ev(1000, 1, 2, true),
             ev(1050, 1, 2, true),
             ev(1099, 3, 0, false),
-            ev(1100, 5, 5, true), // opens window 2
+            ev(1100, 5, 5, true),  // opens window 2
             ev(1350, 0, 0, false), // windows 2 and 3 complete (3 empty)
         ];
         let mut got = Vec::new();
-        b.push_events(&events, |f| got.push((f.start_us, f.events, f.on()[2 * 346 + 1], f.off()[3])));
+        b.push_events(&events, |f| {
+            got.push((f.start_us, f.events, f.on()[2 * 346 + 1], f.off()[3]))
+        });
         assert_eq!(got, vec![(1000, 3, 2, 1), (1100, 1, 0, 0), (1200, 0, 0, 0)]);
         assert_eq!(b.current().start_us, 1300);
         assert_eq!(b.stats().frames, 3);
@@ -316,8 +322,13 @@ mod tests {
 
     #[test]
     fn split_batches_give_the_same_frames() {
-        let events: Vec<Event> = (0..1000).map(|i| ev(i * 37, (i % 346) as u16, (i % 260) as u16, i % 3 == 0)).collect();
-        let cfg = FrameConfig { window_us: 1000, ..FrameConfig::default() };
+        let events: Vec<Event> = (0..1000)
+            .map(|i| ev(i * 37, (i % 346) as u16, (i % 260) as u16, i % 3 == 0))
+            .collect();
+        let cfg = FrameConfig {
+            window_us: 1000,
+            ..FrameConfig::default()
+        };
         let collect = |chunks: &[&[Event]]| {
             let mut b = FrameBuilder::new(cfg);
             let mut out = Vec::new();
@@ -335,8 +346,15 @@ mod tests {
     #[test]
     fn saturate_and_wrap_modes() {
         for (mode, want) in [(CountMode::Saturate, 255u8), (CountMode::Wrap, 44)] {
-            let events: Vec<Event> = (0..300).map(|i| ev(i, 7, 7, false)).chain([ev(1000, 0, 0, true)]).collect();
-            let mut b = FrameBuilder::new(FrameConfig { window_us: 1000, count_mode: mode, ..FrameConfig::default() });
+            let events: Vec<Event> = (0..300)
+                .map(|i| ev(i, 7, 7, false))
+                .chain([ev(1000, 0, 0, true)])
+                .collect();
+            let mut b = FrameBuilder::new(FrameConfig {
+                window_us: 1000,
+                count_mode: mode,
+                ..FrameConfig::default()
+            });
             let mut got = None;
             b.push_events(&events, |f| got = Some((f.off()[7 * 346 + 7], f.events)));
             assert_eq!(got, Some((want, 300)));
@@ -346,14 +364,29 @@ mod tests {
     #[test]
     fn bad_events_are_counted_not_lost_silently() {
         let mut b = FrameBuilder::new(FrameConfig::default());
-        b.push_events(&[ev(500, 0, 0, true), ev(400, 0, 0, true), ev(600, 346, 0, true), ev(700, 0, 260, false)], |_| {});
+        b.push_events(
+            &[
+                ev(500, 0, 0, true),
+                ev(400, 0, 0, true),
+                ev(600, 346, 0, true),
+                ev(700, 0, 260, false),
+            ],
+            |_| {},
+        );
         let s = b.stats();
-        assert_eq!((s.events, s.dropped_late, s.dropped_out_of_bounds), (1, 1, 2));
+        assert_eq!(
+            (s.events, s.dropped_late, s.dropped_out_of_bounds),
+            (1, 1, 2)
+        );
     }
 
     #[test]
     fn long_gap_is_skipped_and_counted() {
-        let mut b = FrameBuilder::new(FrameConfig { window_us: 10, max_gap_windows: 5, count_mode: CountMode::Saturate });
+        let mut b = FrameBuilder::new(FrameConfig {
+            window_us: 10,
+            max_gap_windows: 5,
+            count_mode: CountMode::Saturate,
+        });
         let mut n = 0;
         b.push_events(&[ev(0, 0, 0, true), ev(1005, 0, 0, true)], |_| n += 1);
         assert_eq!(n, 1);
@@ -365,7 +398,12 @@ mod tests {
     #[test]
     fn reference_windowing_drops_last_incomplete_window() {
         // t0 = 10; span 250 with w = 100 ⇒ n = ⌊150/100⌋ + 1 = 2 windows; the event at 260 is dropped.
-        let events = [ev(10, 0, 0, true), ev(109, 0, 0, false), ev(110, 1, 0, true), ev(260, 2, 0, true)];
+        let events = [
+            ev(10, 0, 0, true),
+            ev(109, 0, 0, false),
+            ev(110, 1, 0, true),
+            ev(260, 2, 0, true),
+        ];
         let (frames, stats) = reference_frames(&events, 100, CountMode::Wrap);
         assert_eq!(frames.len(), 2);
         assert_eq!((frames[0].start_us, frames[0].events), (10, 2));
@@ -379,7 +417,11 @@ mod tests {
 
     #[test]
     fn reference_image_layout_round_trip() {
-        let (frames, _) = reference_frames(&[ev(0, 3, 1, true), ev(1, 3, 1, false), ev(2, 3, 1, false)], 100, CountMode::Wrap);
+        let (frames, _) = reference_frames(
+            &[ev(0, 3, 1, true), ev(1, 3, 1, false), ev(2, 3, 1, false)],
+            100,
+            CountMode::Wrap,
+        );
         let mut img = vec![9u8; 3 * PIXELS];
         assert!(frames[0].write_reference_image(&mut img));
         let i = 3 * (346 + 3);

@@ -64,7 +64,12 @@ pub struct Matcher {
 impl Matcher {
     /// A matcher running `kernel`.
     pub fn new(kernel: Kernel) -> Self {
-        Self { kernel, queries: AlignedBuf::default(), qqueries: AlignedBuf::default(), scores: Vec::new() }
+        Self {
+            kernel,
+            queries: AlignedBuf::default(),
+            qqueries: AlignedBuf::default(),
+            scores: Vec::new(),
+        }
     }
 
     /// The kernel in use.
@@ -74,7 +79,11 @@ impl Matcher {
 
     fn check(dim: usize, queries: &[&[f32]], out: usize, needed: usize) -> Result<(), MatchError> {
         if let Some((i, q)) = queries.iter().enumerate().find(|(_, q)| q.len() != dim) {
-            return Err(MatchError::QueryLength { query: i, got: q.len(), expected: dim });
+            return Err(MatchError::QueryLength {
+                query: i,
+                got: q.len(),
+                expected: dim,
+            });
         }
         if out < needed {
             return Err(MatchError::ShortOutput { got: out, needed });
@@ -93,7 +102,12 @@ impl Matcher {
     }
 
     /// Distance from `query` to every reference: `out[r]` = mean |ref_r − query|.
-    pub fn distances(&mut self, db: &Database, query: &[f32], out: &mut [f32]) -> Result<(), MatchError> {
+    pub fn distances(
+        &mut self,
+        db: &Database,
+        query: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), MatchError> {
         Self::check(db.dim(), &[query], out.len(), db.len())?;
         let stride = db.stride();
         self.stage(&[query], stride);
@@ -108,7 +122,12 @@ impl Matcher {
     /// Distances from up to any number of queries, [`BATCH`] per pass over the database:
     /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
     /// 2 KiB chunk against all queries of the batch while it is in L1.
-    pub fn distances_batch(&mut self, db: &Database, queries: &[&[f32]], out: &mut [f32]) -> Result<(), MatchError> {
+    pub fn distances_batch(
+        &mut self,
+        db: &Database,
+        queries: &[&[f32]],
+        out: &mut [f32],
+    ) -> Result<(), MatchError> {
         let n = db.len();
         Self::check(db.dim(), queries, out.len(), n * queries.len())?;
         let (stride, dim) = (db.stride(), db.dim() as f32);
@@ -126,8 +145,18 @@ impl Matcher {
                         let r = &row[c..end];
                         for k in 0..groups4 {
                             // Unused lanes of a partial group repeat query 0; their sums are dropped.
-                            let pick = |j: usize| if 4 * k + j < group.len() { 4 * k + j } else { 0 };
-                            let s = kernels::sad_f32_x4(self.kernel, r, [0, 1, 2, 3].map(|j| &q(pick(j))[c..end]));
+                            let pick = |j: usize| {
+                                if 4 * k + j < group.len() {
+                                    4 * k + j
+                                } else {
+                                    0
+                                }
+                            };
+                            let s = kernels::sad_f32_x4(
+                                self.kernel,
+                                r,
+                                [0, 1, 2, 3].map(|j| &q(pick(j))[c..end]),
+                            );
                             for (j, s) in s.into_iter().enumerate() {
                                 acc[(4 * k + j) % BATCH] += s;
                             }
@@ -149,14 +178,24 @@ impl Matcher {
         let stride = db.stride();
         self.qqueries.resize(BATCH * stride);
         let quantizer = db.quantizer();
-        for (dst, q) in self.qqueries.as_mut_slice().chunks_exact_mut(stride).zip(queries) {
+        for (dst, q) in self
+            .qqueries
+            .as_mut_slice()
+            .chunks_exact_mut(stride)
+            .zip(queries)
+        {
             quantizer.quantize_into(q, dst);
             dst[q.len()..].fill(0);
         }
     }
 
     /// Distance estimates on the u8-quantised database: SAD of codes / (scale · dim).
-    pub fn distances_quantized(&mut self, db: &QuantizedDatabase, query: &[f32], out: &mut [f32]) -> Result<(), MatchError> {
+    pub fn distances_quantized(
+        &mut self,
+        db: &QuantizedDatabase,
+        query: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), MatchError> {
         Self::check(db.dim(), &[query], out.len(), db.len())?;
         self.stage_u8(db, &[query]);
         let stride = db.stride();
@@ -173,7 +212,12 @@ impl Matcher {
 
     /// Batched [`Matcher::distances_quantized`]: `out[q · db.len() + r]`, [`BATCH`] queries per
     /// pass; each u8 reference row (5.5 KiB) stays in L1 while all queries of the batch see it.
-    pub fn distances_batch_quantized(&mut self, db: &QuantizedDatabase, queries: &[&[f32]], out: &mut [f32]) -> Result<(), MatchError> {
+    pub fn distances_batch_quantized(
+        &mut self,
+        db: &QuantizedDatabase,
+        queries: &[&[f32]],
+        out: &mut [f32],
+    ) -> Result<(), MatchError> {
         let n = db.len();
         Self::check(db.dim(), queries, out.len(), n * queries.len())?;
         let stride = db.stride();
@@ -186,12 +230,20 @@ impl Matcher {
             let base = g * BATCH * n;
             for (r, row) in db.as_slice().chunks_exact(stride).enumerate() {
                 for k in 0..group.len().div_ceil(4) {
-                    let pick = |j: usize| if 4 * k + j < group.len() { 4 * k + j } else { 0 };
+                    let pick = |j: usize| {
+                        if 4 * k + j < group.len() {
+                            4 * k + j
+                        } else {
+                            0
+                        }
+                    };
                     let qk = [0, 1, 2, 3].map(|j| q(pick(j)));
                     let z = kernels::sad_u8_x4(self.kernel, &row[..split], qk.map(|q| &q[..split]));
-                    let raw = kernels::sad_u8_x4(self.kernel, &row[split..], qk.map(|q| &q[split..]));
+                    let raw =
+                        kernels::sad_u8_x4(self.kernel, &row[split..], qk.map(|q| &q[split..]));
                     for j in (0..4).filter(|j| 4 * k + j < group.len()) {
-                        out[base + (4 * k + j) * n + r] = (z[j] as f32 / scale + raw[j] as f32) / dim;
+                        out[base + (4 * k + j) * n + r] =
+                            (z[j] as f32 / scale + raw[j] as f32) / dim;
                     }
                 }
             }
@@ -210,7 +262,13 @@ impl Matcher {
     }
 
     /// The `k` closest references, closest first, into `out` (cleared first).
-    pub fn top_k(&mut self, db: &Database, query: &[f32], k: usize, out: &mut Vec<Match>) -> Result<(), MatchError> {
+    pub fn top_k(
+        &mut self,
+        db: &Database,
+        query: &[f32],
+        k: usize,
+        out: &mut Vec<Match>,
+    ) -> Result<(), MatchError> {
         let mut scores = std::mem::take(&mut self.scores);
         scores.resize(db.len(), 0.0);
         let r = self.distances(db, query, &mut scores);
@@ -222,7 +280,10 @@ impl Matcher {
 
 /// Where the exact raw segment of a quantised row starts (the stride when there is none).
 fn split_of(db: &QuantizedDatabase) -> usize {
-    db.quantizer().raw_segment_start(db.dim()).unwrap_or(db.stride()).min(db.stride())
+    db.quantizer()
+        .raw_segment_start(db.dim())
+        .unwrap_or(db.stride())
+        .min(db.stride())
 }
 
 /// Index and value of the smallest distance (first on ties; NaN sorts last).
@@ -230,7 +291,10 @@ pub fn top1_of(distances: &[f32]) -> Option<Match> {
     let mut best: Option<Match> = None;
     for (i, &d) in distances.iter().enumerate() {
         if best.is_none_or(|b| d.total_cmp(&b.distance).is_lt()) {
-            best = Some(Match { reference: i, distance: d });
+            best = Some(Match {
+                reference: i,
+                distance: d,
+            });
         }
     }
     best
@@ -243,14 +307,24 @@ pub fn top_k_of(distances: &[f32], k: usize, out: &mut Vec<Match>) {
         return;
     }
     for (i, &d) in distances.iter().enumerate() {
-        if out.len() == k && out.last().is_some_and(|w| !d.total_cmp(&w.distance).is_lt()) {
+        if out.len() == k
+            && out
+                .last()
+                .is_some_and(|w| !d.total_cmp(&w.distance).is_lt())
+        {
             continue;
         }
         let at = out.partition_point(|m| !d.total_cmp(&m.distance).is_lt());
         if out.len() == k {
             out.pop();
         }
-        out.insert(at, Match { reference: i, distance: d });
+        out.insert(
+            at,
+            Match {
+                reference: i,
+                distance: d,
+            },
+        );
     }
 }
 
@@ -266,7 +340,11 @@ pub struct DistanceMatrix {
 impl DistanceMatrix {
     /// A matrix from `values[r · n_query + q]`; `None` when the length is not n_ref · n_query.
     pub fn new(n_ref: usize, n_query: usize, values: Vec<f64>) -> Option<Self> {
-        (values.len() == n_ref * n_query).then_some(Self { n_ref, n_query, values })
+        (values.len() == n_ref * n_query).then_some(Self {
+            n_ref,
+            n_query,
+            values,
+        })
     }
 
     /// A matrix from query-major f32 distances `d[q · n_ref + r]` (the batched matcher's
@@ -281,7 +359,11 @@ impl DistanceMatrix {
                 values[r * n_query + q] = f64::from(v);
             }
         }
-        Some(Self { n_ref, n_query, values })
+        Some(Self {
+            n_ref,
+            n_query,
+            values,
+        })
     }
 
     /// Number of references (rows).
@@ -296,7 +378,11 @@ impl DistanceMatrix {
 
     /// Distance between reference `r` and query `q` (NaN out of range).
     pub fn get(&self, r: usize, q: usize) -> f64 {
-        if r < self.n_ref && q < self.n_query { self.values[r * self.n_query + q] } else { f64::NAN }
+        if r < self.n_ref && q < self.n_query {
+            self.values[r * self.n_query + q]
+        } else {
+            f64::NAN
+        }
     }
 
     /// All values, row-major by reference.
@@ -319,10 +405,19 @@ impl DistanceMatrix {
 
 /// The reference's f64 distance matrix: D[r, q] = (1/dim) Σ |ref_r − query_q|, for row-major
 /// descriptor sets of `dim` values (within ~1e-14 of numpy's pairwise sums).
-pub fn distance_matrix_f64(kernel: Kernel, refs: &[f64], queries: &[f64], dim: usize) -> Result<DistanceMatrix, MatchError> {
-    if dim == 0 || refs.len() % dim != 0 || queries.len() % dim != 0 {
+pub fn distance_matrix_f64(
+    kernel: Kernel,
+    refs: &[f64],
+    queries: &[f64],
+    dim: usize,
+) -> Result<DistanceMatrix, MatchError> {
+    if dim == 0 || !refs.len().is_multiple_of(dim) || !queries.len().is_multiple_of(dim) {
         return Err(MatchError::Shape {
-            what: format!("{} reference and {} query values are not multiples of {dim}", refs.len(), queries.len()),
+            what: format!(
+                "{} reference and {} query values are not multiples of {dim}",
+                refs.len(),
+                queries.len()
+            ),
         });
     }
     let (n_ref, n_query) = (refs.len() / dim, queries.len() / dim);
@@ -331,11 +426,16 @@ pub fn distance_matrix_f64(kernel: Kernel, refs: &[f64], queries: &[f64], dim: u
     for (b, block) in refs.chunks(16 * dim).enumerate() {
         for (q, query) in queries.chunks_exact(dim).enumerate() {
             for (i, r) in block.chunks_exact(dim).enumerate() {
-                values[(b * 16 + i) * n_query + q] = kernels::sad_f64(kernel, r, query) / dim as f64;
+                values[(b * 16 + i) * n_query + q] =
+                    kernels::sad_f64(kernel, r, query) / dim as f64;
             }
         }
     }
-    Ok(DistanceMatrix { n_ref, n_query, values })
+    Ok(DistanceMatrix {
+        n_ref,
+        n_query,
+        values,
+    })
 }
 
 #[cfg(test)]

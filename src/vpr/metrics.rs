@@ -11,7 +11,9 @@ pub const RECALL_NS: [usize; 6] = [1, 5, 10, 20, 50, 100];
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum MetricsError {
     /// Position lists do not match the matrix.
-    #[error("distance matrix is {n_ref} × {n_query} but {ref_positions} reference and {query_positions} query positions were given")]
+    #[error(
+        "distance matrix is {n_ref} × {n_query} but {ref_positions} reference and {query_positions} query positions were given"
+    )]
     Shape {
         /// Matrix rows.
         n_ref: usize,
@@ -63,7 +65,10 @@ impl GroundTruth<'_> {
             });
         }
         if d.n_ref() == 0 || d.n_query() == 0 {
-            return Err(MetricsError::Empty { n_ref: d.n_ref(), n_query: d.n_query() });
+            return Err(MetricsError::Empty {
+                n_ref: d.n_ref(),
+                n_query: d.n_query(),
+            });
         }
         Ok(())
     }
@@ -72,7 +77,11 @@ impl GroundTruth<'_> {
 /// Recall@N for each N in `ns`: the fraction of **all** queries (those without any true match
 /// included) with a true match among their N closest references (ascending distance, earlier
 /// index first on ties).
-pub fn recall_at_n(d: &DistanceMatrix, gt: &GroundTruth<'_>, ns: &[usize]) -> Result<Vec<f64>, MetricsError> {
+pub fn recall_at_n(
+    d: &DistanceMatrix,
+    gt: &GroundTruth<'_>,
+    ns: &[usize],
+) -> Result<Vec<f64>, MetricsError> {
     gt.check(d)?;
     let mut hits = vec![0usize; ns.len()];
     for q in 0..d.n_query() {
@@ -89,7 +98,10 @@ pub fn recall_at_n(d: &DistanceMatrix, gt: &GroundTruth<'_>, ns: &[usize]) -> Re
             *h += usize::from(rank < n);
         }
     }
-    Ok(hits.iter().map(|&h| h as f64 / d.n_query() as f64).collect())
+    Ok(hits
+        .iter()
+        .map(|&h| h as f64 / d.n_query() as f64)
+        .collect())
 }
 
 /// The reference's thresholds: numpy `arange(d_min, d_max + 0.1, (d_max − d_min)/99)`, i.e.
@@ -97,7 +109,7 @@ pub fn recall_at_n(d: &DistanceMatrix, gt: &GroundTruth<'_>, ns: &[usize]) -> Re
 /// where numpy fails) the single threshold d_min is returned.
 pub fn reference_thresholds(d_min: f64, d_max: f64) -> Vec<f64> {
     let step = (d_max - d_min) / 99.0;
-    if !(step > 0.0) || !step.is_finite() {
+    if step.is_nan() || step <= 0.0 || !step.is_finite() {
         return vec![d_min];
     }
     let n = ((d_max + 0.1 - d_min) / step).ceil() as usize;
@@ -119,7 +131,12 @@ impl PrCurve {
     /// Recall at the largest threshold index whose precision is ≥ `min_precision`, or `None`
     /// when no threshold reaches it (where the reference crashes).
     pub fn recall_at_precision(&self, min_precision: f64) -> Option<f64> {
-        self.precision.iter().zip(&self.recall).rev().find(|(p, _)| **p >= min_precision).map(|(_, r)| *r)
+        self.precision
+            .iter()
+            .zip(&self.recall)
+            .rev()
+            .find(|(p, _)| **p >= min_precision)
+            .map(|(_, r)| *r)
     }
 }
 
@@ -148,7 +165,11 @@ pub fn pr_curve(d: &DistanceMatrix, gt: &GroundTruth<'_>) -> Result<PrCurve, Met
         precision.push(tp as f64 / (tp + fp) as f64);
         recall.push(tp as f64 / (tp + fneg) as f64);
     }
-    Ok(PrCurve { thresholds, precision, recall })
+    Ok(PrCurve {
+        thresholds,
+        precision,
+        recall,
+    })
 }
 
 #[cfg(test)]
@@ -158,24 +179,42 @@ mod tests {
     /// 3 references at x = 0, 10, 20 m; 4 queries at x = 1, 11, 21, 100 (the last has no match).
     fn setup() -> (DistanceMatrix, Vec<[f64; 2]>, Vec<[f64; 2]>) {
         // rows = references, columns = queries.
-        let d = DistanceMatrix::new(3, 4, vec![
-            0.1, 0.5, 0.9, 0.3, //
-            0.2, 0.4, 0.1, 0.6, //
-            0.3, 0.6, 0.2, 0.2,
-        ])
+        let d = DistanceMatrix::new(
+            3,
+            4,
+            vec![
+                0.1, 0.5, 0.9, 0.3, //
+                0.2, 0.4, 0.1, 0.6, //
+                0.3, 0.6, 0.2, 0.2,
+            ],
+        )
         .unwrap();
-        (d, vec![[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]], vec![[1.0, 0.0], [11.0, 0.0], [21.0, 0.0], [100.0, 0.0]])
+        (
+            d,
+            vec![[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]],
+            vec![[1.0, 0.0], [11.0, 0.0], [21.0, 0.0], [100.0, 0.0]],
+        )
     }
 
     #[test]
     fn recall_at_n_hand_computed() {
         let (d, r, q) = setup();
-        let gt = GroundTruth { references_m: &r, queries_m: &q, tolerance_m: 5.0 };
+        let gt = GroundTruth {
+            references_m: &r,
+            queries_m: &q,
+            tolerance_m: 5.0,
+        };
         // q0: best is r0 (rank 0). q1: r1 at 0.4 is best overall (rank 0). q2: r2 at 0.2, r1 0.1
         // is before it (rank 1). q3: no match. ⇒ R@1 = 2/4, R@2 = 3/4.
-        assert_eq!(recall_at_n(&d, &gt, &[1, 2, 100]).unwrap(), vec![0.5, 0.75, 0.75]);
+        assert_eq!(
+            recall_at_n(&d, &gt, &[1, 2, 100]).unwrap(),
+            vec![0.5, 0.75, 0.75]
+        );
         // Strict tolerance: at exactly 1 m nothing matches.
-        let gt = GroundTruth { tolerance_m: 1.0, ..gt };
+        let gt = GroundTruth {
+            tolerance_m: 1.0,
+            ..gt
+        };
         assert_eq!(recall_at_n(&d, &gt, &[100]).unwrap(), vec![0.0]);
     }
 
@@ -194,15 +233,26 @@ mod tests {
     #[test]
     fn pr_curve_and_recall_at_precision() {
         let (d, r, q) = setup();
-        let gt = GroundTruth { references_m: &r, queries_m: &q, tolerance_m: 5.0 };
+        let gt = GroundTruth {
+            references_m: &r,
+            queries_m: &q,
+            tolerance_m: 5.0,
+        };
         let pr = pr_curve(&d, &gt).unwrap();
         // top-1: q0 r0 0.1 ok; q1 r1 0.4 ok; q2 r1 0.1 wrong; q3 r2 0.2 wrong.
-        assert_eq!(pr.thresholds.len(), ((0.4f64 + 0.1 - 0.1) / (0.3 / 99.0)).ceil() as usize);
+        assert_eq!(
+            pr.thresholds.len(),
+            ((0.4f64 + 0.1 - 0.1) / (0.3 / 99.0)).ceil() as usize
+        );
         assert!(pr.precision[0].to_bits() == 0.5f64.to_bits()); // t = 0.1: TP q0, FP q2
         assert_eq!(pr.recall[0], 1.0 / 3.0);
         assert_eq!(*pr.precision.last().unwrap(), 0.5);
         assert_eq!(*pr.recall.last().unwrap(), 1.0);
-        assert_eq!(pr.recall_at_precision(0.99), None, "never reached: no crash");
+        assert_eq!(
+            pr.recall_at_precision(0.99),
+            None,
+            "never reached: no crash"
+        );
         assert_eq!(pr.recall_at_precision(0.5), Some(1.0));
     }
 
@@ -210,11 +260,21 @@ mod tests {
     fn pr_curve_with_equal_distances_and_perfect_matches() {
         let d = DistanceMatrix::new(2, 2, vec![0.3, 0.9, 0.9, 0.3]).unwrap();
         let pos = [[0.0, 0.0], [50.0, 0.0]];
-        let gt = GroundTruth { references_m: &pos, queries_m: &pos, tolerance_m: 5.0 };
+        let gt = GroundTruth {
+            references_m: &pos,
+            queries_m: &pos,
+            tolerance_m: 5.0,
+        };
         let pr = pr_curve(&d, &gt).unwrap();
         assert_eq!(pr.thresholds, vec![0.3]);
         assert_eq!(pr.recall_at_precision(0.99), Some(1.0));
-        let bad = GroundTruth { references_m: &pos[..1], ..gt };
-        assert!(matches!(pr_curve(&d, &bad), Err(MetricsError::Shape { .. })));
+        let bad = GroundTruth {
+            references_m: &pos[..1],
+            ..gt
+        };
+        assert!(matches!(
+            pr_curve(&d, &bad),
+            Err(MetricsError::Shape { .. })
+        ));
     }
 }

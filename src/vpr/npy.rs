@@ -85,17 +85,24 @@ impl NpyHeader {
 }
 
 fn format_err(path: &str, what: impl Into<String>) -> NpyError {
-    NpyError::Format { path: path.to_string(), what: what.into() }
+    NpyError::Format {
+        path: path.to_string(),
+        what: what.into(),
+    }
 }
 
 fn io_err(path: &str) -> impl Fn(std::io::Error) -> NpyError + '_ {
-    move |source| NpyError::Io { path: path.to_string(), source }
+    move |source| NpyError::Io {
+        path: path.to_string(),
+        source,
+    }
 }
 
 /// Reads and parses the header from `r`; `path` labels errors.
 pub fn read_header(r: &mut impl Read, path: &str) -> Result<NpyHeader, NpyError> {
     let mut pre = [0u8; 8];
-    r.read_exact(&mut pre).map_err(|_| format_err(path, "offset 0: not a .npy file (too short)"))?;
+    r.read_exact(&mut pre)
+        .map_err(|_| format_err(path, "offset 0: not a .npy file (too short)"))?;
     if &pre[..6] != MAGIC {
         return Err(format_err(path, "offset 0: not a .npy file (bad magic)"));
     }
@@ -103,21 +110,32 @@ pub fn read_header(r: &mut impl Read, path: &str) -> Result<NpyHeader, NpyError>
     let (len, prefix) = match major {
         1 => {
             let mut b = [0u8; 2];
-            r.read_exact(&mut b).map_err(|_| format_err(path, "offset 8: truncated header length"))?;
+            r.read_exact(&mut b)
+                .map_err(|_| format_err(path, "offset 8: truncated header length"))?;
             (usize::from(u16::from_le_bytes(b)), 10)
         }
         2 | 3 => {
             let mut b = [0u8; 4];
-            r.read_exact(&mut b).map_err(|_| format_err(path, "offset 8: truncated header length"))?;
+            r.read_exact(&mut b)
+                .map_err(|_| format_err(path, "offset 8: truncated header length"))?;
             (u32::from_le_bytes(b) as usize, 12)
         }
-        _ => return Err(format_err(path, format!("offset 6: unsupported .npy version {major}.{minor}"))),
+        _ => {
+            return Err(format_err(
+                path,
+                format!("offset 6: unsupported .npy version {major}.{minor}"),
+            ));
+        }
     };
     if len > 1 << 20 {
-        return Err(format_err(path, format!("offset 8: header length {len} is implausible")));
+        return Err(format_err(
+            path,
+            format!("offset 8: header length {len} is implausible"),
+        ));
     }
     let mut text = vec![0u8; len];
-    r.read_exact(&mut text).map_err(|_| format_err(path, format!("offset {prefix}: header truncated")))?;
+    r.read_exact(&mut text)
+        .map_err(|_| format_err(path, format!("offset {prefix}: header truncated")))?;
     let text = String::from_utf8_lossy(&text);
     parse_dict(&text, path, prefix + len)
 }
@@ -125,9 +143,13 @@ pub fn read_header(r: &mut impl Read, path: &str) -> Result<NpyHeader, NpyError>
 /// Text after `'key':` in the header dictionary.
 fn field<'a>(text: &'a str, key: &str, path: &str) -> Result<&'a str, NpyError> {
     let k = format!("'{key}'");
-    let at = text.find(&k).ok_or_else(|| format_err(path, format!("header has no {k}")))?;
+    let at = text
+        .find(&k)
+        .ok_or_else(|| format_err(path, format!("header has no {k}")))?;
     let rest = text[at + k.len()..].trim_start();
-    rest.strip_prefix(':').map(str::trim_start).ok_or_else(|| format_err(path, format!("header: no ':' after {k}")))
+    rest.strip_prefix(':')
+        .map(str::trim_start)
+        .ok_or_else(|| format_err(path, format!("header: no ':' after {k}")))
 }
 
 fn parse_dict(text: &str, path: &str, data_offset: usize) -> Result<NpyHeader, NpyError> {
@@ -143,16 +165,24 @@ fn parse_dict(text: &str, path: &str, data_offset: usize) -> Result<NpyHeader, N
         other => {
             return Err(NpyError::Unsupported {
                 path: path.to_string(),
-                what: format!("dtype '{other}' not supported (need '<f8', '|u1' or '<i8', little-endian)"),
+                what: format!(
+                    "dtype '{other}' not supported (need '<f8', '|u1' or '<i8', little-endian)"
+                ),
             });
         }
     };
     let fortran = field(text, "fortran_order", path)?;
     if fortran.starts_with("True") {
-        return Err(NpyError::Unsupported { path: path.to_string(), what: "Fortran-order arrays not supported (need C order)".into() });
+        return Err(NpyError::Unsupported {
+            path: path.to_string(),
+            what: "Fortran-order arrays not supported (need C order)".into(),
+        });
     }
     if !fortran.starts_with("False") {
-        return Err(format_err(path, "header: 'fortran_order' is not True or False"));
+        return Err(format_err(
+            path,
+            "header: 'fortran_order' is not True or False",
+        ));
     }
     let shape = field(text, "shape", path)?;
     let inner = shape
@@ -166,7 +196,11 @@ fn parse_dict(text: &str, path: &str, data_offset: usize) -> Result<NpyHeader, N
         .map(|s| s.trim_end_matches('L').parse::<usize>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(|_| format_err(path, format!("header: bad shape ({inner})")))?;
-    Ok(NpyHeader { dtype, shape, data_offset })
+    Ok(NpyHeader {
+        dtype,
+        shape,
+        data_offset,
+    })
 }
 
 /// An in-memory array.
@@ -204,26 +238,56 @@ pub fn read_npy_from(r: &mut impl Read, path: &str) -> Result<NpyArray, NpyError
         .checked_mul(h.dtype.size())
         .ok_or_else(|| format_err(path, "shape too large"))?;
     let mut raw = Vec::new();
-    r.take(bytes as u64 + 1).read_to_end(&mut raw).map_err(io_err(path))?;
+    r.take(bytes as u64 + 1)
+        .read_to_end(&mut raw)
+        .map_err(io_err(path))?;
     if raw.len() != bytes {
-        let what = if raw.len() < bytes { "truncated" } else { "longer than its shape" };
-        return Err(format_err(path, format!("offset {}: data {what} ({bytes} bytes expected)", h.data_offset + raw.len().min(bytes))));
+        let what = if raw.len() < bytes {
+            "truncated"
+        } else {
+            "longer than its shape"
+        };
+        return Err(format_err(
+            path,
+            format!(
+                "offset {}: data {what} ({bytes} bytes expected)",
+                h.data_offset + raw.len().min(bytes)
+            ),
+        ));
     }
     let data = match h.dtype {
         Dtype::U8 => NpyData::U8(raw),
-        Dtype::F64 => NpyData::F64(raw.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or_default())).collect()),
-        Dtype::I64 => NpyData::I64(raw.chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap_or_default())).collect()),
+        Dtype::F64 => NpyData::F64(
+            raw.chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().unwrap_or_default()))
+                .collect(),
+        ),
+        Dtype::I64 => NpyData::I64(
+            raw.chunks_exact(8)
+                .map(|c| i64::from_le_bytes(c.try_into().unwrap_or_default()))
+                .collect(),
+        ),
     };
-    Ok(NpyArray { shape: h.shape, data })
+    Ok(NpyArray {
+        shape: h.shape,
+        data,
+    })
 }
 
 /// Writes a version-1.0 header (version 2.0 if it does not fit) for `dtype` and `shape`.
 pub fn write_header(w: &mut impl Write, dtype: Dtype, shape: &[usize]) -> std::io::Result<()> {
     let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
-    let tuple = if shape.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let dict = format!("{{'descr': '{}', 'fortran_order': False, 'shape': {tuple}, }}", dtype.descr());
+    let tuple = if shape.len() == 1 {
+        format!("({},)", dims[0])
+    } else {
+        format!("({})", dims.join(", "))
+    };
+    let dict = format!(
+        "{{'descr': '{}', 'fortran_order': False, 'shape': {tuple}, }}",
+        dtype.descr()
+    );
     // Total header (prefix + dict + padding + '\n') is a multiple of 64.
-    let v1 = 10 + dict.len() + 1 <= u16::MAX as usize;
+    let v1 = 10 + dict.len() < u16::MAX as usize;
     let prefix = if v1 { 10 } else { 12 };
     let total = (prefix + dict.len() + 1).div_ceil(64) * 64;
     let len = total - prefix;
@@ -240,7 +304,12 @@ pub fn write_header(w: &mut impl Write, dtype: Dtype, shape: &[usize]) -> std::i
     w.write_all(b"\n")
 }
 
-fn write_file(path: &Path, dtype: Dtype, shape: &[usize], body: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<(), NpyError> {
+fn write_file(
+    path: &Path,
+    dtype: Dtype,
+    shape: &[usize],
+    body: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), NpyError> {
     let name = path.display().to_string();
     let file = std::fs::File::create(path).map_err(io_err(&name))?;
     let mut w = BufWriter::new(file);
@@ -251,7 +320,10 @@ fn write_file(path: &Path, dtype: Dtype, shape: &[usize], body: impl FnOnce(&mut
 
 fn shape_check(path: &Path, shape: &[usize], len: usize) -> Result<(), NpyError> {
     if shape.iter().product::<usize>() != len {
-        return Err(NpyError::Unsupported { path: path.display().to_string(), what: format!("{len} values do not fill shape {shape:?}") });
+        return Err(NpyError::Unsupported {
+            path: path.display().to_string(),
+            what: format!("{len} values do not fill shape {shape:?}"),
+        });
     }
     Ok(())
 }
@@ -259,13 +331,17 @@ fn shape_check(path: &Path, shape: &[usize], len: usize) -> Result<(), NpyError>
 /// Writes a float64 array.
 pub fn write_npy_f64(path: &Path, shape: &[usize], data: &[f64]) -> Result<(), NpyError> {
     shape_check(path, shape, data.len())?;
-    write_file(path, Dtype::F64, shape, |w| data.iter().try_for_each(|v| w.write_all(&v.to_le_bytes())))
+    write_file(path, Dtype::F64, shape, |w| {
+        data.iter().try_for_each(|v| w.write_all(&v.to_le_bytes()))
+    })
 }
 
 /// Writes an int64 array.
 pub fn write_npy_i64(path: &Path, shape: &[usize], data: &[i64]) -> Result<(), NpyError> {
     shape_check(path, shape, data.len())?;
-    write_file(path, Dtype::I64, shape, |w| data.iter().try_for_each(|v| w.write_all(&v.to_le_bytes())))
+    write_file(path, Dtype::I64, shape, |w| {
+        data.iter().try_for_each(|v| w.write_all(&v.to_le_bytes()))
+    })
 }
 
 /// Writes a uint8 array.
@@ -295,15 +371,24 @@ mod tests {
         assert!(text.starts_with("{'descr': '<f8', 'fortran_order': False, 'shape': (3,), }"));
         assert!(text.ends_with('\n'));
         let h = read_header(&mut &v[..], "x.npy").unwrap();
-        assert_eq!((h.dtype, h.shape, h.data_offset), (Dtype::F64, vec![3], 128));
+        assert_eq!(
+            (h.dtype, h.shape, h.data_offset),
+            (Dtype::F64, vec![3], 128)
+        );
     }
 
     #[test]
     fn reads_numpy_written_header_variants() {
         // As numpy 1.x writes it, plus a version-2 file and a scalar shape.
         for (ver, dict) in [
-            (1u8, "{'descr': '|u1', 'fortran_order': False, 'shape': (2, 1), }"),
-            (2, "{'descr': '<i8', 'fortran_order': False, 'shape': (1,), }"),
+            (
+                1u8,
+                "{'descr': '|u1', 'fortran_order': False, 'shape': (2, 1), }",
+            ),
+            (
+                2,
+                "{'descr': '<i8', 'fortran_order': False, 'shape': (1,), }",
+            ),
             (3, "{'shape': (), 'fortran_order': False, 'descr': '<f8'}"),
         ] {
             let mut v = b"\x93NUMPY".to_vec();
@@ -326,15 +411,34 @@ mod tests {
 
     #[test]
     fn errors_name_the_file() {
-        let e = |b: &[u8]| read_npy_from(&mut &b[..], "bad.npy").unwrap_err().to_string();
-        assert_eq!(e(b"PK\x03\x04zipzip"), "bad.npy: offset 0: not a .npy file (bad magic)");
-        assert!(e(&to_bytes(Dtype::F64, &[2], &[0; 8])).starts_with("bad.npy: offset 136: data truncated"));
+        let e = |b: &[u8]| {
+            read_npy_from(&mut &b[..], "bad.npy")
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            e(b"PK\x03\x04zipzip"),
+            "bad.npy: offset 0: not a .npy file (bad magic)"
+        );
+        assert!(
+            e(&to_bytes(Dtype::F64, &[2], &[0; 8]))
+                .starts_with("bad.npy: offset 136: data truncated")
+        );
         assert!(e(&to_bytes(Dtype::U8, &[1], &[0; 2])).contains("longer than its shape"));
         let big_endian = b"\x93NUMPY\x01\x00\x3c\x00{'descr': '>f8', 'fortran_order': False, 'shape': (1,), }  \n";
-        assert!(e(big_endian).contains("dtype '>f8' not supported"), "{}", e(big_endian));
+        assert!(
+            e(big_endian).contains("dtype '>f8' not supported"),
+            "{}",
+            e(big_endian)
+        );
         let fortran = b"\x93NUMPY\x01\x00\x3b\x00{'descr': '<f8', 'fortran_order': True, 'shape': (1,), }  \n";
         assert!(e(fortran).contains("Fortran-order"));
-        assert!(read_npy(Path::new("/nonexistent/x.npy")).unwrap_err().to_string().starts_with("/nonexistent/x.npy: "));
+        assert!(
+            read_npy(Path::new("/nonexistent/x.npy"))
+                .unwrap_err()
+                .to_string()
+                .starts_with("/nonexistent/x.npy: ")
+        );
     }
 
     proptest! {

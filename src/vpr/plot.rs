@@ -19,8 +19,16 @@ pub struct PlotError {
 }
 
 /// Draws `curve` (points with NaN precision are skipped) into a `width × height` PNG at `path`.
-pub fn plot_pr_curve(curve: &PrCurve, path: &Path, width: u32, height: u32) -> Result<(), PlotError> {
-    let err = |e: &dyn std::fmt::Display| PlotError { path: path.display().to_string(), what: e.to_string() };
+pub fn plot_pr_curve(
+    curve: &PrCurve,
+    path: &Path,
+    width: u32,
+    height: u32,
+) -> Result<(), PlotError> {
+    let err = |e: &dyn std::fmt::Display| PlotError {
+        path: path.display().to_string(),
+        what: e.to_string(),
+    };
     let root = BitMapBackend::new(path, (width.max(16), height.max(16))).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(&e))?;
     let mut chart = ChartBuilder::on(&root)
@@ -30,12 +38,20 @@ pub fn plot_pr_curve(curve: &PrCurve, path: &Path, width: u32, height: u32) -> R
     let grey = RGBColor(220, 220, 220);
     for k in 0..=10 {
         let v = f64::from(k) / 10.0;
-        chart.draw_series(LineSeries::new([(v, 0.0), (v, 1.0)], grey)).map_err(|e| err(&e))?;
-        chart.draw_series(LineSeries::new([(0.0, v), (1.0, v)], grey)).map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new([(v, 0.0), (v, 1.0)], grey))
+            .map_err(|e| err(&e))?;
+        chart
+            .draw_series(LineSeries::new([(0.0, v), (1.0, v)], grey))
+            .map_err(|e| err(&e))?;
     }
-    chart.draw_series(LineSeries::new([(0.0, 0.99), (1.0, 0.99)], RED)).map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new([(0.0, 0.99), (1.0, 0.99)], RED))
+        .map_err(|e| err(&e))?;
     let frame = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0)];
-    chart.draw_series(LineSeries::new(frame, BLACK)).map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new(frame, BLACK))
+        .map_err(|e| err(&e))?;
     let points: Vec<(f64, f64)> = curve
         .recall
         .iter()
@@ -43,7 +59,9 @@ pub fn plot_pr_curve(curve: &PrCurve, path: &Path, width: u32, height: u32) -> R
         .filter(|(r, p)| r.is_finite() && p.is_finite())
         .map(|(&r, &p)| (r, p))
         .collect();
-    chart.draw_series(LineSeries::new(points, BLUE.stroke_width(2))).map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new(points, BLUE.stroke_width(2)))
+        .map_err(|e| err(&e))?;
     root.present().map_err(|e| err(&e))
 }
 
@@ -53,7 +71,11 @@ mod tests {
 
     #[test]
     fn writes_a_png() {
-        let curve = PrCurve { thresholds: vec![0.1, 0.2, 0.3], precision: vec![f64::NAN, 1.0, 0.8], recall: vec![0.0, 0.5, 1.0] };
+        let curve = PrCurve {
+            thresholds: vec![0.1, 0.2, 0.3],
+            precision: vec![f64::NAN, 1.0, 0.8],
+            recall: vec![0.0, 0.5, 1.0],
+        };
         let path = std::env::temp_dir().join(format!("fastslow-pr-{}.png", std::process::id()));
         plot_pr_curve(&curve, &path, 320, 240).unwrap();
         let bytes = std::fs::read(&path).unwrap();

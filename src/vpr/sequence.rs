@@ -28,7 +28,8 @@ mod tests {
     #[test]
     fn diagonal_mean_hand_computed() {
         // 3 × 3; the diagonal holds the true matches.
-        let d = DistanceMatrix::new(3, 3, vec![1.0, 5.0, 5.0, 5.0, 4.0, 5.0, 0.0, 5.0, 1.0]).unwrap();
+        let d =
+            DistanceMatrix::new(3, 3, vec![1.0, 5.0, 5.0, 5.0, 4.0, 5.0, 0.0, 5.0, 1.0]).unwrap();
         let s = sequence_distances(&d, 2);
         assert_eq!(s.get(0, 0), 1.0);
         assert_eq!(s.get(1, 1), 2.5); // (4 + 1) / 2

@@ -35,7 +35,11 @@ pub struct FramePlanes<'a> {
 impl<'a> FramePlanes<'a> {
     /// The planes of an event frame (G all zero).
     pub fn from_frame(frame: &'a crate::vpr::frames::EventFrame) -> Self {
-        Self { b: frame.off(), g: None, r: frame.on() }
+        Self {
+            b: frame.off(),
+            g: None,
+            r: frame.on(),
+        }
     }
 }
 
@@ -113,7 +117,11 @@ impl DescriptorExtractor {
 
     /// Seed-mode descriptor: the reference's 5,590 f64 values, bit-exact. `out` must hold at
     /// least 5,590 values; only the first 5,590 are written.
-    pub fn seed(&mut self, planes: FramePlanes<'_>, out: &mut [f64]) -> Result<(), DescriptorError> {
+    pub fn seed(
+        &mut self,
+        planes: FramePlanes<'_>,
+        out: &mut [f64],
+    ) -> Result<(), DescriptorError> {
         check_out(out.len(), SEED_DESCRIPTOR_LEN)?;
         self.small_image(planes)?;
         kernels::patch_norm_f64(self.kernel, &self.small, SMALL_WIDTH, SMALL_HEIGHT, out)?;
@@ -122,7 +130,11 @@ impl DescriptorExtractor {
 
     /// Fast-mode descriptor: the seed definition in f32 (within ~1e-6 of seed mode), 5,590
     /// values written to the start of `out` (e.g. a padded database row).
-    pub fn fast(&mut self, planes: FramePlanes<'_>, out: &mut [f32]) -> Result<(), DescriptorError> {
+    pub fn fast(
+        &mut self,
+        planes: FramePlanes<'_>,
+        out: &mut [f32],
+    ) -> Result<(), DescriptorError> {
         check_out(out.len(), SEED_DESCRIPTOR_LEN)?;
         self.small_image(planes)?;
         kernels::patch_norm_f32(self.kernel, &self.small, SMALL_WIDTH, SMALL_HEIGHT, out)?;
@@ -140,22 +152,40 @@ impl DescriptorExtractor {
         let luts = luts(planes)?;
         self.gray.resize(PIXELS, 0);
         seed::gray_full(planes, &luts, &mut self.gray);
-        kernels::patch_norm_f32(self.kernel, &self.gray, WIDTH as usize, HEIGHT as usize, out)?;
+        kernels::patch_norm_f32(
+            self.kernel,
+            &self.gray,
+            WIDTH as usize,
+            HEIGHT as usize,
+            out,
+        )?;
         Ok(())
     }
 
     /// Seed-mode descriptor of an interleaved (260, 346, 3) uint8 image, the reference layout
     /// (channel 0 = OFF, channel 1 = G, channel 2 = ON).
-    pub fn seed_from_image(&mut self, image: &[u8], out: &mut [f64]) -> Result<(), DescriptorError> {
+    pub fn seed_from_image(
+        &mut self,
+        image: &[u8],
+        out: &mut [f64],
+    ) -> Result<(), DescriptorError> {
         if image.len() != 3 * PIXELS {
-            return Err(DescriptorError::ImageSize { got: image.len(), needed: 3 * PIXELS });
+            return Err(DescriptorError::ImageSize {
+                got: image.len(),
+                needed: 3 * PIXELS,
+            });
         }
         let mut planes = std::mem::take(&mut self.planes);
         for p in &mut planes {
             p.resize(PIXELS, 0);
         }
         let [b, g, r] = &mut planes;
-        for (((px, b), g), r) in image.chunks_exact(3).zip(b.iter_mut()).zip(g.iter_mut()).zip(r.iter_mut()) {
+        for (((px, b), g), r) in image
+            .chunks_exact(3)
+            .zip(b.iter_mut())
+            .zip(g.iter_mut())
+            .zip(r.iter_mut())
+        {
             (*b, *g, *r) = (px[0], px[1], px[2]);
         }
         let result = self.seed(FramePlanes { b, g: Some(g), r }, out);
@@ -173,7 +203,11 @@ fn check_out(got: usize, needed: usize) -> Result<(), DescriptorError> {
 
 fn check_plane(plane: &'static str, p: &[u8]) -> Result<(), DescriptorError> {
     if p.len() != PIXELS {
-        return Err(DescriptorError::PlaneSize { plane, got: p.len(), needed: PIXELS });
+        return Err(DescriptorError::PlaneSize {
+            plane,
+            got: p.len(),
+            needed: PIXELS,
+        });
     }
     Ok(())
 }

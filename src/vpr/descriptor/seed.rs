@@ -99,34 +99,58 @@ fn weighted(luts: &[[u8; 256]; 3]) -> [[u32; 256]; 3] {
     std::array::from_fn(|c| std::array::from_fn(|v| w[c] * u32::from(luts[c][v])))
 }
 
-/// Equalised grey of 4 pixels starting at `i`, summed, with a shortcut for all-zero input.
-#[inline]
-fn gray_sum4(p: FramePlanes<'_>, wl: &[[u32; 256]; 3], gray0x4: u32, i: usize) -> u32 {
-    let (b, r) = (&p.b[i..i + 4], &p.r[i..i + 4]);
-    let g = p.g.map(|g| &g[i..i + 4]);
-    let zero = |s: &[u8]| s.iter().all(|&v| v == 0);
-    if zero(b) && zero(r) && g.is_none_or(zero) {
-        return gray0x4;
+/// Sum of the equalised grey of one 4-pixel group (`g` = `None`: channel 1 all zero).
+#[inline(always)]
+fn gray4(wl: &[[u32; 256]; 3], b: &[u8; 4], g: Option<&[u8; 4]>, r: &[u8; 4]) -> u32 {
+    let mut s = 0;
+    for k in 0..4 {
+        let gw = g.map_or(0, |g| wl[1][usize::from(g[k])]);
+        s += (wl[0][usize::from(b[k])] + gw + wl[2][usize::from(r[k])] + 16384) >> 15;
     }
-    (0..4)
-        .map(|k| {
-            let gw = g.map_or(0, |g| wl[1][usize::from(g[k])]);
-            (wl[0][usize::from(b[k])] + gw + wl[2][usize::from(r[k])] + 16384) >> 15
-        })
-        .sum()
+    s
 }
 
 /// Equalise (via `luts`), convert to grey and downsample 4× in one pass into `out` (86 × 65).
+/// Groups of 4 pixels with no event in any channel (the common case) take a shortcut.
 pub(super) fn gray_resize_quarter(p: FramePlanes<'_>, luts: &[[u8; 256]; 3], out: &mut [u8]) {
     let wl = weighted(luts);
     let g0 = if p.g.is_some() { wl[1][0] } else { 0 };
     let gray0x4 = 4 * ((wl[0][0] + g0 + wl[2][0] + 16384) >> 15);
     let width = WIDTH as usize;
-    for (i, orow) in out.chunks_exact_mut(SMALL_WIDTH).take(SMALL_HEIGHT).enumerate() {
+    let used = 4 * SMALL_WIDTH;
+    for (i, orow) in out
+        .chunks_exact_mut(SMALL_WIDTH)
+        .take(SMALL_HEIGHT)
+        .enumerate()
+    {
         let mut sums = [0u32; SMALL_WIDTH];
         for r in 4 * i..4 * i + 4 {
-            for (j, s) in sums.iter_mut().enumerate() {
-                *s += gray_sum4(p, &wl, gray0x4, r * width + 4 * j);
+            let span = r * width..r * width + used;
+            let (bc, _) = p.b[span.clone()].as_chunks::<4>();
+            let (rc, _) = p.r[span.clone()].as_chunks::<4>();
+            match p.g {
+                None => {
+                    for ((s, b), rr) in sums.iter_mut().zip(bc).zip(rc) {
+                        *s += if u32::from_ne_bytes(*b) | u32::from_ne_bytes(*rr) == 0 {
+                            gray0x4
+                        } else {
+                            gray4(&wl, b, None, rr)
+                        };
+                    }
+                }
+                Some(g) => {
+                    let (gc, _) = g[span].as_chunks::<4>();
+                    for (((s, b), gg), rr) in sums.iter_mut().zip(bc).zip(gc).zip(rc) {
+                        let any = u32::from_ne_bytes(*b)
+                            | u32::from_ne_bytes(*gg)
+                            | u32::from_ne_bytes(*rr);
+                        *s += if any == 0 {
+                            gray0x4
+                        } else {
+                            gray4(&wl, b, Some(gg), rr)
+                        };
+                    }
+                }
             }
         }
         for (o, s) in orow.iter_mut().zip(&sums) {

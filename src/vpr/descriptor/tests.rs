@@ -73,7 +73,14 @@ fn test_planes(seed: u64) -> (Vec<u8>, Vec<u8>) {
         s ^= s << 17;
         s
     };
-    let mut plane = || (0..PIXELS).map(|_| { let v = next(); if v % 3 == 0 { (v >> 8) as u8 % 13 } else { 0 } }).collect::<Vec<u8>>();
+    let mut plane = || {
+        (0..PIXELS)
+            .map(|_| {
+                let v = next();
+                if v % 3 == 0 { (v >> 8) as u8 % 13 } else { 0 }
+            })
+            .collect::<Vec<u8>>()
+    };
     (plane(), plane())
 }
 
@@ -82,17 +89,31 @@ fn naive_seed(off: &[u8], on: &[u8]) -> Vec<f64> {
     let (mut b, mut r) = (vec![0; PIXELS], vec![0; PIXELS]);
     equalize_hist(off, &mut b);
     equalize_hist(on, &mut r);
-    let gray: Vec<u8> = b.iter().zip(&r).map(|(&b, &r)| bgr_to_gray(b, 0, r)).collect();
+    let gray: Vec<u8> = b
+        .iter()
+        .zip(&r)
+        .map(|(&b, &r)| bgr_to_gray(b, 0, r))
+        .collect();
     let mut small = vec![0u8; SEED_DESCRIPTOR_LEN];
     resize_quarter_area(&gray, 346, 260, &mut small);
     let mut out: Vec<f64> = small.iter().map(|&v| f64::from(v)).collect();
     for tr in 0..8 {
         for tc in 0..10 {
-            let idx: Vec<usize> = (0..64).map(|k| (tr * 8 + k / 8) * 86 + tc * 8 + k % 8).collect();
+            let idx: Vec<usize> = (0..64)
+                .map(|k| (tr * 8 + k / 8) * 86 + tc * 8 + k % 8)
+                .collect();
             let mean = idx.iter().map(|&i| f64::from(small[i])).sum::<f64>() / 64.0;
-            let var = idx.iter().map(|&i| (f64::from(small[i]) - mean).powi(2)).sum::<f64>() / 64.0;
+            let var = idx
+                .iter()
+                .map(|&i| (f64::from(small[i]) - mean).powi(2))
+                .sum::<f64>()
+                / 64.0;
             for &i in &idx {
-                out[i] = if var == 0.0 { 0.0 } else { (f64::from(small[i]) - mean) / var.sqrt() };
+                out[i] = if var == 0.0 {
+                    0.0
+                } else {
+                    (f64::from(small[i]) - mean) / var.sqrt()
+                };
             }
         }
     }
@@ -106,10 +127,27 @@ fn seed_matches_the_step_by_step_definition_on_every_kernel() {
     for k in Kernel::ALL {
         let mut ex = DescriptorExtractor::new(k);
         let mut got = vec![0.0; SEED_DESCRIPTOR_LEN];
-        ex.seed(FramePlanes { b: &off, g: None, r: &on }, &mut got).unwrap();
-        assert!(got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "{k:?}");
+        ex.seed(
+            FramePlanes {
+                b: &off,
+                g: None,
+                r: &on,
+            },
+            &mut got,
+        )
+        .unwrap();
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{k:?}"
+        );
         // Border values are raw grey (0..=105), not z-scores.
-        assert!(got[64 * 86..].iter().all(|&v| v.fract() == 0.0 && (0.0..=105.0).contains(&v)));
+        assert!(
+            got[64 * 86..]
+                .iter()
+                .all(|&v| v.fract() == 0.0 && (0.0..=105.0).contains(&v))
+        );
     }
 }
 
@@ -124,24 +162,54 @@ fn interleaved_image_and_zero_green_plane_agree() {
     let mut ex = DescriptorExtractor::new(Kernel::detect());
     let (mut a, mut b, mut c) = (vec![0.0; 5590], vec![0.0; 5590], vec![0.0; 5590]);
     ex.seed_from_image(&img, &mut a).unwrap();
-    ex.seed(FramePlanes { b: &off, g: None, r: &on }, &mut b).unwrap();
-    ex.seed(FramePlanes { b: &off, g: Some(&zeros), r: &on }, &mut c).unwrap();
+    ex.seed(
+        FramePlanes {
+            b: &off,
+            g: None,
+            r: &on,
+        },
+        &mut b,
+    )
+    .unwrap();
+    ex.seed(
+        FramePlanes {
+            b: &off,
+            g: Some(&zeros),
+            r: &on,
+        },
+        &mut c,
+    )
+    .unwrap();
     assert_eq!(a, b);
     assert_eq!(b, c);
-    assert!(matches!(ex.seed_from_image(&img[1..], &mut a), Err(DescriptorError::ImageSize { .. })));
+    assert!(matches!(
+        ex.seed_from_image(&img[1..], &mut a),
+        Err(DescriptorError::ImageSize { .. })
+    ));
 }
 
 #[test]
 fn fast_mode_is_within_f32_tolerance_of_seed() {
     let (off, on) = test_planes(13);
-    let planes = FramePlanes { b: &off, g: None, r: &on };
+    let planes = FramePlanes {
+        b: &off,
+        g: None,
+        r: &on,
+    };
     let mut ex = DescriptorExtractor::new(Kernel::detect());
     let mut seed = vec![0.0; SEED_DESCRIPTOR_LEN];
     let mut fast = vec![9.0f32; 5632];
     ex.seed(planes, &mut seed).unwrap();
     ex.fast(planes, &mut fast).unwrap();
-    assert!(seed.iter().zip(&fast).all(|(s, f)| (s - f64::from(*f)).abs() < 1e-5));
-    assert!(fast[SEED_DESCRIPTOR_LEN..].iter().all(|&v| v == 9.0), "padding untouched");
+    assert!(
+        seed.iter()
+            .zip(&fast)
+            .all(|(s, f)| (s - f64::from(*f)).abs() < 1e-5)
+    );
+    assert!(
+        fast[SEED_DESCRIPTOR_LEN..].iter().all(|&v| v == 9.0),
+        "padding untouched"
+    );
     let mut full = vec![0.0f32; FULL_DESCRIPTOR_LEN];
     ex.fast_full_resolution(planes, &mut full).unwrap();
     let zs = &full[..8];
@@ -155,12 +223,33 @@ fn bad_sizes_are_errors() {
     let ok = vec![0u8; PIXELS];
     let mut out = vec![0.0; 5590];
     assert_eq!(
-        ex.seed(FramePlanes { b: &short, g: None, r: &ok }, &mut out),
-        Err(DescriptorError::PlaneSize { plane: "B", got: 100, needed: PIXELS })
+        ex.seed(
+            FramePlanes {
+                b: &short,
+                g: None,
+                r: &ok
+            },
+            &mut out
+        ),
+        Err(DescriptorError::PlaneSize {
+            plane: "B",
+            got: 100,
+            needed: PIXELS
+        })
     );
     let mut small = vec![0.0; 10];
     assert!(matches!(
-        ex.seed(FramePlanes { b: &ok, g: None, r: &ok }, &mut small),
-        Err(DescriptorError::ShortOutput { got: 10, needed: 5590 })
+        ex.seed(
+            FramePlanes {
+                b: &ok,
+                g: None,
+                r: &ok
+            },
+            &mut small
+        ),
+        Err(DescriptorError::ShortOutput {
+            got: 10,
+            needed: 5590
+        })
     ));
 }

@@ -185,13 +185,21 @@ pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
     }
 }
 
-fn check_shape(input: usize, output: usize, width: usize, height: usize) -> Result<(), KernelError> {
+fn check_shape(
+    input: usize,
+    output: usize,
+    width: usize,
+    height: usize,
+) -> Result<(), KernelError> {
     let needed = width * height;
     if input < needed {
         return Err(KernelError::ShortInput { needed, got: input });
     }
     if output < needed {
-        return Err(KernelError::ShortOutput { needed, got: output });
+        return Err(KernelError::ShortOutput {
+            needed,
+            got: output,
+        });
     }
     Ok(())
 }

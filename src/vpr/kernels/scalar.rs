@@ -9,7 +9,10 @@ pub(super) fn sad_f64(a: &[f64], b: &[f64]) -> f64 {
 }
 
 pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
-    a.iter().zip(b).map(|(&x, &y)| u64::from(x.abs_diff(y))).sum()
+    a.iter()
+        .zip(b)
+        .map(|(&x, &y)| u64::from(x.abs_diff(y)))
+        .sum()
 }
 
 /// The 64 pixels of the tile at tile row `tr`, tile column `tc`, row-major.
@@ -37,7 +40,13 @@ pub(super) fn patch_norm_tiles_f64(image: &[u8], width: usize, height: usize, ou
             let mean = f64::from(sum) / 64.0;
             let ss: f64 = t.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum();
             let std = (ss / 64.0).sqrt();
-            let z = t.map(|v| if std == 0.0 { 0.0 } else { (f64::from(v) - mean) / std });
+            let z = t.map(|v| {
+                if std == 0.0 {
+                    0.0
+                } else {
+                    (f64::from(v) - mean) / std
+                }
+            });
             store_tile(out, width, tr, tc, &z);
         }
     }
@@ -52,7 +61,13 @@ pub(super) fn patch_norm_tiles_f32(image: &[u8], width: usize, height: usize, ou
             let mean = sum as f32 / 64.0;
             let ss: f32 = t.iter().map(|&v| (f32::from(v) - mean).powi(2)).sum();
             let std = (ss / 64.0).sqrt();
-            let z = t.map(|v| if std == 0.0 { 0.0 } else { (f32::from(v) - mean) / std });
+            let z = t.map(|v| {
+                if std == 0.0 {
+                    0.0
+                } else {
+                    (f32::from(v) - mean) / std
+                }
+            });
             store_tile(out, width, tr, tc, &z);
         }
     }

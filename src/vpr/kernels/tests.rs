@@ -28,7 +28,10 @@ fn sad_f32_every_kernel_matches_scalar() {
         let want = f64::from(scalar::sad_f32(&a, &b));
         for k in Kernel::ALL {
             let got = f64::from(sad_f32(k, &a, &b));
-            assert!((got - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}: {got} vs {want}");
+            assert!(
+                (got - want).abs() <= 1e-5 * want.max(1.0),
+                "{k:?} n={n}: {got} vs {want}"
+            );
         }
     }
 }
@@ -38,7 +41,9 @@ fn sad_f32_x4_every_kernel_matches_single() {
     let mut rng = Rng(2);
     for n in LENS {
         let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
-        let q: Vec<Vec<f32>> = (0..4).map(|_| (0..n).map(|_| rng.f32()).collect()).collect();
+        let q: Vec<Vec<f32>> = (0..4)
+            .map(|_| (0..n).map(|_| rng.f32()).collect())
+            .collect();
         let qs = [&q[0][..], &q[1][..], &q[2][..], &q[3][..]];
         for k in Kernel::ALL {
             let got = sad_f32_x4(k, &r, qs);
@@ -103,7 +108,9 @@ fn patch_norm_f64_is_bit_identical_across_kernels() {
             let mut got = vec![1.0; w * h];
             patch_norm_f64(k, &img, w, h, &mut got).unwrap();
             assert!(
-                got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                got.iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "{k:?} {w}x{h}"
             );
         }
@@ -132,13 +139,27 @@ fn patch_norm_known_answer() {
     // 8 × 9 image: one tile with columns alternating 0 and 2 (mean 1, std 1), plus a raw column.
     let (w, h) = (9, 8);
     let img: Vec<u8> = (0..w * h)
-        .map(|i| if i % w == 8 { 77 } else if (i % w) % 2 == 0 { 0 } else { 2 })
+        .map(|i| {
+            if i % w == 8 {
+                77
+            } else if (i % w) % 2 == 0 {
+                0
+            } else {
+                2
+            }
+        })
         .collect();
     for k in Kernel::ALL {
         let mut out = vec![0.0; w * h];
         patch_norm_f64(k, &img, w, h, &mut out).unwrap();
         for (i, v) in out.iter().enumerate() {
-            let want = if i % w == 8 { 77.0 } else if (i % w) % 2 == 0 { -1.0 } else { 1.0 };
+            let want = if i % w == 8 {
+                77.0
+            } else if (i % w) % 2 == 0 {
+                -1.0
+            } else {
+                1.0
+            };
             assert_eq!(*v, want, "{k:?} index {i}");
         }
     }
@@ -150,7 +171,10 @@ fn patch_norm_rejects_short_buffers() {
     let mut out = [0.0f64; 64];
     assert_eq!(
         patch_norm_f64(Kernel::Portable, &img, 8, 8, &mut out),
-        Err(KernelError::ShortInput { needed: 64, got: 10 })
+        Err(KernelError::ShortInput {
+            needed: 64,
+            got: 10
+        })
     );
     let img = [0u8; 64];
     let mut out = [0.0f32; 3];

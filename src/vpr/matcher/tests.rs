@@ -15,7 +15,11 @@ impl Rng {
 }
 
 fn naive(a: &[f32], b: &[f32]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| f64::from((x - y).abs())).sum::<f64>() / a.len() as f64
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from((x - y).abs()))
+        .sum::<f64>()
+        / a.len() as f64
 }
 
 fn db_of(rng: &mut Rng, n: usize, dim: usize) -> (Database, Vec<Vec<f32>>) {
@@ -45,7 +49,10 @@ fn single_and_batched_distances_match_naive_on_every_kernel() {
                 for (r, row) in rows.iter().enumerate() {
                     let want = naive(row, q);
                     assert!((f64::from(single[r]) - want).abs() < 1e-5, "{k:?}");
-                    assert!((f64::from(batch[qi * db.len() + r]) - want).abs() < 1e-5, "{k:?} nq={nq}");
+                    assert!(
+                        (f64::from(batch[qi * db.len() + r]) - want).abs() < 1e-5,
+                        "{k:?} nq={nq}"
+                    );
                 }
             }
         }
@@ -59,7 +66,9 @@ fn quantized_distances_are_exact_on_grid_values_and_batch_agrees() {
     let mut db = Database::new(dim);
     let mut s = 5u64;
     let mut grid = || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((s >> 33) % 161) as f32 / 16.0 - 5.0
     };
     let rows: Vec<Vec<f32>> = (0..9).map(|_| (0..dim).map(|_| grid()).collect()).collect();
@@ -88,12 +97,24 @@ fn quantized_distances_are_exact_on_grid_values_and_batch_agrees() {
 #[test]
 fn top1_and_top_k_order_and_ties() {
     let d = [3.0, 1.0, 2.0, 1.0, f32::NAN, 0.5];
-    assert_eq!(top1_of(&d), Some(Match { reference: 5, distance: 0.5 }));
+    assert_eq!(
+        top1_of(&d),
+        Some(Match {
+            reference: 5,
+            distance: 0.5
+        })
+    );
     let mut out = Vec::new();
     top_k_of(&d, 3, &mut out);
-    assert_eq!(out.iter().map(|m| m.reference).collect::<Vec<_>>(), vec![5, 1, 3]);
+    assert_eq!(
+        out.iter().map(|m| m.reference).collect::<Vec<_>>(),
+        vec![5, 1, 3]
+    );
     top_k_of(&d, 10, &mut out);
-    assert_eq!(out.iter().map(|m| m.reference).collect::<Vec<_>>(), vec![5, 1, 3, 2, 0, 4]);
+    assert_eq!(
+        out.iter().map(|m| m.reference).collect::<Vec<_>>(),
+        vec![5, 1, 3, 2, 0, 4]
+    );
     top_k_of(&d, 0, &mut out);
     assert!(out.is_empty());
     assert_eq!(top1_of(&[]), None);
@@ -103,7 +124,13 @@ fn top1_and_top_k_order_and_ties() {
     let mut m = Matcher::new(Kernel::detect());
     assert_eq!(m.top1(&db, &rows[7]).unwrap().map(|m| m.reference), Some(7));
     m.top_k(&db, &rows[7], 4, &mut out).unwrap();
-    assert_eq!(out[0], Match { reference: 7, distance: 0.0 });
+    assert_eq!(
+        out[0],
+        Match {
+            reference: 7,
+            distance: 0.0
+        }
+    );
     assert_eq!(out.len(), 4);
     assert!(out.windows(2).all(|w| w[0].distance <= w[1].distance));
 }
@@ -114,10 +141,23 @@ fn wrong_sizes_are_errors() {
     let (db, _) = db_of(&mut rng, 3, 10);
     let mut m = Matcher::new(Kernel::Portable);
     let mut out = vec![0.0; 3];
-    assert_eq!(m.distances(&db, &[0.0; 9], &mut out), Err(MatchError::QueryLength { query: 0, got: 9, expected: 10 }));
-    assert_eq!(m.distances(&db, &[0.0; 10], &mut out[..2]), Err(MatchError::ShortOutput { got: 2, needed: 3 }));
+    assert_eq!(
+        m.distances(&db, &[0.0; 9], &mut out),
+        Err(MatchError::QueryLength {
+            query: 0,
+            got: 9,
+            expected: 10
+        })
+    );
+    assert_eq!(
+        m.distances(&db, &[0.0; 10], &mut out[..2]),
+        Err(MatchError::ShortOutput { got: 2, needed: 3 })
+    );
     let q = [0.0f32; 10];
-    assert!(m.distances_batch(&db, &[&q, &q[..5]], &mut [0.0; 6]).is_err());
+    assert!(
+        m.distances_batch(&db, &[&q, &q[..5]], &mut [0.0; 6])
+            .is_err()
+    );
 }
 
 #[test]

@@ -1,0 +1,79 @@
+//! One query and 8 batched queries against 1,000 / 3,000 / 10,000 references (5,590-value
+//! descriptors, rows padded to 5,632), f32 and u8, per kernel, with the scalar baseline.
+//! Single-query groups report bytes of the database scanned per second (Throughput::Bytes;
+//! references/s = that / row bytes, 22,528 B f32 and 5,632 B u8); batched groups report
+//! query–reference comparisons per second (Throughput::Elements).
+//! `cargo bench --bench vpr_matcher`.
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use fastslow::vpr::SEED_DESCRIPTOR_LEN;
+use fastslow::vpr::database::{Database, Quantizer};
+use fastslow::vpr::kernels::Kernel;
+use fastslow::vpr::matcher::{BATCH, Matcher};
+use std::hint::black_box;
+
+fn descriptor(seed: u64) -> Vec<f32> {
+    let mut s = seed | 1;
+    (0..SEED_DESCRIPTOR_LEN)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % 6000) as f32 / 1000.0 - 3.0
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let queries: Vec<Vec<f32>> = (0..BATCH as u64)
+        .map(|i| descriptor(1_000_000 + i))
+        .collect();
+    let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
+    for n in [1_000usize, 3_000, 10_000] {
+        let mut db = Database::new(SEED_DESCRIPTOR_LEN);
+        db.reserve(n);
+        for i in 0..n {
+            let _ = db.push(&descriptor(i as u64));
+        }
+        let qdb = db.quantize(Quantizer::default());
+        let mut out = vec![0.0f32; n * BATCH];
+
+        let mut g = c.benchmark_group(format!("query_single/{n}"));
+        g.throughput(Throughput::Bytes(db.scan_bytes() as u64));
+        for k in Kernel::ALL {
+            let mut m = Matcher::new(k);
+            g.bench_function(BenchmarkId::new("f32", k.name()), |b| {
+                b.iter(|| m.distances(&db, black_box(qs[0]), &mut out[..n]))
+            });
+        }
+        g.throughput(Throughput::Bytes(qdb.scan_bytes() as u64));
+        for k in Kernel::ALL {
+            let mut m = Matcher::new(k);
+            g.bench_function(BenchmarkId::new("u8", k.name()), |b| {
+                b.iter(|| m.distances_quantized(&qdb, black_box(qs[0]), &mut out[..n]))
+            });
+        }
+        g.finish();
+
+        let mut g = c.benchmark_group(format!("query_batch8/{n}"));
+        g.throughput(Throughput::Elements((n * BATCH) as u64));
+        for k in Kernel::ALL {
+            let mut m = Matcher::new(k);
+            g.bench_function(BenchmarkId::new("f32", k.name()), |b| {
+                b.iter(|| m.distances_batch(&db, black_box(&qs), &mut out))
+            });
+            let mut m = Matcher::new(k);
+            g.bench_function(BenchmarkId::new("u8", k.name()), |b| {
+                b.iter(|| m.distances_batch_quantized(&qdb, black_box(&qs), &mut out))
+            });
+        }
+        g.finish();
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
+    targets = bench
+}
+criterion_main!(benches);
