@@ -20,3 +20,4 @@ pub mod groundtruth;
 pub mod recording;
 pub mod runtime;
 pub mod source;
+pub mod vpr;

@@ -8,6 +8,7 @@ mod bias;
 mod decode;
 mod devices;
 mod record;
+mod vpr;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
 #[derive(Debug, Parser)]
@@ -27,6 +28,8 @@ enum Command {
     Record(record::Args),
     /// Decode raw DAVIS346 bulk-endpoint bytes into event / special / IMU CSV.
     Decode(decode::Args),
+    /// Place recognition: descriptors and distance matrices on NumPy arrays.
+    Vpr(vpr::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -38,6 +41,7 @@ pub fn main() -> ExitCode {
         Command::Devices(args) => devices::run(args),
         Command::Record(args) => record::run(args),
         Command::Decode(args) => decode::run(args),
+        Command::Vpr(args) => vpr::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
