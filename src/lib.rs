@@ -22,3 +22,4 @@ pub mod recording;
 pub mod runtime;
 pub mod sim;
 pub mod source;
+pub mod vpr;

@@ -9,6 +9,7 @@ mod control;
 mod decode;
 mod devices;
 mod record;
+mod vpr;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
 #[derive(Debug, Parser)]
@@ -30,6 +31,8 @@ enum Command {
     Decode(decode::Args),
     /// Run a bias controller in closed loop with the simulator; CSV per 300 ms window.
     Control(control::Args),
+    /// Place recognition: descriptors and distance matrices on NumPy arrays.
+    Vpr(vpr::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -42,6 +45,7 @@ pub fn main() -> ExitCode {
         Command::Record(args) => record::run(args),
         Command::Decode(args) => decode::run(args),
         Command::Control(args) => control::run(args),
+        Command::Vpr(args) => vpr::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
