@@ -47,6 +47,15 @@ impl LatencyHistogram {
         self.histogram.saturating_record(us.max(1));
     }
 
+    /// Records a dimensionless count (e.g. a queue depth) exactly, 0 included. Allocation-free.
+    #[inline]
+    pub fn record_count(&mut self, n: u64) {
+        if n > MAX_TRACKED_US {
+            self.saturated += 1;
+        }
+        self.histogram.saturating_record(n);
+    }
+
     /// Values recorded.
     pub fn count(&self) -> u64 {
         self.histogram.len()

@@ -1,0 +1,546 @@
+//! The embedding API: build, start, observe, steer and stop the real-time pipeline.
+//!
+//! ```
+//! use fastslow::control::ControllerKind;
+//! use fastslow::davis346::emulated::{EmulatorConfig, SyntheticConfig, SyntheticSource};
+//! use fastslow::runtime::Pipeline;
+//! use fastslow::vpr::database::Database;
+//! use fastslow::vpr::SEED_DESCRIPTOR_LEN;
+//!
+//! // A robot would load its map; here: two random-ish references.
+//! let mut db = Database::new(SEED_DESCRIPTOR_LEN);
+//! for r in 0..2 {
+//!     let row: Vec<f32> = (0..SEED_DESCRIPTOR_LEN).map(|i| ((i * (r + 3)) % 7) as f32).collect();
+//!     db.push(&row)?;
+//! }
+//! let source = SyntheticSource::new(SyntheticConfig::default());
+//! let mut pipeline = Pipeline::builder()
+//!     .emulated(EmulatorConfig::default(), Box::new(source))
+//!     .controller(ControllerKind::FastSlow)
+//!     .reference_database(db)
+//!     .start()?;
+//! std::thread::sleep(std::time::Duration::from_millis(400));
+//! while let Some(m) = pipeline.try_recv_match() {
+//!     assert!(m.matches().len() <= 2);
+//! }
+//! while let Some(u) = pipeline.try_recv_control() {
+//!     println!("window {} rate {:.0} ev/s", u.window.index, u.window.rate_hz);
+//! }
+//! let report = pipeline.shutdown()?; // threads joined, camera stopped
+//! assert!(report.stats.events > 0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use rtrb::{Consumer, Producer, RingBuffer};
+
+use crate::control::{Controller, ControllerKind};
+use crate::davis346::bias::BiasSet;
+use crate::davis346::emulated::{EmulatorConfig, EmulatorHandle, Pacing, emulate};
+use crate::davis346::usb::{
+    CameraFilter, Driver, DriverOptions, RusbOptions, StartSleeps, Transport, open_camera,
+};
+use crate::events::Event;
+use crate::source::EventSource;
+use crate::vpr::SEED_DESCRIPTOR_LEN;
+use crate::vpr::database::Database;
+
+use super::SteadyHook;
+use super::control_stage::{ControlStage, ControllerHistograms};
+use super::ingest::{Ingest, IngestHistograms};
+use super::match_stage::{
+    MatchCallback, MatchStage, MatcherHistograms, MatcherMode, MatcherOutput, MatcherSettings,
+};
+use super::placement::{PlacementOutcome, ThreadPlacement, apply_to_current_thread};
+use super::pool::batch_channel;
+use super::replay::ReplaySource;
+use super::stats::{
+    ControlUpdate, Counters, ErrorSlot, MatchResult, PipelineError, PipelineStats, Stage,
+};
+
+/// Where each stage thread runs. Default: ingest and controller on core 0, matcher on core 1,
+/// all `SCHED_FIFO` (controller 60 above ingest 50 so a closed window preempts decoding;
+/// matcher 40), falling back to normal priority with a warning where not permitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Placements {
+    /// The ingest (device-owner) thread.
+    pub ingest: ThreadPlacement,
+    /// The controller thread.
+    pub controller: ThreadPlacement,
+    /// The matcher thread.
+    pub matcher: ThreadPlacement,
+}
+
+impl Default for Placements {
+    fn default() -> Self {
+        Self {
+            ingest: ThreadPlacement::realtime(0, 50),
+            controller: ThreadPlacement::realtime(0, 60),
+            matcher: ThreadPlacement::realtime(1, 40),
+        }
+    }
+}
+
+impl Placements {
+    /// Every thread unpinned at normal priority (tests, shared machines).
+    pub const fn unpinned() -> Self {
+        Self {
+            ingest: ThreadPlacement::unpinned(),
+            controller: ThreadPlacement::unpinned(),
+            matcher: ThreadPlacement::unpinned(),
+        }
+    }
+}
+
+enum SourceSpec {
+    Transport(
+        Box<dyn Transport>,
+        DriverOptions,
+        Option<EmulatorHandle>,
+        bool,
+    ),
+    Camera(CameraFilter),
+    Recording(PathBuf),
+}
+
+enum ControllerSpec {
+    Kind(ControllerKind),
+    Boxed(Box<dyn Controller + Send>),
+}
+
+/// Builds a [`Pipeline`]: choose a source, a controller, a reference database, then `start`.
+pub struct PipelineBuilder {
+    source: Option<SourceSpec>,
+    controller: ControllerSpec,
+    database: Option<Database>,
+    matcher: MatcherSettings,
+    placements: Placements,
+    batch_events: usize,
+    batches: usize,
+    callback: Option<MatchCallback>,
+    hook: Option<SteadyHook>,
+    warmup: Duration,
+}
+
+/// Per-path latency histograms of a run (µs, queue depths in batches).
+#[derive(Debug, Clone)]
+pub struct PipelineHistograms {
+    /// The ingest thread's: window close → device ack, enqueue → ack, transfer time, depths.
+    pub ingest: IngestHistograms,
+    /// The controller thread's: window close → enqueue, queue wait.
+    pub controller: ControllerHistograms,
+    /// The matcher thread's: decode → frame close → match.
+    pub matcher: MatcherHistograms,
+}
+
+/// What a finished run leaves behind.
+pub struct PipelineReport {
+    /// Final counters.
+    pub stats: PipelineStats,
+    /// Latency histograms, per path.
+    pub histograms: PipelineHistograms,
+    /// The placement each thread actually got: ingest, controller, matcher.
+    pub placements: [PlacementOutcome; 3],
+    /// The reference database (with anything built) and reference frame times.
+    pub matcher: MatcherOutput,
+    /// The controller in force at the end.
+    pub controller: Box<dyn Controller + Send>,
+    /// Wall-clock run time.
+    pub elapsed: Duration,
+}
+
+/// A running pipeline. Dropping it stops the threads and the camera (errors are then lost; call
+/// [`Pipeline::shutdown`] to see them).
+pub struct Pipeline {
+    counters: Arc<Counters>,
+    errors: Arc<ErrorSlot>,
+    stop: Arc<AtomicBool>,
+    matches: Consumer<MatchResult>,
+    updates: Consumer<ControlUpdate>,
+    swaps: Producer<Box<dyn Controller + Send>>,
+    modes: Producer<MatcherMode>,
+    ingest: Option<JoinHandle<(IngestHistograms, PlacementOutcome)>>,
+    controller: Option<
+        JoinHandle<(
+            (ControllerHistograms, Box<dyn Controller + Send>),
+            PlacementOutcome,
+        )>,
+    >,
+    matcher: Option<JoinHandle<((MatcherHistograms, MatcherOutput), PlacementOutcome)>>,
+    emulator: Option<EmulatorHandle>,
+    started: Instant,
+}
+
+impl Default for PipelineBuilder {
+    fn default() -> Self {
+        Self {
+            source: None,
+            controller: ControllerSpec::Kind(ControllerKind::FastSlow),
+            database: None,
+            matcher: MatcherSettings::default(),
+            placements: Placements::default(),
+            batch_events: 8192,
+            batches: 256,
+            callback: None,
+            hook: None,
+            warmup: Duration::from_millis(500),
+        }
+    }
+}
+
+impl PipelineBuilder {
+    /// Events from an emulated DAVIS346 fed by `source` (the simulator, a replay, a pattern).
+    /// With [`Pacing::AsFastAsPossible`] the rate windows close on camera time only.
+    pub fn emulated(mut self, config: EmulatorConfig, source: Box<dyn EventSource>) -> Self {
+        let realtime = config.pacing == Pacing::RealTime;
+        let (t, handle) = emulate(config, source);
+        let options = DriverOptions {
+            sleeps: StartSleeps::NONE,
+            ..DriverOptions::default()
+        };
+        self.source = Some(SourceSpec::Transport(
+            Box::new(t),
+            options,
+            Some(handle),
+            realtime,
+        ));
+        self
+    }
+
+    /// Events from the first DAVIS346 on the USB bus matching `filter`.
+    pub fn camera(mut self, filter: CameraFilter) -> Self {
+        self.source = Some(SourceSpec::Camera(filter));
+        self
+    }
+
+    /// Any transport (an opened camera, a custom emulator), with driver `options`.
+    pub fn transport(mut self, transport: Box<dyn Transport>, options: DriverOptions) -> Self {
+        self.source = Some(SourceSpec::Transport(transport, options, None, true));
+        self
+    }
+
+    /// Events of a raw recording (`fastslow record`), decoded once and replayed in real time
+    /// through the emulated camera. Bias writes reach the emulated device but cannot change a
+    /// recording.
+    pub fn recording(mut self, path: impl Into<PathBuf>) -> Self {
+        self.source = Some(SourceSpec::Recording(path.into()));
+        self
+    }
+
+    /// The controller preset (default: the paper's fast-and-slow controller).
+    pub fn controller(mut self, kind: ControllerKind) -> Self {
+        self.controller = ControllerSpec::Kind(kind);
+        self
+    }
+
+    /// A controller instance (custom bounds, a configuration of your own).
+    pub fn controller_boxed(mut self, controller: Box<dyn Controller + Send>) -> Self {
+        self.controller = ControllerSpec::Boxed(controller);
+        self
+    }
+
+    /// The references to match against (5,590-value fast descriptors).
+    pub fn reference_database(mut self, db: Database) -> Self {
+        self.database = Some(db);
+        self
+    }
+
+    /// Matcher settings (frame window, top-k, build or query mode, capacity).
+    pub fn matcher(mut self, settings: MatcherSettings) -> Self {
+        self.matcher = settings;
+        self
+    }
+
+    /// Called on the matcher thread with every result, besides the queue.
+    pub fn on_match(mut self, callback: impl FnMut(&MatchResult) + Send + 'static) -> Self {
+        self.callback = Some(Box::new(callback));
+        self
+    }
+
+    /// Thread placement.
+    pub fn placements(mut self, placements: Placements) -> Self {
+        self.placements = placements;
+        self
+    }
+
+    /// Batch size (events) and batches per consumer queue.
+    pub fn queues(mut self, batch_events: usize, batches: usize) -> Self {
+        self.batch_events = batch_events.max(64);
+        self.batches = batches.max(2);
+        self
+    }
+
+    /// Instrumentation: `hook(stage, true)` is called on each stage's thread when it enters its
+    /// steady state (after `warmup`, a first bias write / window / matched frame), and
+    /// `hook(stage, false)` when it leaves its loop. Used by the no-allocation test.
+    pub fn steady_state_hook(
+        mut self,
+        warmup: Duration,
+        hook: impl Fn(Stage, bool) + Send + Sync + 'static,
+    ) -> Self {
+        self.warmup = warmup;
+        self.hook = Some(Arc::new(hook));
+        self
+    }
+
+    /// Opens the camera, starts streaming and spawns the three threads.
+    pub fn start(self) -> Result<Pipeline, PipelineError> {
+        let source = self.source.ok_or_else(|| {
+            PipelineError::Config("no event source (camera, emulated or recording)".into())
+        })?;
+        let (transport, options, emulator, deadline) = match source {
+            SourceSpec::Transport(t, o, h, rt) => (t, o, h, rt),
+            SourceSpec::Camera(filter) => {
+                let t = open_camera(&filter, RusbOptions::default())?;
+                (
+                    Box::new(t) as Box<dyn Transport>,
+                    DriverOptions::default(),
+                    None,
+                    true,
+                )
+            }
+            SourceSpec::Recording(path) => {
+                let replay = replay_recording(&path)?;
+                let (t, h) = emulate(EmulatorConfig::default(), Box::new(replay));
+                let o = DriverOptions {
+                    sleeps: StartSleeps::NONE,
+                    ..DriverOptions::default()
+                };
+                (Box::new(t) as Box<dyn Transport>, o, Some(h), true)
+            }
+        };
+        let controller = match self.controller {
+            ControllerSpec::Kind(k) => k.build(None)?,
+            ControllerSpec::Boxed(c) => c,
+        };
+        let database = self
+            .database
+            .unwrap_or_else(|| Database::new(SEED_DESCRIPTOR_LEN));
+        if database.dim() != SEED_DESCRIPTOR_LEN {
+            return Err(PipelineError::Config(format!(
+                "reference database holds {}-value descriptors, the matcher makes {SEED_DESCRIPTOR_LEN}",
+                database.dim()
+            )));
+        }
+        let scratch_events = options.bulk.transfer_bytes / 2 + 64;
+        let mut driver =
+            Driver::open(transport, options).map_err(|source| PipelineError::Driver {
+                stage: Stage::Ingest,
+                source,
+            })?;
+        let drv = |source| PipelineError::Driver {
+            stage: Stage::Ingest,
+            source,
+        };
+        driver.send_default_config().map_err(drv)?;
+        driver.start().map_err(drv)?;
+        let device: BiasSet = driver.biases().unwrap_or(options.biases);
+
+        let counters = Arc::new(Counters::default());
+        let errors = Arc::new(ErrorSlot::default());
+        let stop = Arc::new(AtomicBool::new(false));
+        let (to_controller, controller_rx) = batch_channel(self.batches, self.batch_events);
+        let (to_matcher, matcher_rx) = batch_channel(self.batches, self.batch_events);
+        let (bias_tx, bias_rx) = RingBuffer::new(64);
+        let (swaps_tx, swaps_rx) = RingBuffer::new(4);
+        let (modes_tx, modes_rx) = RingBuffer::new(4);
+        let (updates_tx, updates_rx) = RingBuffer::new(1024);
+        let (matches_tx, matches_rx) = RingBuffer::new(1024);
+        let epoch = Instant::now();
+
+        let ingest = Ingest {
+            driver,
+            to_controller,
+            to_matcher,
+            bias_rx,
+            counters: counters.clone(),
+            errors: errors.clone(),
+            stop: stop.clone(),
+            hook: self.hook.clone(),
+            warmup: self.warmup,
+            scratch_events,
+        };
+        let control = ControlStage {
+            controller,
+            device,
+            batches: controller_rx,
+            bias_tx,
+            swaps: swaps_rx,
+            updates: updates_tx,
+            counters: counters.clone(),
+            stop: stop.clone(),
+            hook: self.hook.clone(),
+            epoch,
+            deadline,
+            warmup_windows: 2,
+        };
+        let matcher = MatchStage {
+            settings: self.matcher,
+            reference_times_us: vec![None; database.len()],
+            database,
+            batches: matcher_rx,
+            results: matches_tx,
+            callback: self.callback,
+            modes: modes_rx,
+            counters: counters.clone(),
+            errors: errors.clone(),
+            stop: stop.clone(),
+            hook: self.hook,
+            warmup_frames: 3,
+        };
+        let p = self.placements;
+        let mut pipeline = Pipeline {
+            counters,
+            errors,
+            stop,
+            matches: matches_rx,
+            updates: updates_rx,
+            swaps: swaps_tx,
+            modes: modes_tx,
+            ingest: None,
+            controller: None,
+            matcher: None,
+            emulator,
+            started: epoch,
+        };
+        pipeline.controller = Some(spawn(Stage::Controller, p.controller, move || {
+            control.run()
+        })?);
+        pipeline.matcher = Some(spawn(Stage::Matcher, p.matcher, move || matcher.run())?);
+        pipeline.ingest = Some(spawn(Stage::Ingest, p.ingest, move || ingest.run())?);
+        Ok(pipeline)
+    }
+}
+
+fn spawn<R: Send + 'static>(
+    stage: Stage,
+    placement: ThreadPlacement,
+    body: impl FnOnce() -> R + Send + 'static,
+) -> Result<JoinHandle<(R, PlacementOutcome)>, PipelineError> {
+    std::thread::Builder::new()
+        .name(format!("fastslow-{}", stage.name()))
+        .spawn(move || {
+            let outcome = apply_to_current_thread(placement);
+            (body(), outcome)
+        })
+        .map_err(|source| PipelineError::Spawn { stage, source })
+}
+
+/// Decodes every transfer of a raw recording into one replay (played once).
+fn replay_recording(path: &std::path::Path) -> Result<ReplaySource, PipelineError> {
+    use crate::davis346::wire::{Decoder, DecoderConfig, Sideband};
+    use crate::recording::{RecordRef, RecordingReader};
+    let file = std::fs::File::open(path)
+        .map_err(|e| PipelineError::Config(format!("opening recording {}: {e}", path.display())))?;
+    let mut reader = RecordingReader::new(std::io::BufReader::new(file))?;
+    let mut decoder = Decoder::new(DecoderConfig::default());
+    let mut side = Sideband::with_capacity(0, 0);
+    let mut events: Vec<Event> = Vec::new();
+    let mut buf = Vec::new();
+    while let Some(rec) = reader.next_into(&mut buf)? {
+        if let RecordRef::Transfer(bytes) = rec {
+            decoder.decode(bytes, &mut events, &mut side);
+            side.clear();
+        }
+    }
+    let t0 = events.first().map_or(0, |e| e.t_us);
+    for e in &mut events {
+        e.t_us -= t0;
+    }
+    Ok(ReplaySource::new(Arc::new(events), 1, false))
+}
+
+impl Pipeline {
+    /// A builder with the defaults (fast-and-slow controller, two-core placement, no source).
+    pub fn builder() -> PipelineBuilder {
+        PipelineBuilder::default()
+    }
+
+    /// The next match result, if one is waiting.
+    pub fn try_recv_match(&mut self) -> Option<MatchResult> {
+        self.matches.pop().ok()
+    }
+
+    /// The next controller update (one per closed window), if one is waiting.
+    pub fn try_recv_control(&mut self) -> Option<ControlUpdate> {
+        self.updates.pop().ok()
+    }
+
+    /// Live counters (drops per stage, rate, windows, matches).
+    pub fn stats(&self) -> PipelineStats {
+        self.counters.snapshot()
+    }
+
+    /// Replaces the controller (e.g. one with new bounds); it starts from the biases on the
+    /// device. Gives the controller back if the swap queue is full.
+    pub fn swap_controller(
+        &mut self,
+        controller: Box<dyn Controller + Send>,
+    ) -> Result<(), Box<dyn Controller + Send>> {
+        self.swaps
+            .push(controller)
+            .map_err(|rtrb::PushError::Full(c)| c)
+    }
+
+    /// Switches the matcher between building references and querying them.
+    pub fn set_matcher_mode(&mut self, mode: MatcherMode) -> bool {
+        self.modes.push(mode).is_ok()
+    }
+
+    /// True once a stage failed or stopped the pipeline.
+    pub fn is_stopped(&self) -> bool {
+        self.stop.load(Ordering::Acquire)
+    }
+
+    /// The emulated camera's handle, when the source is emulated.
+    pub fn emulator(&self) -> Option<&EmulatorHandle> {
+        self.emulator.as_ref()
+    }
+
+    /// Stops every thread, stops the camera, and returns the run's report — or the first error
+    /// any stage hit.
+    pub fn shutdown(mut self) -> Result<PipelineReport, PipelineError> {
+        let report = self.join();
+        if let Some(e) = self.errors.take() {
+            return Err(e);
+        }
+        report
+    }
+
+    fn join(&mut self) -> Result<PipelineReport, PipelineError> {
+        self.stop.store(true, Ordering::Release);
+        let ingest = self.ingest.take().map(|h| h.join());
+        let controller = self.controller.take().map(|h| h.join());
+        let matcher = self.matcher.take().map(|h| h.join());
+        let (Some(Ok((ih, ip))), Some(Ok(((ch, ctrl), cp))), Some(Ok(((mh, mo), mp)))) =
+            (ingest, controller, matcher)
+        else {
+            return Err(PipelineError::Panicked(Stage::Ingest));
+        };
+        Ok(PipelineReport {
+            stats: self.counters.snapshot(),
+            histograms: PipelineHistograms {
+                ingest: ih,
+                controller: ch,
+                matcher: mh,
+            },
+            placements: [ip, cp, mp],
+            matcher: mo,
+            controller: ctrl,
+            elapsed: self.started.elapsed(),
+        })
+    }
+}
+
+impl Drop for Pipeline {
+    fn drop(&mut self) {
+        if self.ingest.is_some() {
+            let _ = self.join();
+        }
+    }
+}

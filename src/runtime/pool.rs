@@ -1,0 +1,181 @@
+//! Pre-allocated event batches recycled between the ingest thread and one consumer.
+//!
+//! Each consumer owns a pair of wait-free `rtrb` rings: *free* (consumer → ingest, empty batches)
+//! and *full* (ingest → consumer, filled batches). Every batch is allocated once, at
+//! [`batch_channel`]; afterwards batches only travel around the two rings, so the steady state
+//! neither allocates nor locks. When the consumer is slow the free ring runs dry and the ingest
+//! thread drops the events instead of waiting: the count is kept, attached to the next batch
+//! that does get through ([`Batch::dropped_before`]) and summed in [`BatchSender::dropped_events`].
+
+use std::time::Instant;
+
+use rtrb::{Consumer, Producer, RingBuffer};
+
+use crate::events::{Event, EventBatch};
+
+/// One batch of decoded events in flight, stamped with the host time it was decoded.
+#[derive(Debug)]
+pub struct Batch {
+    /// The events, oldest first.
+    pub events: EventBatch,
+    /// Host time at which the transfer holding these events was decoded.
+    pub decoded_at: Instant,
+    /// Events this consumer lost to backpressure since the previous delivered batch.
+    pub dropped_before: u64,
+}
+
+/// The ingest side of a consumer's pair of rings.
+pub struct BatchSender {
+    free: Consumer<Batch>,
+    full: Producer<Batch>,
+    pending_dropped: u64,
+    dropped_events: u64,
+    dropped_batches: u64,
+    capacity: usize,
+}
+
+/// The consumer side of a pair of rings.
+pub struct BatchReceiver {
+    full: Consumer<Batch>,
+    free: Producer<Batch>,
+}
+
+/// `batches` batches of `batch_events` events each, all initially free.
+pub fn batch_channel(batches: usize, batch_events: usize) -> (BatchSender, BatchReceiver) {
+    let batches = batches.max(1);
+    let (mut free_tx, free_rx) = RingBuffer::<Batch>::new(batches);
+    let (full_tx, full_rx) = RingBuffer::<Batch>::new(batches);
+    let now = Instant::now();
+    for _ in 0..batches {
+        // Cannot fail: the ring holds exactly `batches` slots.
+        let _ = free_tx.push(Batch {
+            events: EventBatch::with_capacity(batch_events),
+            decoded_at: now,
+            dropped_before: 0,
+        });
+    }
+    (
+        BatchSender {
+            free: free_rx,
+            full: full_tx,
+            pending_dropped: 0,
+            dropped_events: 0,
+            dropped_batches: 0,
+            capacity: batches,
+        },
+        BatchReceiver {
+            full: full_rx,
+            free: free_tx,
+        },
+    )
+}
+
+impl BatchSender {
+    /// Copies `events` to the consumer in as many batches as needed, stamped `decoded_at`.
+    /// Never blocks and never allocates: when no free batch is left, the remaining events are
+    /// dropped and counted. Returns the number of events dropped by this call.
+    pub fn send(&mut self, mut events: &[Event], decoded_at: Instant) -> u64 {
+        let mut dropped = 0;
+        while !events.is_empty() {
+            let Ok(mut batch) = self.free.pop() else {
+                dropped += events.len() as u64;
+                self.dropped_batches += 1;
+                break;
+            };
+            batch.events.clear();
+            let n = events.len().min(batch.events.capacity());
+            let (head, tail) = events.split_at(n);
+            batch.events.as_mut_vec().extend_from_slice(head);
+            events = tail;
+            batch.decoded_at = decoded_at;
+            batch.dropped_before = core::mem::take(&mut self.pending_dropped);
+            if let Err(rtrb::PushError::Full(b)) = self.full.push(batch) {
+                // Unreachable while every batch is in one of the two rings; kept lossless anyway.
+                dropped += b.events.len() as u64;
+                self.pending_dropped += b.dropped_before;
+                drop(b);
+            }
+        }
+        self.pending_dropped += dropped;
+        self.dropped_events += dropped;
+        dropped
+    }
+
+    /// Events dropped because the consumer had no free batch, since creation.
+    pub fn dropped_events(&self) -> u64 {
+        self.dropped_events
+    }
+
+    /// Times a send found no free batch.
+    pub fn dropped_batches(&self) -> u64 {
+        self.dropped_batches
+    }
+
+    /// Filled batches waiting for the consumer (the queue depth).
+    pub fn depth(&self) -> usize {
+        self.capacity - self.full.slots()
+    }
+}
+
+impl BatchReceiver {
+    /// The oldest filled batch, if any. Give it back with [`BatchReceiver::recycle`].
+    pub fn pop(&mut self) -> Option<Batch> {
+        self.full.pop().ok()
+    }
+
+    /// Returns a batch to the ingest thread for reuse. Wait-free.
+    pub fn recycle(&mut self, batch: Batch) {
+        // Cannot fail: the free ring holds every batch of the channel.
+        let _ = self.free.push(batch);
+    }
+
+    /// True when the ingest side has gone away and nothing is left to read.
+    pub fn is_abandoned(&self) -> bool {
+        self.full.is_abandoned() && self.full.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::events::Polarity;
+
+    fn events(n: usize) -> Vec<Event> {
+        (0..n as u64)
+            .map(|t| Event::new(t, 1, 1, Polarity::On))
+            .collect()
+    }
+
+    #[test]
+    fn splits_into_batches_and_recycles() {
+        let (mut tx, mut rx) = batch_channel(4, 10);
+        assert_eq!(tx.send(&events(25), Instant::now()), 0);
+        assert_eq!(tx.depth(), 3);
+        let mut total = 0;
+        while let Some(b) = rx.pop() {
+            total += b.events.len();
+            rx.recycle(b);
+        }
+        assert_eq!(total, 25);
+        assert_eq!(tx.depth(), 0);
+    }
+
+    #[test]
+    fn a_slow_consumer_costs_counted_drops_not_waits() {
+        let (mut tx, mut rx) = batch_channel(2, 10);
+        assert_eq!(tx.send(&events(20), Instant::now()), 0);
+        assert_eq!(tx.send(&events(7), Instant::now()), 7);
+        assert_eq!(tx.dropped_events(), 7);
+        assert_eq!(tx.dropped_batches(), 1);
+        let b = rx.pop().unwrap();
+        assert_eq!(b.dropped_before, 0);
+        rx.recycle(b);
+        assert_eq!(tx.send(&events(3), Instant::now()), 0);
+        let _ = rx.pop().unwrap();
+        let b = rx.pop().unwrap();
+        assert_eq!(
+            b.dropped_before, 7,
+            "the drop is reported with the next batch"
+        );
+    }
+}

@@ -1,0 +1,236 @@
+//! What the pipeline tells its embedder: live counters, typed errors, and the messages it sends
+//! (controller state, match results).
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use thiserror::Error;
+
+use crate::control::{ControlError, WindowReport};
+use crate::davis346::bias::BiasSet;
+use crate::davis346::usb::{DriverError, UsbError};
+use crate::recording::RecordingError;
+use crate::vpr::database::DatabaseError;
+use crate::vpr::descriptor::DescriptorError;
+use crate::vpr::matcher::{Match, MatchError};
+
+/// Most matches one [`MatchResult`] carries (the `top_k` of the matcher stage).
+pub const MAX_TOP_K: usize = 8;
+
+/// Which pipeline thread.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Stage {
+    /// Owns the device: receives and decodes transfers, fans them out, sends bias writes.
+    Ingest,
+    /// Rate windows → controller → bias writes.
+    Controller,
+    /// Frames → descriptors → matches.
+    Matcher,
+}
+
+impl Stage {
+    /// Lower-case name, for messages and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Ingest => "ingest",
+            Stage::Controller => "controller",
+            Stage::Matcher => "matcher",
+        }
+    }
+}
+
+/// Why the pipeline could not start or stopped.
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    /// The camera (real or emulated) refused a request or its stream ended.
+    #[error("{stage} stage: camera: {source}", stage = stage.name())]
+    Driver {
+        /// Where it happened.
+        stage: Stage,
+        /// The driver's error.
+        source: DriverError,
+    },
+    /// No camera could be opened.
+    #[error("opening the camera: {0}")]
+    Usb(#[from] UsbError),
+    /// A controller preset or configuration is invalid.
+    #[error("controller: {0}")]
+    Control(#[from] ControlError),
+    /// The matcher was given mismatched descriptors.
+    #[error("matcher: {0}")]
+    Match(#[from] MatchError),
+    /// A frame could not be turned into a descriptor.
+    #[error("matcher: descriptor: {0}")]
+    Descriptor(#[from] DescriptorError),
+    /// The reference database was refused.
+    #[error("matcher: database: {0}")]
+    Database(#[from] DatabaseError),
+    /// A recording to replay could not be read.
+    #[error("recording: {0}")]
+    Recording(#[from] RecordingError),
+    /// The builder was given no event source or an inconsistent setting.
+    #[error("pipeline configuration: {0}")]
+    Config(String),
+    /// A stage thread panicked (a bug); the pipeline stopped.
+    #[error("{} stage thread panicked", .0.name())]
+    Panicked(Stage),
+    /// A stage thread could not be spawned.
+    #[error("spawning the {} thread: {source}", stage.name())]
+    Spawn {
+        /// Which thread.
+        stage: Stage,
+        /// The operating system's refusal.
+        source: std::io::Error,
+    },
+}
+
+/// Counters every stage updates (relaxed atomics, read at any time with
+/// [`crate::runtime::Pipeline::stats`]).
+#[derive(Debug, Default)]
+pub(crate) struct Counters {
+    pub transfers: AtomicU64,
+    pub events: AtomicU64,
+    pub controller_dropped_events: AtomicU64,
+    pub matcher_dropped_events: AtomicU64,
+    pub windows: AtomicU64,
+    pub undercounted_windows: AtomicU64,
+    pub bias_commands: AtomicU64,
+    pub bias_commands_dropped: AtomicU64,
+    pub bias_writes_acked: AtomicU64,
+    pub frames: AtomicU64,
+    pub frames_rejected: AtomicU64,
+    pub matches: AtomicU64,
+    pub references_stored: AtomicU64,
+    pub match_results_dropped: AtomicU64,
+    pub control_updates_dropped: AtomicU64,
+    pub last_rate_hz_bits: AtomicU64,
+    pub device_time_us: AtomicU64,
+}
+
+impl Counters {
+    #[inline]
+    pub fn add(c: &AtomicU64, n: u64) {
+        c.fetch_add(n, Ordering::Relaxed);
+    }
+
+    pub fn snapshot(&self) -> PipelineStats {
+        let g = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        PipelineStats {
+            transfers: g(&self.transfers),
+            events: g(&self.events),
+            controller_dropped_events: g(&self.controller_dropped_events),
+            matcher_dropped_events: g(&self.matcher_dropped_events),
+            windows: g(&self.windows),
+            undercounted_windows: g(&self.undercounted_windows),
+            bias_commands: g(&self.bias_commands),
+            bias_commands_dropped: g(&self.bias_commands_dropped),
+            bias_writes_acked: g(&self.bias_writes_acked),
+            frames: g(&self.frames),
+            frames_rejected: g(&self.frames_rejected),
+            matches: g(&self.matches),
+            references_stored: g(&self.references_stored),
+            match_results_dropped: g(&self.match_results_dropped),
+            control_updates_dropped: g(&self.control_updates_dropped),
+            last_rate_hz: f64::from_bits(g(&self.last_rate_hz_bits)),
+            device_time_us: g(&self.device_time_us),
+        }
+    }
+}
+
+/// A snapshot of the pipeline's counters. Every drop is here, per stage.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PipelineStats {
+    /// Bulk transfers received.
+    pub transfers: u64,
+    /// Events decoded.
+    pub events: u64,
+    /// Events the controller stage missed because its queue was full (windows undercounted).
+    pub controller_dropped_events: u64,
+    /// Events the matcher stage missed because its queue was full.
+    pub matcher_dropped_events: u64,
+    /// Rate windows closed.
+    pub windows: u64,
+    /// Windows closed with dropped events (rate undercounted).
+    pub undercounted_windows: u64,
+    /// Bias-write commands enqueued by the controller.
+    pub bias_commands: u64,
+    /// Bias-write commands lost because the device-control queue was full.
+    pub bias_commands_dropped: u64,
+    /// Bias writes the device acknowledged.
+    pub bias_writes_acked: u64,
+    /// Frames closed.
+    pub frames: u64,
+    /// Frames rejected by the occupancy rule (too empty or too full to describe).
+    pub frames_rejected: u64,
+    /// Queries matched against the reference database.
+    pub matches: u64,
+    /// Descriptors stored as references (build mode).
+    pub references_stored: u64,
+    /// Match results lost because the embedder did not drain its queue.
+    pub match_results_dropped: u64,
+    /// Controller updates lost because the embedder did not drain its queue.
+    pub control_updates_dropped: u64,
+    /// Event rate of the last closed window, events/s.
+    pub last_rate_hz: f64,
+    /// Device time of the latest decoded data, µs.
+    pub device_time_us: u64,
+}
+
+/// The controller's state after one window: sent to the embedder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlUpdate {
+    /// The window that closed.
+    pub window: WindowReport,
+    /// The bias words on the device once this window's writes land.
+    pub biases: BiasSet,
+    /// Writes issued for this window.
+    pub writes: usize,
+}
+
+/// What the matcher made of one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchResult {
+    /// Camera time of the frame's start, µs.
+    pub frame_start_us: u64,
+    /// Events counted into the frame.
+    pub frame_events: u64,
+    /// Host time the frame closed (the event proving it complete was decoded just before).
+    pub closed_at: Instant,
+    /// In build mode: the index the frame's descriptor was stored at.
+    pub stored_as: Option<usize>,
+    /// In query mode: the closest references, closest first (`top[..len]`).
+    pub top: [Match; MAX_TOP_K],
+    /// Valid entries of `top`.
+    pub len: usize,
+}
+
+impl MatchResult {
+    /// The closest references, closest first.
+    pub fn matches(&self) -> &[Match] {
+        &self.top[..self.len.min(MAX_TOP_K)]
+    }
+}
+
+/// The first error of any stage, kept for the embedder (the lock is taken only on error paths
+/// and at shutdown).
+#[derive(Debug, Default)]
+pub(crate) struct ErrorSlot(Mutex<Option<PipelineError>>);
+
+impl ErrorSlot {
+    pub fn set(&self, e: PipelineError) {
+        if let Ok(mut slot) = self.0.lock()
+            && slot.is_none()
+        {
+            *slot = Some(e);
+        }
+    }
+
+    pub fn take(&self) -> Option<PipelineError> {
+        self.0.lock().ok().and_then(|mut s| s.take())
+    }
+
+    pub fn is_set(&self) -> bool {
+        self.0.lock().map(|s| s.is_some()).unwrap_or(true)
+    }
+}
