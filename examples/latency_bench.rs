@@ -21,7 +21,7 @@ use fastslow::davis346::bias::{BiasAddress, BiasSet};
 use fastslow::davis346::emulated::EmulatorConfig;
 use fastslow::events::Event;
 use fastslow::runtime::report::{RunContext, loadavg, summary_markdown, write_report};
-use fastslow::runtime::{Pipeline, Placements, ReplaySource};
+use fastslow::runtime::{MatcherSettings, Pipeline, Placements, ReplaySource};
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::database::Database;
@@ -46,6 +46,9 @@ struct Args {
     /// Report directory.
     #[arg(long, default_value = "latency-reports/quiet")]
     out: PathBuf,
+    /// Match against a u8-quantised copy of the references.
+    #[arg(long)]
+    quantized: bool,
     /// Run every thread unpinned at normal priority instead of the default placement.
     #[arg(long)]
     unpinned: bool,
@@ -152,7 +155,11 @@ fn main() -> anyhow::Result<()> {
 
     let stop_hogs = Arc::new(AtomicBool::new(false));
     let loadavg_before = loadavg();
-    let hogs = if hog { spawn_hogs(&stop_hogs) } else { Vec::new() };
+    let hogs = if hog {
+        spawn_hogs(&stop_hogs)
+    } else {
+        Vec::new()
+    };
     let placements = if args.unpinned {
         Placements::unpinned()
     } else {
@@ -160,8 +167,14 @@ fn main() -> anyhow::Result<()> {
     };
     let mut pipeline = Pipeline::builder()
         .emulated(EmulatorConfig::default(), Box::new(replay))
-        .controller_boxed(Box::new(ProbeEveryWindow(ControllerKind::FastSlow.build(None)?)))
+        .controller_boxed(Box::new(ProbeEveryWindow(
+            ControllerKind::FastSlow.build(None)?,
+        )))
         .reference_database(db)
+        .matcher(MatcherSettings {
+            quantized: args.quantized,
+            ..MatcherSettings::default()
+        })
         .placements(placements)
         .start()?;
     let run = Duration::from_secs_f64(args.seconds);
@@ -200,9 +213,15 @@ fn main() -> anyhow::Result<()> {
             "controller {ctrl} (a write every window; see the example's docs). References: \
              {}",
             format_args!(
-            "{} random descriptors (xorshift, uniform in [-2, 2)), 5,590 values each",
-            args.references
-        )),
+                "{} random descriptors (xorshift, uniform in [-2, 2)), 5,590 values each, {} matching",
+                args.references,
+                if args.quantized {
+                    "u8-quantised"
+                } else {
+                    "f32"
+                }
+            )
+        ),
         loadavg_before,
         loadavg_after: loadavg(),
         device_dropped_events: Some(device_dropped),

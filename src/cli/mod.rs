@@ -9,6 +9,7 @@ mod control;
 mod decode;
 mod devices;
 mod record;
+mod run;
 mod vpr;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
@@ -33,6 +34,8 @@ enum Command {
     Control(control::Args),
     /// Place recognition: descriptors and distance matrices on NumPy arrays.
     Vpr(vpr::Args),
+    /// The closed loop end to end: simulator → emulated camera → real-time pipeline; Recall@1.
+    Run(run::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -46,6 +49,7 @@ pub fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Control(args) => control::run(args),
         Command::Vpr(args) => vpr::run(args),
+        Command::Run(args) => run::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

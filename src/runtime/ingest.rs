@@ -23,7 +23,7 @@ use super::pool::BatchSender;
 use super::stats::{Counters, ErrorSlot, PipelineError, Stage};
 
 /// Longest wait for a transfer before the bias-write queue is looked at again.
-pub const POLL_TIMEOUT: Duration = Duration::from_millis(2);
+pub const POLL_TIMEOUT: Duration = Duration::from_micros(500);
 
 /// Bias writes for one window, from the controller stage to the device owner.
 #[derive(Debug, Clone, Copy)]

@@ -13,12 +13,12 @@ use std::time::{Duration, Instant};
 use rtrb::{Consumer, Producer};
 
 use crate::vpr::SEED_DESCRIPTOR_LEN;
-use crate::vpr::database::Database;
+use crate::vpr::database::{Database, QuantizedDatabase, Quantizer};
 use crate::vpr::descriptor::{DescriptorExtractor, FramePlanes};
 use crate::vpr::filters::OccupancyRule;
 use crate::vpr::frames::{EventFrame, FrameBuilder, FrameConfig};
 use crate::vpr::kernels::Kernel;
-use crate::vpr::matcher::{Match, Matcher};
+use crate::vpr::matcher::{Match, Matcher, top_k_of};
 
 use super::SteadyHook;
 use super::ingest::micros;
@@ -48,6 +48,10 @@ pub struct MatcherSettings {
     pub max_references: usize,
     /// Frames the occupancy rule rejects are not described.
     pub occupancy: OccupancyRule,
+    /// Query a u8-quantised copy of the references (4× less memory traffic per query; the
+    /// distances are estimates within rounding of the f32 ones). The copy is made at start and
+    /// on every switch to query mode (an allocation outside the steady state).
+    pub quantized: bool,
 }
 
 impl Default for MatcherSettings {
@@ -58,6 +62,7 @@ impl Default for MatcherSettings {
             mode: MatcherMode::Query,
             max_references: 10_000,
             occupancy: OccupancyRule::default(),
+            quantized: false,
         }
     }
 }
@@ -106,6 +111,8 @@ struct Work {
     matcher: Matcher,
     descriptor: Vec<f32>,
     top: Vec<Match>,
+    quantized: Option<QuantizedDatabase>,
+    scores: Vec<f32>,
     mode: MatcherMode,
     frames_done: u64,
     decoded_at: Instant,
@@ -126,6 +133,8 @@ impl MatchStage {
             matcher: Matcher::new(kernel),
             descriptor: vec![0.0; SEED_DESCRIPTOR_LEN],
             top: Vec::with_capacity(MAX_TOP_K),
+            quantized: None,
+            scores: Vec::new(),
             mode: self.settings.mode,
             frames_done: 0,
             decoded_at: Instant::now(),
@@ -136,6 +145,7 @@ impl MatchStage {
             self.reference_times_us
                 .reserve(self.settings.max_references);
         }
+        self.prepare_query(&mut w);
         let mut builder = FrameBuilder::new(self.settings.frames);
         let mut steady = false;
         while !self.stop.load(Ordering::Acquire) {
@@ -147,6 +157,7 @@ impl MatchStage {
             }
             if let Ok(mode) = self.modes.pop() {
                 w.mode = mode;
+                self.prepare_query(&mut w);
             }
             let Some(batch) = self.batches.pop() else {
                 if self.batches.is_abandoned() {
@@ -176,6 +187,17 @@ impl MatchStage {
                 reference_times_us: self.reference_times_us,
             },
         )
+    }
+
+    /// Sizes the distance scratch and, when asked, quantises the references for querying.
+    fn prepare_query(&self, w: &mut Work) {
+        if w.mode != MatcherMode::Query {
+            return;
+        }
+        w.scores.resize(self.database.len(), 0.0);
+        if self.settings.quantized {
+            w.quantized = Some(self.database.quantize(Quantizer::default()));
+        }
     }
 
     fn on_frame(&mut self, frame: &EventFrame, w: &mut Work, h: &mut MatcherHistograms) {
@@ -222,10 +244,16 @@ impl MatchStage {
             }
         } else if !self.database.is_empty() {
             let k = self.settings.top_k.clamp(1, MAX_TOP_K);
-            if let Err(e) = w
-                .matcher
-                .top_k(&self.database, &w.descriptor, k, &mut w.top)
-            {
+            let done = match &w.quantized {
+                Some(q) => w
+                    .matcher
+                    .distances_quantized(q, &w.descriptor, &mut w.scores)
+                    .map(|()| top_k_of(&w.scores, k, &mut w.top)),
+                None => w
+                    .matcher
+                    .top_k(&self.database, &w.descriptor, k, &mut w.top),
+            };
+            if let Err(e) = done {
                 w.error = Some(e.into());
                 return;
             }

@@ -154,6 +154,9 @@ pub struct PipelineReport {
     pub elapsed: Duration,
 }
 
+/// A stage thread returning `R` and the placement it got.
+type StageHandle<R> = JoinHandle<(R, PlacementOutcome)>;
+
 /// A running pipeline. Dropping it stops the threads and the camera (errors are then lost; call
 /// [`Pipeline::shutdown`] to see them).
 pub struct Pipeline {
@@ -164,14 +167,9 @@ pub struct Pipeline {
     updates: Consumer<ControlUpdate>,
     swaps: Producer<Box<dyn Controller + Send>>,
     modes: Producer<MatcherMode>,
-    ingest: Option<JoinHandle<(IngestHistograms, PlacementOutcome)>>,
-    controller: Option<
-        JoinHandle<(
-            (ControllerHistograms, Box<dyn Controller + Send>),
-            PlacementOutcome,
-        )>,
-    >,
-    matcher: Option<JoinHandle<((MatcherHistograms, MatcherOutput), PlacementOutcome)>>,
+    ingest: Option<StageHandle<IngestHistograms>>,
+    controller: Option<StageHandle<(ControllerHistograms, Box<dyn Controller + Send>)>>,
+    matcher: Option<StageHandle<(MatcherHistograms, MatcherOutput)>>,
     emulator: Option<EmulatorHandle>,
     started: Instant,
 }
@@ -421,7 +419,7 @@ fn spawn<R: Send + 'static>(
     stage: Stage,
     placement: ThreadPlacement,
     body: impl FnOnce() -> R + Send + 'static,
-) -> Result<JoinHandle<(R, PlacementOutcome)>, PipelineError> {
+) -> Result<StageHandle<R>, PipelineError> {
     std::thread::Builder::new()
         .name(format!("fastslow-{}", stage.name()))
         .spawn(move || {

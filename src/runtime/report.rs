@@ -132,7 +132,10 @@ pub fn summary_markdown(r: &PipelineReport, ctx: &RunContext) -> String {
          other engineers' builds, so \"quiet\" is not idle)",
         ctx.load, ctx.loadavg_before, ctx.loadavg_after
     );
-    for (name, p) in ["ingest", "controller", "matcher"].iter().zip(&r.placements) {
+    for (name, p) in ["ingest", "controller", "matcher"]
+        .iter()
+        .zip(&r.placements)
+    {
         let _ = write!(t, "- {name} thread: {p}");
         if !p.warnings.is_empty() {
             let _ = write!(t, " (warnings: {})", p.warnings.join("; "));
@@ -185,7 +188,9 @@ pub fn summary_markdown(r: &PipelineReport, ctx: &RunContext) -> String {
 pub fn write_report(dir: &Path, r: &PipelineReport, ctx: &RunContext) -> io::Result<()> {
     std::fs::create_dir_all(dir)?;
     for h in histograms(r) {
-        let mut f = io::BufWriter::new(std::fs::File::create(dir.join(format!("{}.hgrm", h.name())))?);
+        let mut f = io::BufWriter::new(std::fs::File::create(
+            dir.join(format!("{}.hgrm", h.name())),
+        )?);
         h.write_hgrm(&mut f)?;
     }
     std::fs::write(dir.join("summary.md"), summary_markdown(r, ctx))
