@@ -104,6 +104,8 @@ pub(crate) struct MatchStage {
     pub stop: Arc<AtomicBool>,
     pub hook: Option<SteadyHook>,
     pub warmup_frames: u64,
+    /// Set once the buffers are sized (and the references quantised), before the first batch.
+    pub ready: Arc<AtomicBool>,
 }
 
 struct Work {
@@ -146,6 +148,7 @@ impl MatchStage {
                 .reserve(self.settings.max_references);
         }
         self.prepare_query(&mut w);
+        self.ready.store(true, Ordering::Release);
         let mut builder = FrameBuilder::new(self.settings.frames);
         let mut steady = false;
         while !self.stop.load(Ordering::Acquire) {

@@ -154,6 +154,9 @@ pub struct PipelineReport {
     pub elapsed: Duration,
 }
 
+/// Longest wait for the matcher to size its buffers before ingest starts anyway.
+const MATCHER_READY_TIMEOUT: Duration = Duration::from_secs(10);
+
 /// A stage thread returning `R` and the placement it got.
 type StageHandle<R> = JoinHandle<(R, PlacementOutcome)>;
 
@@ -350,6 +353,7 @@ impl PipelineBuilder {
         let (updates_tx, updates_rx) = RingBuffer::new(1024);
         let (matches_tx, matches_rx) = RingBuffer::new(1024);
         let epoch = Instant::now();
+        let ready = Arc::new(AtomicBool::new(false));
 
         let ingest = Ingest {
             driver,
@@ -390,6 +394,7 @@ impl PipelineBuilder {
             stop: stop.clone(),
             hook: self.hook,
             warmup_frames: 3,
+            ready: ready.clone(),
         };
         let p = self.placements;
         let mut pipeline = Pipeline {
@@ -410,6 +415,12 @@ impl PipelineBuilder {
             control.run()
         })?);
         pipeline.matcher = Some(spawn(Stage::Matcher, p.matcher, move || matcher.run())?);
+        // The matcher sizes its buffers (and may quantise thousands of references) before the
+        // first batch; ingest waits for it so that start-up costs no drops.
+        let waited = Instant::now();
+        while !ready.load(Ordering::Acquire) && waited.elapsed() < MATCHER_READY_TIMEOUT {
+            std::thread::sleep(Duration::from_millis(1));
+        }
         pipeline.ingest = Some(spawn(Stage::Ingest, p.ingest, move || ingest.run())?);
         Ok(pipeline)
     }
