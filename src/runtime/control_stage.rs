@@ -179,6 +179,7 @@ impl ControlStage {
             writes,
             window_closed_at: closed_at,
             enqueued_at: Instant::now(),
+            from_window,
         };
         if self.bias_tx.push(cmd).is_err() {
             Counters::add(&self.counters.bias_commands_dropped, 1);

@@ -33,6 +33,8 @@ pub(crate) struct BiasCommand {
     pub window_closed_at: Instant,
     /// Host time the command entered the queue.
     pub enqueued_at: Instant,
+    /// False for a controller's start-up writes (no window closed; not a latency sample).
+    pub from_window: bool,
 }
 
 /// The ingest thread's histograms.
@@ -172,13 +174,16 @@ impl Ingest {
                 })?;
             let acked = Instant::now();
             h.control_transfer.record_us(micros(acked - sent));
+            Counters::add(&self.counters.bias_writes_acked, cmd.writes.len() as u64);
+            *acked_any = true;
+            if !cmd.from_window {
+                continue;
+            }
             h.enqueue_to_ack
                 .record_us(micros(acked.saturating_duration_since(cmd.enqueued_at)));
             h.window_close_to_ack.record_us(micros(
                 acked.saturating_duration_since(cmd.window_closed_at),
             ));
-            Counters::add(&self.counters.bias_writes_acked, cmd.writes.len() as u64);
-            *acked_any = true;
         }
         Ok(())
     }
