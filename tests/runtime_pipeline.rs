@@ -93,3 +93,39 @@ fn a_controller_swapped_at_run_time_takes_over() {
         r.stats
     );
 }
+
+#[test]
+fn a_recording_replays_through_the_pipeline() {
+    let dir = std::env::temp_dir().join(format!("fastslow-runtime-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bar.fsrec");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_fastslow"))
+        .args([
+            "record",
+            "--emulated",
+            "--seconds",
+            "0.5",
+            "--rate-hz",
+            "200000",
+            "--out",
+        ])
+        .arg(&path)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let p = Pipeline::builder()
+        .recording(&path)
+        .placements(Placements::unpinned())
+        .start()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1200));
+    let r = p.shutdown().unwrap();
+    // 0.5 s at 200 k events/s, replayed once in real time (the camera then falls silent).
+    assert!(
+        (80_000..=110_000).contains(&r.stats.events),
+        "{:?}",
+        r.stats
+    );
+    assert!(r.stats.frames > 3, "{:?}", r.stats);
+    let _ = std::fs::remove_dir_all(&dir);
+}
