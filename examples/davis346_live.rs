@@ -79,7 +79,12 @@ fn main() -> anyhow::Result<()> {
         let enter = enter.clone();
         std::thread::spawn(move || {
             let mut line = String::new();
-            if std::io::stdin().lock().read_line(&mut line).is_ok() {
+            // EOF (no terminal) is not Enter: only a line read switches modes.
+            if std::io::stdin()
+                .lock()
+                .read_line(&mut line)
+                .is_ok_and(|n| n > 0)
+            {
                 enter.store(true, Ordering::Relaxed);
             }
         });
