@@ -98,7 +98,7 @@ impl CameraGeometry {
                         }
                     }
                     let ratio = (fp / TEXEL_M).max(1.0);
-                    (ratio.log2().ceil() as u8).min(MIP_LEVELS as u8 - 1)
+                    (ratio.log2().round() as u8).min(MIP_LEVELS as u8 - 1)
                 };
                 let ahead = t.min(VIEW_DISTANCE_M);
                 let across = if t > VIEW_DISTANCE_M {

@@ -44,6 +44,13 @@ use scene::SceneSampler;
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
+/// How often each pixel's photoreceptor cutoff is recomputed from its photocurrent, µs. The
+/// cutoff follows the photocurrent, which changes by a few per cent per millisecond at walking
+/// speed; refreshing a quarter of the array each 1 ms step saves two exponentials per pixel-step.
+/// Pixels whose input jumps (sub-stepped groups) and every pixel after a bias change are
+/// recomputed at once.
+pub const CUTOFF_REFRESH_US: u32 = 4000;
+
 /// What can go wrong building or driving a simulator.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
@@ -221,8 +228,8 @@ pub struct Simulator {
     biases: BiasSet,
     phys: PixelPhysics,
     kick: f32,
+    cutoff_stale: bool,
     now_us: u64,
-    next_input: Vec<f32>,
     step_events: Vec<Event>,
     pending: Vec<Event>,
     pending_head: usize,
@@ -290,10 +297,17 @@ impl Simulator {
             &mut initial,
         );
         let seed = config.noise_seed;
-        let pixels = PixelState::new(config.sensor_seed, &initial, |p| {
+        let slots = sampler.slot_pixels();
+        let pixels = PixelState::new(config.sensor_seed, &initial, slots, |p| {
             rng::unit_f64(rng::hash3(seed, stream::INITIAL, p as u64)) as f32
         });
-        let noise = NoiseProcesses::new(config.sensor_seed, config.noise_seed, gain, config.noise);
+        let noise = NoiseProcesses::new(
+            config.sensor_seed,
+            config.noise_seed,
+            gain,
+            config.noise,
+            slots,
+        );
         let biases = config.biases;
         let phys = PixelPhysics::from_biases(&biases, config.current_model);
         let mut sim = Self {
@@ -308,8 +322,8 @@ impl Simulator {
             biases,
             phys,
             kick: 0.0,
+            cutoff_stale: true,
             now_us: 0,
-            next_input: vec![0.0; PIXELS],
             step_events: Vec::with_capacity(1 << 16),
             pending: Vec::with_capacity(1 << 16),
             pending_head: 0,
@@ -399,7 +413,10 @@ impl Simulator {
 
     /// Indices (`y · 346 + x`) of the sensor's hot pixels.
     pub fn hot_pixels(&self) -> Vec<usize> {
-        self.noise.hot_pixels().collect()
+        self.noise
+            .hot_slots()
+            .map(|q| self.pixels.pixel[q] as usize)
+            .collect()
     }
 
     /// Replaces all biases now (at the current step boundary), as a controller writing every
@@ -474,6 +491,7 @@ impl Simulator {
             self.kick += self.phys.transient_kick(&phys) as f32;
         }
         self.phys = phys;
+        self.cutoff_stale = true;
         self.pixels.set_thresholds(phys.theta_on, phys.theta_off);
         let (lo, hi) = self.sampler.log_range();
         let flick = self.lighting.max_abs_offset();
@@ -486,31 +504,45 @@ impl Simulator {
         );
     }
 
+    /// Steps between recomputations of a pixel's cutoff from its photocurrent: every
+    /// [`CUTOFF_REFRESH_US`] (at least every step).
+    fn cutoff_refresh_period(&self) -> u32 {
+        (CUTOFF_REFRESH_US / self.config.step_us).max(1)
+    }
+
     /// One step of `step_us` from `now_us`: sample the scene, integrate, add noise, sort.
     fn step(&mut self) {
         let h_us = self.config.step_us as f64;
         let t0 = self.now_us as f64;
         let t1_us = self.now_us + self.config.step_us as u64;
-        let s1 = self.trajectory.position_m(t1_us);
+        let pos = self.sampler.position(self.trajectory.position_m(t1_us));
         let offset = self.lighting.log_offset(t1_us as f64) as f32;
-        self.sampler.sample(s1, offset, &mut self.next_input);
         let h_s = h_us * 1e-6;
         let tau = core::f64::consts::TAU;
         let kick_decay = (-h_us / TRANSIENT_SETTLE_US).exp();
         let params = StepParams {
             t0_us: t0,
             h_us,
-            beta_bias: (1.0 / (tau * h_s * self.phys.bias_bandwidth_hz)) as f32,
-            beta_photo: (1.0 / (tau * h_s * PHOTO_POLE_HZ_PER_A * 1e-15)) as f32,
+            beta_bias: (1.0 / (tau * h_s * self.phys.sf_pole_hz)) as f32,
+            beta_photo: (1.0
+                / (tau * h_s * (PHOTO_POLE_HZ_PER_A * 1e-15 * self.phys.pr_pole_hz).sqrt()))
+                as f32,
             kick0: self.kick,
             kick_tau_us: TRANSIENT_SETTLE_US,
             kick_decay: kick_decay as f32,
             refractory_us: self.phys.refractory_us,
+            reset_settle_us: self.phys.reset_settle_us,
+            cutoff_refresh_period: self.cutoff_refresh_period(),
+            cutoff_refresh_phase: (self.now_us / self.config.step_us as u64
+                % self.cutoff_refresh_period() as u64) as u32,
+            cutoff_refresh_all: self.cutoff_stale,
         };
+        self.cutoff_stale = false;
         self.step_events.clear();
+        let sampler = &self.sampler;
         self.pixels.step(
             &params,
-            &self.next_input,
+            |o, lanes| sampler.sample_group(o, &pos, offset, lanes),
             &mut self.step_events,
             &mut self.integrator,
         );

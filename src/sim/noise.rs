@@ -18,6 +18,7 @@
 //!
 //! All noise events obey the pixel's refractory period.
 
+use super::physics::reset_residual;
 use super::physics::{
     LEAK_HZ_FLOOR, LEAK_HZ_PER_GAIN, LEAK_SPREAD_DECADES, LEAK_THETA_REF, NoiseTable, PixelPhysics,
 };
@@ -71,11 +72,24 @@ const LEAK_FACTOR_MAX_SIGMA: f64 = 4.0;
 impl NoiseProcesses {
     /// Noise for a sensor with fixed pattern `sensor_seed`, randomness from `noise_seed`, light
     /// gain `gain` (1 = high brightness). `enabled = false` produces no noise at all.
-    pub fn new(sensor_seed: u64, noise_seed: u64, gain: f64, enabled: bool) -> Self {
+    /// `slot_pixel` maps the pixel state's slots to pixels (hot pixels are pixels).
+    pub fn new(
+        sensor_seed: u64,
+        noise_seed: u64,
+        gain: f64,
+        enabled: bool,
+        slot_pixel: &[u32],
+    ) -> Self {
+        let mut slot_of = vec![0usize; PIXELS];
+        for (q, &p) in slot_pixel.iter().enumerate() {
+            if let Some(s) = slot_of.get_mut(p as usize) {
+                *s = q;
+            }
+        }
         let mut pick = Rng::for_stream(sensor_seed, fixed_pattern::HOT);
         let hot = (0..HOT_PIXELS)
             .map(|_| HotPixel {
-                pixel: pick.below(PIXELS as u64) as usize,
+                pixel: slot_of[pick.below(PIXELS as u64) as usize],
                 rate_hz: HOT_PIXEL_MEDIAN_HZ * 10f64.powf(pick.range(-1.0, 1.0)),
                 next_us: f64::INFINITY,
             })
@@ -94,8 +108,8 @@ impl NoiseProcesses {
         }
     }
 
-    /// The hot pixels' indices.
-    pub fn hot_pixels(&self) -> impl Iterator<Item = usize> + '_ {
+    /// The hot pixels' slots.
+    pub fn hot_slots(&self) -> impl Iterator<Item = usize> + '_ {
         self.hot.iter().map(|h| h.pixel)
     }
 
@@ -190,7 +204,7 @@ impl NoiseProcesses {
             let t = self.next_leak_us.max(t0_us);
             self.next_leak_us = self.next_time(self.next_leak_us, self.leak_max_hz * PIXELS as f64);
             let p = self.rng.below(PIXELS as u64) as usize;
-            let spread = pattern_normal(sensor_seed, fixed_pattern::LEAK, p)
+            let spread = pattern_normal(sensor_seed, fixed_pattern::LEAK, pixels.pixel[p] as usize)
                 .clamp(-LEAK_FACTOR_MAX_SIGMA, LEAK_FACTOR_MAX_SIGMA);
             let rate = self.leak_hz * 10f64.powf(LEAK_SPREAD_DECADES * spread) * LEAK_THETA_REF
                 / pixels.theta_on[p] as f64;
@@ -207,7 +221,8 @@ impl NoiseProcesses {
                 let p = self.hot[k].pixel;
                 let t = self.hot[k].next_us.max(t0_us);
                 let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.theta_on[p] as f64;
-                let polarity = if unit_f64(hash3(sensor_seed, fixed_pattern::HOT, p as u64)) < 0.7 {
+                let id = pixels.pixel[p] as u64;
+                let polarity = if unit_f64(hash3(sensor_seed, fixed_pattern::HOT, id)) < 0.7 {
                     Polarity::On
                 } else {
                     Polarity::Off
@@ -241,14 +256,27 @@ fn fire(
     if last > t_us || t_us < last + refractory {
         return false;
     }
+    let pixel = pixels.pixel[p] as usize;
     out.push(Event::new(
         t_us as u64,
-        (p % WIDTH as usize) as u16,
-        (p / WIDTH as usize) as u16,
+        (pixel % WIDTH as usize) as u16,
+        (pixel / WIDTH as usize) as u16,
         polarity,
     ));
     pixels.last_event_us[p] = t_us;
-    pixels.reference[p] = pixels.lp[p] + pixels.coupling[p] * kick;
-    pixels.refr_rem_us[p] = ((t_us + refractory) - t1_us).max(0.0) as f32;
+    let theta = match polarity {
+        Polarity::On => pixels.theta_on[p],
+        Polarity::Off => -pixels.theta_off[p],
+    };
+    let left = theta * reset_residual(refractory, phys.reset_settle_us) as f32;
+    let rem = ((t_us + refractory) - t1_us).max(0.0) as f32;
+    pixels.refr_rem_us[p] = rem;
+    // Refractory past the step end: keep the residual for the release (see the pixel path);
+    // otherwise the reset is already over.
+    pixels.reference[p] = if rem > 0.0 {
+        left
+    } else {
+        pixels.lp[p] + pixels.coupling[p] * kick - left
+    };
     true
 }

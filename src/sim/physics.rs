@@ -27,34 +27,71 @@ pub const THETA_MIN: f64 = 0.01;
 /// Elementary charge in coulombs (for photocurrent shot noise).
 pub const ELECTRON_CHARGE_C: f64 = 1.602_176_634e-19;
 
-/// Photoreceptor pole per ampere of photocurrent, Hz/A (calibrated). The adaptive photoreceptor's
-/// input pole is I_ph·A/(2π·C_pd·U_T); with C_pd ≈ 10 fF, U_T = 25 mV and a loop gain A ≈ 25 this
-/// is 1.6e16 Hz/A: 2 kHz for a mid-grey wall in high light (125 fA), 31 Hz in low light.
-/// This is the "dark pixels are slow" pole.
-pub const PHOTO_POLE_HZ_PER_A: f64 = 1.6e16;
+/// Input-node pole of the photoreceptor per ampere of photocurrent (photodiode capacitance
+/// charged by the photocurrent, sped up by the feedback loop), Hz/A (calibrated).
+///
+/// The DVS front end is Delbruck's adaptive photoreceptor: a feedback loop with two poles, the
+/// input node (∝ photocurrent) and the amplifier output (∝ PrBp). When neither dominates, the
+/// closed loop's bandwidth is their geometric mean (Delbruck & Mead 1994), so
+/// f_pr,loop = √(K_in·I_ph · K_pr·I_PrBp): dark pixels are slow (∝ √I), and more PrBp speeds up
+/// every pixel, dark ones included. The source follower (PrSFBp) is a further pole in series.
+/// With [`PR_POLE_HZ_PER_A`], 4e14 Hz/A puts a mid-grey wall (125 fA) in high light with jAER's
+/// defaults at 100 Hz before the source follower, and at 12 Hz in low light.
+pub const PHOTO_POLE_HZ_PER_A: f64 = 4e14;
+
+/// Amplifier pole per ampere of PrBp, Hz/A (calibrated, linear in the bias current as every
+/// subthreshold pole): 200 Hz at jAER's default 17.8 pA, 495 Hz at the paper's 44.16 pA.
+pub const PR_POLE_HZ_PER_A: f64 = 1.12e13;
 
 /// Bandwidth per ampere of PrSFBp (source follower), Hz/A (calibrated). jAER's formula
 /// f3dB = I/(2π·U_T·C1) with C1 = 131 fF gives 4.85e13 Hz/A, i.e. 4.5 Hz for jAER's own default
 /// PrSFBp (0.093 pA) — a camera that cannot see a walking person, contradicting the paper's
 /// default-parameter results at high brightness. We keep the linear law but use an effective
 /// load of 5.9 fF (1.08e15 Hz/A): 100 Hz at jAER's default, 1.6 kHz at the paper's 1.48 pA.
+/// In bright light this pole limits the bandwidth, as jAER's formula assumes.
 pub const SF_POLE_HZ_PER_A: f64 = 1.08e15;
 
-/// Bandwidth per ampere of PrBp (photoreceptor amplifier output), Hz/A (calibrated, same linear
-/// law): 200 Hz at jAER's default 17.8 pA, 495 Hz at the paper's 44.16 pA.
-pub const PR_POLE_HZ_PER_A: f64 = 1.12e13;
+/// Excess factor of the photoreceptor noise over pure photocurrent shot noise (calibrated;
+/// the feedback transistor and the source follower add noise of the same order). Sets how much
+/// noise low light brings: with jAER's defaults a mid-grey wall in low light sits at
+/// θ/σn ≈ 4 (≈ 0.05 noise events/s per pixel and polarity), and the steep v2e law takes it
+/// from there.
+pub const NOISE_EXCESS_FACTOR: f64 = 1.0;
 
 /// Effective charge the refractory transistor must deliver before the pixel leaves reset, in
 /// coulombs (calibrated): T_refr = Q / I_RefrBp. jAER's guesstimate C·V = 20 fF · 0.8 V = 16 fC
 /// gives µs refractory periods, which make the event rate independent of RefrBp — contrary to
-/// hardware (§6.1), where RefrBp moves the rate strongly. Q = 24 pC puts the reference controller's
-/// range (coarse 4, fine 4..57 = 0.76–10.8 nA) at T_refr = 32 ms … 2.2 ms and jAER's default
-/// (4.75 nA) at 5 ms, the scale of the inter-event intervals along moving edges, so the fast loop
-/// can move the rate several-fold. (Equivalently: the in-pixel refractory transistor is a ≈1/1500
-/// copy of the programmed bias.) Because T ∝ 1/I, the rate rises ∝ I in the refractory-limited
-/// regime: on the current-ordered ladder (dense at low current) this is flat over most rungs and
-/// steep near the top — the shape of §6.1.
-pub const REFRACTORY_CHARGE_C: f64 = 24e-12;
+/// hardware (§6.1), where RefrBp moves the rate strongly. Q = 8 pC (≈ 500× jAER's; equivalently
+/// the in-pixel refractory transistor carries ≈ 1/500 of the programmed bias) puts the reference
+/// controller's range (coarse 4, fine 4..57 = 0.76–10.8 nA) at T_refr = 10.5 ms … 0.74 ms and
+/// jAER's default (4.75 nA) at 1.7 ms: long periods cap the bursts along strong edges (the flat
+/// low end of the response), short ones leave the reset incomplete ([`RESET_SETTLE_US`]) and let
+/// edges burst (the steep top).
+pub const REFRACTORY_CHARGE_C: f64 = 8e-12;
+
+/// Settling time constant of the differencing amplifier's reset, µs (calibrated). During the
+/// refractory period the reset switch pulls the memorised level onto the signal; it settles as
+/// e^(−t/τ). A refractory period of a few τ resets fully; a shorter one leaves part of the last
+/// step on the capacitor, so the next event of the same polarity comes early and an edge fires a
+/// burst. This is what makes short refractory periods (high RefrBp) expensive on hardware: the
+/// rate is flat over most of the RefrBp range and climbs steeply at its top (§6.1). With
+/// [`REFRACTORY_CHARGE_C`], the controller's range leaves 0.5 % (fine 4), 43 % (jAER's fine 25)
+/// and 69 % (fine 57) of the step behind.
+pub const RESET_SETTLE_US: f64 = 2000.0;
+
+/// Largest residual a reset can leave (a minimal reset pulse always removes a tenth), so that a
+/// vanishing refractory period makes a pixel ring at its refractory rate instead of forever.
+pub const RESET_RESIDUAL_MAX: f64 = 0.9;
+
+/// Fraction of an event's threshold step still on the differencing capacitor when a refractory
+/// period of `refractory_us` ends, for a reset settling with `settle_us` (0 = ideal reset).
+#[inline]
+pub fn reset_residual(refractory_us: f64, settle_us: f64) -> f64 {
+    if settle_us <= 0.0 {
+        return 0.0;
+    }
+    (-refractory_us / settle_us).exp().min(RESET_RESIDUAL_MAX)
+}
 
 /// Leakage that keeps the refractory period finite when RefrBp is off, amperes (calibrated,
 /// junction-leakage scale): T_refr ≤ Q / 1 pA = 24 s.
@@ -97,8 +134,12 @@ pub struct PixelPhysics {
     pub theta_off: f64,
     /// Nominal refractory period, µs.
     pub refractory_us: f64,
-    /// Bias-limited bandwidth (PrBp and PrSFBp poles in series), Hz.
-    pub bias_bandwidth_hz: f64,
+    /// Reset settling time constant, µs ([`RESET_SETTLE_US`]).
+    pub reset_settle_us: f64,
+    /// Source-follower (PrSFBp) pole, Hz.
+    pub sf_pole_hz: f64,
+    /// Photoreceptor amplifier (PrBp) pole, Hz.
+    pub pr_pole_hz: f64,
     /// PrBp current, amperes.
     pub pr_a: f64,
     /// PrSFBp current, amperes.
@@ -135,7 +176,9 @@ impl PixelPhysics {
             theta_on: theta_on(on_a, diff_a),
             theta_off: theta_off(off_a, diff_a),
             refractory_us: refractory_us(refr_a),
-            bias_bandwidth_hz: bias_bandwidth_hz(pr_a, sf_a),
+            reset_settle_us: RESET_SETTLE_US,
+            sf_pole_hz: SF_POLE_HZ_PER_A * sf_a,
+            pr_pole_hz: PR_POLE_HZ_PER_A * pr_a,
             pr_a,
             sf_a,
             diff_a,
@@ -148,7 +191,13 @@ impl PixelPhysics {
     /// The combined cutoff of a pixel with photocurrent `photo_a` amperes, Hz.
     #[inline]
     pub fn cutoff_hz(&self, photo_a: f64) -> f64 {
-        cutoff_hz(photo_a, self.bias_bandwidth_hz)
+        cutoff_hz(photo_a, self.pr_pole_hz, self.sf_pole_hz)
+    }
+
+    /// Bandwidth of a pixel in bright light (photocurrent → ∞ would leave only the source
+    /// follower; this is the value at 1 pA), Hz — a summary figure for logs.
+    pub fn bright_cutoff_hz(&self) -> f64 {
+        self.cutoff_hz(1e-12)
     }
 
     /// Size of the kick all pixels receive when the biases change from `self` to `new`, ln
@@ -180,28 +229,23 @@ pub fn refractory_us(refr_a: f64) -> f64 {
     REFRACTORY_CHARGE_C / (refr_a.max(0.0) + REFRACTORY_LEAK_A) * 1e6
 }
 
-/// Bias-limited bandwidth: the PrBp and PrSFBp poles in series (time constants add), Hz.
-pub fn bias_bandwidth_hz(pr_a: f64, sf_a: f64) -> f64 {
-    let f_pr = PR_POLE_HZ_PER_A * floor_current(pr_a);
-    let f_sf = SF_POLE_HZ_PER_A * floor_current(sf_a);
-    1.0 / (1.0 / f_pr + 1.0 / f_sf)
-}
-
-/// Combined first-order cutoff: photoreceptor pole (∝ photocurrent) in series with the
-/// bias-limited bandwidth, Hz.
+/// Combined first-order cutoff of a pixel with photocurrent `photo_a`: the photoreceptor loop
+/// √(K_in·I_ph · f_pr) in series with the source follower `sf_pole_hz` (time constants add), Hz.
 #[inline]
-pub fn cutoff_hz(photo_a: f64, bias_bandwidth_hz: f64) -> f64 {
-    let f_ph = PHOTO_POLE_HZ_PER_A * photo_a.max(1e-18);
-    1.0 / (1.0 / f_ph + 1.0 / bias_bandwidth_hz)
+pub fn cutoff_hz(photo_a: f64, pr_pole_hz: f64, sf_pole_hz: f64) -> f64 {
+    let loop_hz = (PHOTO_POLE_HZ_PER_A * photo_a.max(1e-18) * pr_pole_hz.max(1e-9)).sqrt();
+    1.0 / (1.0 / loop_hz + 1.0 / sf_pole_hz.max(1e-9))
 }
 
 /// RMS photoreceptor noise in ln units: photocurrent shot noise 2q·B/I over the first-order
-/// noise bandwidth B = (π/2)·f3dB. With a bias-limited f3dB it rises as light falls (the DVS
-/// "noise paradox", Graça & Delbruck 2021); once the photoreceptor pole dominates
-/// (f3dB ∝ I) it saturates.
+/// noise bandwidth B = (π/2)·f3dB, times [`NOISE_EXCESS_FACTOR`]. The bandwidth falls only as
+/// √I in the dark, so σn rises as light falls (the DVS "noise paradox", Graça & Delbruck 2021),
+/// and more bandwidth means more noise.
 #[inline]
 pub fn shot_noise_sigma(photo_a: f64, cutoff_hz: f64) -> f64 {
-    (core::f64::consts::PI * ELECTRON_CHARGE_C * cutoff_hz / photo_a.max(1e-18)).sqrt()
+    (NOISE_EXCESS_FACTOR * core::f64::consts::PI * ELECTRON_CHARGE_C * cutoff_hz
+        / photo_a.max(1e-18))
+    .sqrt()
 }
 
 /// The v2e cubic fit to Graça & Delbruck 2021 Fig. 3: log10(θ/σn) as a function of
@@ -324,19 +368,32 @@ mod tests {
     fn refractory_is_inverse_in_current() {
         let a = refractory_us(0.76e-9);
         let b = refractory_us(10.8e-9);
-        assert!(a > 20_000.0 && a < 40_000.0, "{a}");
-        assert!(b > 1_500.0 && b < 3_000.0, "{b}");
+        assert!(a > 9_000.0 && a < 12_000.0, "{a}");
+        assert!(b > 600.0 && b < 900.0, "{b}");
+        assert!((a / b - 10.8 / 0.76).abs() < 0.1);
+        // Long periods reset fully, short ones leave a residual, never more than the cap.
+        assert!(reset_residual(a, RESET_SETTLE_US) < 0.01);
+        assert!(reset_residual(b, RESET_SETTLE_US) > 0.6);
+        assert_eq!(reset_residual(0.0, RESET_SETTLE_US), RESET_RESIDUAL_MAX);
+        assert_eq!(reset_residual(0.0, 0.0), 0.0);
         assert!(refractory_us(0.0).is_finite());
     }
 
     #[test]
-    fn bandwidth_is_proportional_to_current_and_photo_pole_slows_dark_pixels() {
-        let f1 = bias_bandwidth_hz(1e-9, 1e-9);
-        let f2 = bias_bandwidth_hz(2e-9, 2e-9);
-        assert!(rel(f2, 2.0 * f1) < 1e-9);
-        let b = 500.0;
-        assert!(cutoff_hz(1e-15, b) < cutoff_hz(1e-13, b));
-        assert!(cutoff_hz(1e-9, b) < b && cutoff_hz(1e-9, b) > 0.99 * b);
+    fn bandwidth_follows_bias_currents_and_dark_pixels_are_slow() {
+        let p = PixelPhysics::from_biases(&BiasSet::jaer_defaults(), CurrentModel::Jaer);
+        assert!((p.sf_pole_hz - 100.0).abs() < 1.0, "{}", p.sf_pole_hz);
+        assert!((p.pr_pole_hz - 200.0).abs() < 2.0, "{}", p.pr_pole_hz);
+        // Mid-grey wall, high light: loop 100 Hz in series with 100 Hz.
+        assert!((p.cutoff_hz(125e-15) - 50.0).abs() < 1.0);
+        assert!(p.cutoff_hz(2e-15) < p.cutoff_hz(125e-15) / 4.0);
+        // Bright light: the source follower limits.
+        assert!(p.cutoff_hz(1e-9) > 0.95 * p.sf_pole_hz);
+        // More PrBp speeds up dark pixels too.
+        assert!(cutoff_hz(2e-15, 2.0 * p.pr_pole_hz, p.sf_pole_hz) > 1.3 * p.cutoff_hz(2e-15));
+        // Poles are linear in their bias currents.
+        let q = PixelPhysics::from_biases(&BiasSet::paper_initial(), CurrentModel::Jaer);
+        assert!(rel(q.sf_pole_hz / p.sf_pole_hz, q.sf_a / p.sf_a) < 1e-9);
     }
 
     #[test]
@@ -377,7 +434,7 @@ mod tests {
         assert!(dim > 100.0 * bright.max(1e-12), "dim {dim} bright {bright}");
         // More bandwidth → more noise at the same light.
         let mut wide = p;
-        wide.bias_bandwidth_hz *= 4.0;
+        wide.pr_pole_hz *= 4.0;
         assert!(shot_noise_rate_hz(&wide, 5e-15, th) > dim);
     }
 

@@ -17,6 +17,7 @@
 
 use wide::f32x8;
 
+use super::physics::reset_residual;
 use super::rng::{hash3, normal_from_bits};
 use crate::events::{Event, PIXELS, Polarity, WIDTH};
 
@@ -30,9 +31,12 @@ pub const MAX_EVENTS_PER_PIXEL_STEP: usize = 256;
 const LANES: usize = 8;
 const _: () = assert!(PIXELS % LANES == 0);
 
-/// Per-pixel state, one entry per pixel in row-major order.
+/// Per-pixel state, one entry per *slot*: pixels stored in the order the scene sampler reads
+/// them (see [`super::scene::SceneSampler::slot_pixels`]); `pixel[q]` is slot q's pixel.
 #[derive(Debug, Clone)]
 pub struct PixelState {
+    /// Pixel index `y · 346 + x` of each slot.
+    pub pixel: Vec<u32>,
     /// Photoreceptor output: low-passed log photocurrent, ln(I / 1 fA).
     pub lp: Vec<f32>,
     /// Input log photocurrent at the last step boundary, ln(I / 1 fA).
@@ -55,6 +59,10 @@ pub struct PixelState {
     pub refr_factor: Vec<f32>,
     /// Fixed-pattern coupling of bias-change transients.
     pub coupling: Vec<f32>,
+    /// Cached τ/h of the photoreceptor for the standard step.
+    pub beta: Vec<f32>,
+    /// Cached e^(−h/τ) for the standard step.
+    pub alpha: Vec<f32>,
 }
 
 /// Streams of the sensor seed for fixed-pattern values.
@@ -88,9 +96,10 @@ pub struct StepParams {
     pub t0_us: f64,
     /// Length, µs.
     pub h_us: f64,
-    /// τ/h contributed by the bias-limited poles: 1 / (2π·h·f_bias).
+    /// τ/h of the source-follower pole: 1 / (2π·h·f_sf).
     pub beta_bias: f32,
-    /// τ/h contributed by the photoreceptor pole per unit photocurrent: multiply by e^(−L).
+    /// τ/h of the photoreceptor loop at 1 fA: multiply by e^(−L/2) (the loop bandwidth grows as
+    /// √I).
     pub beta_photo: f32,
     /// Bias-change transient amplitude at the step start, ln units.
     pub kick0: f32,
@@ -100,6 +109,15 @@ pub struct StepParams {
     pub kick_decay: f32,
     /// Nominal refractory period, µs.
     pub refractory_us: f64,
+    /// Settling time constant of the reset, µs (see [`super::physics::RESET_SETTLE_US`]).
+    pub reset_settle_us: f64,
+    /// The cutoff (τ/h and e^(−h/τ)) of a group is recomputed from its intensity every this many
+    /// steps (1 = every step); it changes slowly because it follows the photocurrent.
+    pub cutoff_refresh_period: u32,
+    /// Which groups refresh their cutoff this step: those with index ≡ phase (mod period).
+    pub cutoff_refresh_phase: u32,
+    /// Recompute every group's cutoff this step (after a bias change).
+    pub cutoff_refresh_all: bool,
 }
 
 /// Counters of the integrator.
@@ -114,12 +132,20 @@ pub struct IntegratorCounts {
 }
 
 impl PixelState {
-    /// State for a sensor with fixed pattern from `sensor_seed`, every pixel at rest at
-    /// log intensity `initial[p]` with its memorised level spread uniformly inside its
-    /// thresholds by `spread(p) ∈ [0, 1)` (a sensor that has been running).
-    pub fn new(sensor_seed: u64, initial: &[f32], spread: impl Fn(usize) -> f32) -> Self {
+    /// State for a sensor with fixed pattern from `sensor_seed`, slot q holding pixel
+    /// `slot_pixel[q]` at rest at log intensity `initial[q]`, its memorised level spread
+    /// uniformly inside its thresholds by `spread(pixel) ∈ [0, 1)` (a sensor that has been
+    /// running). Fixed-pattern values belong to pixels, not slots.
+    pub fn new(
+        sensor_seed: u64,
+        initial: &[f32],
+        slot_pixel: &[u32],
+        spread: impl Fn(usize) -> f32,
+    ) -> Self {
         let n = PIXELS;
+        let px = |q: usize| slot_pixel.get(q).copied().unwrap_or(q as u32) as usize;
         let mut s = Self {
+            pixel: (0..n).map(|q| px(q) as u32).collect(),
             lp: initial.to_vec(),
             input: initial.to_vec(),
             reference: vec![0.0; n],
@@ -128,39 +154,43 @@ impl PixelState {
             refr_rem_us: vec![0.0; n],
             last_event_us: vec![f64::NEG_INFINITY; n],
             mismatch_on: (0..n)
-                .map(|p| {
+                .map(|q| {
                     (super::physics::THETA_MISMATCH_SIGMA
-                        * pattern_normal(sensor_seed, fixed_pattern::THETA_ON, p))
+                        * pattern_normal(sensor_seed, fixed_pattern::THETA_ON, px(q)))
                         as f32
                 })
                 .collect(),
             mismatch_off: (0..n)
-                .map(|p| {
+                .map(|q| {
                     (super::physics::THETA_MISMATCH_SIGMA
-                        * pattern_normal(sensor_seed, fixed_pattern::THETA_OFF, p))
+                        * pattern_normal(sensor_seed, fixed_pattern::THETA_OFF, px(q)))
                         as f32
                 })
                 .collect(),
             refr_factor: (0..n)
-                .map(|p| {
+                .map(|q| {
                     (super::physics::REFRACTORY_MISMATCH_SIGMA
-                        * pattern_normal(sensor_seed, fixed_pattern::REFRACTORY, p))
+                        * pattern_normal(sensor_seed, fixed_pattern::REFRACTORY, px(q)))
                     .exp() as f32
                 })
                 .collect(),
             coupling: (0..n)
-                .map(|p| {
+                .map(|q| {
                     (1.0 + super::physics::TRANSIENT_COUPLING_SPREAD
-                        * pattern_normal(sensor_seed, fixed_pattern::COUPLING, p))
+                        * pattern_normal(sensor_seed, fixed_pattern::COUPLING, px(q)))
                         as f32
                 })
                 .collect(),
+            beta: Vec::new(),
+            alpha: Vec::new(),
         };
+        s.beta = vec![1.0; n];
+        s.alpha = vec![0.0; n];
         s.set_thresholds(0.2, 0.2);
-        for p in 0..n {
-            let u = spread(p);
-            let d = -s.theta_off[p] + u * (s.theta_on[p] + s.theta_off[p]);
-            s.reference[p] = s.lp[p] - 0.9 * d;
+        for q in 0..n {
+            let u = spread(px(q));
+            let d = -s.theta_off[q] + u * (s.theta_on[q] + s.theta_off[q]);
+            s.reference[q] = s.lp[q] - 0.9 * d;
         }
         s
     }
@@ -183,19 +213,22 @@ impl PixelState {
     }
 
     /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
-    /// `self.input` to `next_input`; signal events are appended to `out` (unsorted).
+    /// `self.input` to the new input that `sample(o, &mut lanes)` writes for the 8 pixels from
+    /// `o`; signal events are appended to `out` (unsorted).
     pub fn step(
         &mut self,
         p: &StepParams,
-        next_input: &[f32],
+        mut sample: impl FnMut(usize, &mut [f32; LANES]),
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
         let groups = PIXELS / LANES;
+        let mut next = [0f32; LANES];
         for g in 0..groups {
             let o = g * LANES;
+            sample(o, &mut next);
             let l0 = load(&self.input, o);
-            let l1 = load(next_input, o);
+            let l1 = f32x8::new(next);
             let dl = l1 - l0;
             let big = dl.abs().simd_gt(f32x8::splat(SUBSTEP_LOG_CHANGE));
             let n = if big.any() {
@@ -206,7 +239,17 @@ impl PixelState {
                 1
             };
             if n == 1 {
-                self.group_step(o, p, l0, l1, out, counts);
+                let refresh = p.cutoff_refresh_all
+                    || (g as u32) % p.cutoff_refresh_period.max(1) == p.cutoff_refresh_phase;
+                let (beta, alpha) = if refresh {
+                    let (b, a) = cutoff(p, l0, l1);
+                    store(&mut self.beta, o, b);
+                    store(&mut self.alpha, o, a);
+                    (b, a)
+                } else {
+                    (load(&self.beta, o), load(&self.alpha, o))
+                };
+                self.group_step(o, p, l0, l1, beta, alpha, out, counts);
             } else {
                 let h = p.h_us / n as f64;
                 let decay = (-h / p.kick_tau_us).exp() as f32;
@@ -221,7 +264,8 @@ impl PixelState {
                     let a = l0 + dl * f32x8::splat(k as f32 / n as f32);
                     let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
                     sub.t0_us = p.t0_us + k as f64 * h;
-                    self.group_step(o, &sub, a, b, out, counts);
+                    let (beta, alpha) = cutoff(&sub, a, b);
+                    self.group_step(o, &sub, a, b, beta, alpha, out, counts);
                     sub.kick0 *= decay;
                 }
             }
@@ -229,21 +273,22 @@ impl PixelState {
         }
     }
 
-    /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`.
+    /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`, with cutoff `beta` = τ/h
+    /// and `alpha` = e^(−h/τ).
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn group_step(
         &mut self,
         o: usize,
         p: &StepParams,
         l0: f32x8,
         l1: f32x8,
+        beta: f32x8,
+        alpha: f32x8,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
         let lp0 = load(&self.lp, o);
-        let lm = (l0 + l1) * f32x8::splat(0.5);
-        let beta = f32x8::splat(p.beta_bias) + f32x8::splat(p.beta_photo) * (-lm).exp();
-        let alpha = (-(f32x8::ONE / beta)).exp();
         let bdl = beta * (l1 - l0);
         let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
         let reference = load(&self.reference, o);
@@ -277,6 +322,7 @@ impl PixelState {
                 beta.to_array(),
             );
             let rema = rem.to_array();
+            let alphaa = alpha.to_array();
             for lane in 0..LANES {
                 if bits & (1 << lane) != 0 {
                     let traj = Trajectory {
@@ -287,6 +333,8 @@ impl PixelState {
                             + betaa[lane] as f64 * (l1a[lane] - l0a[lane]) as f64,
                         kick: self.coupling[o + lane] as f64 * p.kick0 as f64,
                         kick_rate: p.h_us / p.kick_tau_us,
+                        alpha: alphaa[lane] as f64,
+                        kick_decay: p.kick_decay as f64,
                     };
                     self.lane_events(o + lane, p, &traj, rema[lane] as f64, out, counts);
                 }
@@ -308,18 +356,23 @@ impl PixelState {
         let theta_on = self.theta_on[px] as f64;
         let theta_off = self.theta_off[px] as f64;
         let refractory = p.refractory_us * self.refr_factor[px] as f64;
+        // Fraction of the last step left on the differencing capacitor after the reset.
+        let residual = reset_residual(refractory, p.reset_settle_us);
         let mut u = 0.0;
         let mut reference = self.reference[px] as f64;
+        // y(0) in closed form.
+        let mut y_u = traj.l0 - traj.beta * traj.dl + traj.a0 + traj.kick;
         if rem_us > 0.0 {
+            // While refractory, `reference` holds the signed residual of the last event.
             u = (rem_us / p.h_us).min(1.0);
-            reference = traj.y(u);
+            y_u = traj.y(u);
+            reference = y_u - reference;
         }
-        let y_end = traj.y(1.0);
+        let y_end = traj.y_end();
         let mut emitted = 0;
         let mut rem_after = 0.0;
         loop {
             // The signal may already be past a threshold at u (a kick, a lowered threshold).
-            let y_u = traj.y(u);
             let hi = y_end.max(y_u);
             let lo = y_end.min(y_u);
             let (level, polarity) = if hi - reference >= theta_on {
@@ -334,25 +387,33 @@ impl PixelState {
                 reference = y_end;
                 break;
             }
-            let uc = traj.crossing(u, level, polarity == Polarity::On);
+            let uc = traj.crossing(u, y_u, y_end, level, polarity == Polarity::On);
             let t_us = p.t0_us + uc * p.h_us;
+            let pixel = self.pixel[px] as usize;
             out.push(Event::new(
                 t_us as u64,
-                (px % WIDTH as usize) as u16,
-                (px / WIDTH as usize) as u16,
+                (pixel % WIDTH as usize) as u16,
+                (pixel / WIDTH as usize) as u16,
                 polarity,
             ));
             emitted += 1;
             counts.events += 1;
             self.last_event_us[px] = t_us;
             let release = uc + refractory / p.h_us;
+            let left = residual
+                * if polarity == Polarity::On {
+                    theta_on
+                } else {
+                    -theta_off
+                };
             if release >= 1.0 {
                 rem_after = (release - 1.0) * p.h_us;
-                reference = level;
+                reference = left;
                 break;
             }
             u = release;
-            reference = traj.y(u);
+            y_u = traj.y(u);
+            reference = y_u - left;
         }
         self.reference[px] = reference as f32;
         self.refr_rem_us[px] = rem_after as f32;
@@ -368,38 +429,57 @@ struct Trajectory {
     a0: f64,
     kick: f64,
     kick_rate: f64,
+    /// e^(−1/β).
+    alpha: f64,
+    /// e^(−h/τ_kick).
+    kick_decay: f64,
 }
 
 impl Trajectory {
     #[inline]
     fn y(&self, u: f64) -> f64 {
-        let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * (-u / self.beta).exp();
+        let x = u / self.beta;
+        // e^(−x) below 1e-13 changes nothing a threshold can see.
+        let decay = if x > 30.0 { 0.0 } else { (-x).exp() };
+        let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         if self.kick != 0.0 {
             v += self.kick * (-u * self.kick_rate).exp();
         }
         v
     }
 
-    /// First u in [`lo`, 1] where y crosses `level` upwards (`up`) or downwards (y(1) is past
-    /// `level` unless y(lo) already is): regula falsi with
-    /// the Illinois modification, a few iterations (the trajectory is smooth and nearly linear
-    /// over a step). Returns `lo` when y(lo) is already past the level (a threshold that moved
-    /// onto the signal, e.g. after a bias change).
-    fn crossing(&self, lo: f64, level: f64, up: bool) -> f64 {
-        let f = |u: f64| {
-            let d = self.y(u) - level;
-            if up { d } else { -d }
-        };
+    /// y(1), from the step's precomputed decays.
+    #[inline]
+    fn y_end(&self) -> f64 {
+        self.l0 + self.dl - self.beta * self.dl + self.a0 * self.alpha + self.kick * self.kick_decay
+    }
+
+    /// First u in [`lo`, 1] where y crosses `level` upwards (`up`) or downwards, given
+    /// y(lo) = `y_lo` and y(1) = `y_hi` (past the level): regula falsi with the Illinois
+    /// modification until the signal is within 1e-6 ln units of the level (the trajectory is
+    /// smooth and nearly linear over a step, so one or two iterations usually do). Returns `lo`
+    /// when y(lo) is already past the level (a threshold that moved onto the signal, e.g. after
+    /// a bias change).
+    fn crossing(&self, lo: f64, y_lo: f64, y_hi: f64, level: f64, up: bool) -> f64 {
+        let sign = if up { 1.0 } else { -1.0 };
+        let f = |u: f64| sign * (self.y(u) - level);
         let (mut a, mut b) = (lo, 1.0);
-        let (mut fa, mut fb) = (f(a), f(b));
+        let (mut fa, mut fb) = (sign * (y_lo - level), sign * (y_hi - level));
         if fa >= 0.0 {
             return lo;
         }
         let mut side = 0;
-        for _ in 0..4 {
-            let c = ((a * fb - b * fa) / (fb - fa)).clamp(a, b);
+        let mut c = b;
+        for _ in 0..6 {
+            c = ((a * fb - b * fa) / (fb - fa)).clamp(a, b);
+            if !c.is_finite() {
+                return b;
+            }
             let fc = f(c);
-            if fc >= 0.0 {
+            if fc.abs() < 1e-6 || b - a < 1e-7 {
+                break;
+            }
+            if fc > 0.0 {
                 b = c;
                 fb = fc;
                 if side == 1 {
@@ -414,17 +494,41 @@ impl Trajectory {
                 }
                 side = -1;
             }
-            if (b - a) < 1e-6 {
-                break;
-            }
         }
-        let c = (a * fb - b * fa) / (fb - fa);
-        if c.is_finite() {
-            c.clamp(lo, 1.0 - 1e-9)
-        } else {
-            b
-        }
+        c.clamp(lo, 1.0 - 1e-9)
     }
+}
+
+/// τ/h and e^(−h/τ) of 8 pixels whose input goes from `l0` to `l1`: the source-follower pole in
+/// series with the photoreceptor loop at the mean photocurrent (1/f3dB = 1/f_sf + 1/√(K·I·f_pr),
+/// see [`super::physics::cutoff_hz`]).
+#[inline]
+fn cutoff(p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
+    let lm = (l0 + l1) * f32x8::splat(0.5);
+    let beta =
+        f32x8::splat(p.beta_bias) + f32x8::splat(p.beta_photo) * fast_exp(lm * f32x8::splat(-0.5));
+    (beta, fast_exp(-(f32x8::ONE / beta)))
+}
+
+/// e^x for 8 lanes, relative error < 1e-5 for x in [−87, 88] (0 below): round-to-nearest
+/// range reduction to 2^f with |f| ≤ 1/2 and the degree-5 Taylor polynomial of 2^f. About a
+/// third of the cost of `f32x8::exp`, whose special-value handling the simulator does not need.
+#[inline]
+pub fn fast_exp(x: f32x8) -> f32x8 {
+    let t =
+        x.clamp(f32x8::splat(-87.0), f32x8::splat(88.0)) * f32x8::splat(core::f32::consts::LOG2_E);
+    let n = t.round();
+    let f = t - n;
+    let c = |v: f32| f32x8::splat(v);
+    let ln2 = core::f32::consts::LN_2;
+    let p = c(ln2.powi(5) / 120.0)
+        .mul_add(f, c(ln2.powi(4) / 24.0))
+        .mul_add(f, c(ln2.powi(3) / 6.0))
+        .mul_add(f, c(ln2 * ln2 / 2.0))
+        .mul_add(f, c(ln2))
+        .mul_add(f, f32x8::ONE);
+    let bits = (n.round_int() + wide::i32x8::splat(127)) << 23;
+    p * wide::bytemuck::cast::<wide::i32x8, f32x8>(bits)
 }
 
 #[inline]
@@ -446,13 +550,29 @@ mod tests {
     /// A state whose pixels all start at log intensity `l`, memorised level equal to it.
     fn flat(l: f32, theta: f64) -> PixelState {
         let init = vec![l; PIXELS];
-        let mut s = PixelState::new(1, &init, |_| 0.5);
+        let slots: Vec<u32> = (0..PIXELS as u32).collect();
+        let mut s = PixelState::new(1, &init, &slots, |_| 0.5);
         s.mismatch_on.iter_mut().for_each(|m| *m = 0.0);
         s.mismatch_off.iter_mut().for_each(|m| *m = 0.0);
         s.refr_factor.iter_mut().for_each(|m| *m = 1.0);
         s.set_thresholds(theta, theta);
         s.reference.copy_from_slice(&init);
         s
+    }
+
+    fn feed(v: &[f32]) -> impl FnMut(usize, &mut [f32; LANES]) + '_ {
+        |o, lanes| lanes.copy_from_slice(&v[o..o + LANES])
+    }
+
+    #[test]
+    fn fast_exp_is_accurate() {
+        for k in -2000..2000 {
+            let x = k as f32 * 0.04;
+            let got = fast_exp(f32x8::splat(x)).to_array()[0];
+            let want = x.exp();
+            assert!(((got - want) / want).abs() < 1e-5, "{x}: {got} vs {want}");
+        }
+        assert!(fast_exp(f32x8::splat(-1000.0)).to_array()[0] < 1e-37);
     }
 
     fn params(h_us: f64, f_bias_hz: f64, refractory_us: f64) -> StepParams {
@@ -466,6 +586,10 @@ mod tests {
             kick_tau_us: 1000.0,
             kick_decay: (-h_us / 1000.0f64).exp() as f32,
             refractory_us,
+            reset_settle_us: 0.0,
+            cutoff_refresh_period: 1,
+            cutoff_refresh_phase: 0,
+            cutoff_refresh_all: true,
         }
     }
 
@@ -478,7 +602,7 @@ mod tests {
             let mut p = params(1000.0, f_bias, refr);
             p.t0_us = k as f64 * 1000.0;
             next[0] += (rate * 1e-3) as f32;
-            s.step(&p, &next, &mut out, &mut c);
+            s.step(&p, feed(&next), &mut out, &mut c);
         }
         out.retain(|e| e.x == 0 && e.y == 0);
         out
@@ -538,7 +662,7 @@ mod tests {
             let mut p = params(h.min(tau_us - t), f, 0.0);
             p.t0_us = t;
             p.beta_bias = (1.0 / (core::f64::consts::TAU * p.h_us * 1e-6 * f)) as f32;
-            s.step(&p, &next, &mut out, &mut c);
+            s.step(&p, feed(&next), &mut out, &mut c);
             t += p.h_us;
         }
         // The jump happened within the first 100 µs, so compare with 1 − e^(−(τ − 50 µs)/τ).
@@ -576,7 +700,7 @@ mod tests {
         p.kick_decay = (-1000.0f64 / 3000.0).exp() as f32;
         let mut out = Vec::new();
         let mut c = IntegratorCounts::default();
-        s.step(&p, &next, &mut out, &mut c);
+        s.step(&p, feed(&next), &mut out, &mut c);
         assert_eq!(out.len(), PIXELS / 2);
         assert!(out.iter().all(|e| e.t_us < 5));
     }

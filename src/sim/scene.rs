@@ -9,6 +9,9 @@
 
 use super::camera::CameraGeometry;
 use super::world::{MIP_LEVELS, World};
+use wide::f32x8;
+
+#[cfg(test)]
 use crate::events::PIXELS;
 
 /// Photocurrent of a white (reflectance 1) surface at light gain 1 ("high" brightness), amperes.
@@ -20,18 +23,26 @@ pub const WHITE_PHOTOCURRENT_A: f64 = 250e-15;
 pub const DARK_CURRENT_A: f64 = 0.5e-15;
 
 /// The log-photocurrent lookup of one traversal.
+///
+/// Texels are stored across-major, along-route innermost (`tex[slab + j · along + i]`), so the
+/// two texels of a lerp share a cache line and a pixel keeps reading the same line for many
+/// steps while the camera moves. Pixels are visited in *slot* order — sorted by the texel they
+/// read — rather than raster order, so one step sweeps the visible texture almost sequentially
+/// (the order stays sorted as the camera moves, since every pixel of a mip level advances by
+/// the same number of texels). [`SceneSampler::slot_pixels`] maps slots to pixels.
 #[derive(Debug, Clone)]
 pub struct SceneSampler {
     tex: Vec<f32>,
+    slot_pixel: Vec<u32>,
     ahead_texels: Vec<f32>,
+    inv_texel: Vec<f32>,
     base: Vec<u32>,
-    stride: Vec<u32>,
-    level: Vec<u8>,
-    inv_texel_m: [f64; MIP_LEVELS],
-    max_i0: [usize; MIP_LEVELS],
     min_log: f32,
     max_log: f32,
 }
+
+/// Camera position along the route in metres, as the sampler wants it.
+pub type Position = f32;
 
 impl SceneSampler {
     /// The sampler for `world` seen through `geometry` at light `gain`.
@@ -42,66 +53,100 @@ impl SceneSampler {
         // Offset of slab (surface, level) in `tex`.
         let mut slab = [[0usize; MIP_LEVELS]; 4];
         let mut inv_texel_m = [0.0; MIP_LEVELS];
-        let mut max_i0 = [usize::MAX; MIP_LEVELS];
         let (mut min_log, mut max_log) = (f32::INFINITY, f32::NEG_INFINITY);
         for (si, levels) in world.surfaces.iter().enumerate() {
             for (l, t) in levels.iter().enumerate().take(MIP_LEVELS) {
                 slab[si][l] = tex.len();
                 inv_texel_m[l] = 1.0 / t.texel_m;
-                max_i0[l] = max_i0[l].min(t.along.saturating_sub(2));
-                for &r in &t.data {
-                    let v = (scale * r as f64 + dark).ln() as f32;
-                    min_log = min_log.min(v);
-                    max_log = max_log.max(v);
-                    tex.push(v);
+                for j in 0..t.across {
+                    for i in 0..t.along {
+                        let r = t.data[i * t.across + j];
+                        let v = (scale * r as f64 + dark).ln() as f32;
+                        min_log = min_log.min(v);
+                        max_log = max_log.max(v);
+                        tex.push(v);
+                    }
                 }
             }
         }
-        let mut ahead_texels = Vec::with_capacity(PIXELS);
-        let mut base = Vec::with_capacity(PIXELS);
-        let mut stride = Vec::with_capacity(PIXELS);
-        let mut level = Vec::with_capacity(PIXELS);
-        for v in &geometry.views {
-            let si = v.surface as usize;
-            let l = (v.level as usize).min(MIP_LEVELS - 1);
-            let t = &world.surfaces[si][l];
-            ahead_texels.push((v.ahead_m * inv_texel_m[l]) as f32);
-            let j = ((v.across_m * inv_texel_m[l]) as usize).min(t.across - 1);
-            base.push((slab[si][l] + j) as u32);
-            stride.push(t.across as u32);
-            level.push(l as u8);
-        }
+        // (texel row start, ahead in texels, inverse texel size) of every pixel, raster order.
+        let lookups: Vec<(u32, f32, f32)> = geometry
+            .views
+            .iter()
+            .map(|v| {
+                let si = v.surface as usize;
+                let l = (v.level as usize).min(MIP_LEVELS - 1);
+                let t = &world.surfaces[si][l];
+                let j = ((v.across_m * inv_texel_m[l]) as usize).min(t.across - 1);
+                (
+                    (slab[si][l] + j * t.along) as u32,
+                    (v.ahead_m * inv_texel_m[l]) as f32,
+                    inv_texel_m[l] as f32,
+                )
+            })
+            .collect();
+        let mut slot_pixel: Vec<u32> = (0..lookups.len() as u32).collect();
+        slot_pixel.sort_by(|&a, &b| {
+            let (x, y) = (lookups[a as usize], lookups[b as usize]);
+            x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)).then(a.cmp(&b))
+        });
+        let ahead_texels = slot_pixel.iter().map(|&p| lookups[p as usize].1).collect();
+        let base = slot_pixel.iter().map(|&p| lookups[p as usize].0).collect();
+        let inv_texel = slot_pixel.iter().map(|&p| lookups[p as usize].2).collect();
         Self {
             tex,
+            slot_pixel,
             ahead_texels,
+            inv_texel,
             base,
-            stride,
-            level,
-            inv_texel_m,
-            max_i0,
             min_log,
             max_log,
         }
     }
 
-    /// Writes every pixel's log photocurrent ln(I / 1 fA) at camera position `s_m` plus the
-    /// common lighting offset `offset` into `out` (length [`PIXELS`]).
-    pub fn sample(&self, s_m: f64, offset: f32, out: &mut [f32]) {
-        let mut s_tex = [0f32; MIP_LEVELS];
-        for (l, v) in s_tex.iter_mut().enumerate() {
-            *v = (s_m.max(0.0) * self.inv_texel_m[l]) as f32;
+    /// The pixel (`y · 346 + x`) of every slot; slots are the order in which the sampler (and
+    /// the pixel state) store pixels.
+    pub fn slot_pixels(&self) -> &[u32] {
+        &self.slot_pixel
+    }
+
+    /// The camera position `s_m` as [`SceneSampler::sample_group`] takes it.
+    pub fn position(&self, s_m: f64) -> Position {
+        s_m.max(0.0) as f32
+    }
+
+    /// Log photocurrent ln(I / 1 fA) of the 8 slots from `o` at `pos`, plus the common lighting
+    /// offset `offset`. Texel coordinates are computed 8-wide; only the texel loads are scalar.
+    #[inline]
+    pub fn sample_group(&self, o: usize, pos: &Position, offset: f32, out: &mut [f32; 8]) {
+        let inv = load(&self.inv_texel, o);
+        let ahead = load(&self.ahead_texels, o);
+        let u = f32x8::splat(*pos).mul_add(inv, ahead);
+        let i0 = u.trunc_int();
+        let f = u - i0.round_float();
+        let idx = (wide::i32x8::new(load_i(&self.base, o)) + i0).to_array();
+        let mut a = [0f32; 8];
+        let mut b = [0f32; 8];
+        for lane in 0..8 {
+            // In bounds by construction (the texture covers route + view distance); `get`
+            // keeps a bad geometry from panicking.
+            let k = idx[lane] as usize;
+            a[lane] = self.tex.get(k).copied().unwrap_or(0.0);
+            b[lane] = self.tex.get(k + 1).copied().unwrap_or(0.0);
         }
-        let n = out.len().min(self.level.len());
-        for p in 0..n {
-            let l = self.level[p] as usize;
-            let u = s_tex[l] + self.ahead_texels[p];
-            let i0 = (u as usize).min(self.max_i0[l]);
-            let f = (u - i0 as f32).clamp(0.0, 1.0);
-            let st = self.stride[p] as usize;
-            let idx = self.base[p] as usize + i0 * st;
-            let a = self.tex[idx];
-            let b = self.tex[idx + st];
-            out[p] = a + f * (b - a) + offset;
+        let a = f32x8::new(a);
+        let b = f32x8::new(b);
+        *out = ((b - a).mul_add(f, a) + f32x8::splat(offset)).to_array();
+    }
+
+    /// Writes every slot's log photocurrent at camera position `s_m` plus `offset` into `out`
+    /// (length [`PIXELS`], slot order).
+    pub fn sample(&self, s_m: f64, offset: f32, out: &mut [f32]) {
+        let pos = self.position(s_m);
+        let mut buf = [0f32; 8];
+        for (g, chunk) in out.chunks_exact_mut(8).enumerate() {
+            self.sample_group(g * 8, &pos, offset, &mut buf);
+            chunk.copy_from_slice(&buf);
         }
     }
 
@@ -109,6 +154,22 @@ impl SceneSampler {
     pub fn log_range(&self) -> (f32, f32) {
         (self.min_log, self.max_log)
     }
+}
+
+#[inline]
+fn load(v: &[f32], o: usize) -> f32x8 {
+    let mut a = [0f32; 8];
+    a.copy_from_slice(&v[o..o + 8]);
+    f32x8::new(a)
+}
+
+#[inline]
+fn load_i(v: &[u32], o: usize) -> [i32; 8] {
+    let mut a = [0i32; 8];
+    for (x, &y) in a.iter_mut().zip(&v[o..o + 8]) {
+        *x = y as i32;
+    }
+    a
 }
 
 #[cfg(test)]

@@ -150,12 +150,12 @@ impl Texture {
     }
 
     /// Multiplies every texel by `f(s, a)` (texel centre in metres).
-    fn modulate(&mut self, f: impl Fn(f64, f64) -> f32) {
+    fn modulate(&mut self, f: impl Fn(f64, f64) -> f64) {
         let t = self.texel_m;
         for i in 0..self.along {
             for j in 0..self.across {
                 let v = f((i as f64 + 0.5) * t, (j as f64 + 0.5) * t);
-                self.data[i * self.across + j] *= v;
+                self.data[i * self.across + j] *= v as f32;
             }
         }
     }
@@ -275,7 +275,18 @@ mod stream {
     pub const FLOOR: u64 = 3;
     pub const CEILING: u64 = 4;
     pub const MOTTLE: u64 = 5;
+    pub const GRAIN: u64 = 200;
 }
+
+/// Relative amplitude of the fine grain of wall paint/plaster (3 cm cells). Surfaces are not
+/// smooth: grain at the centimetre scale is what most DVS events of a moving camera come from
+/// (near surfaces sweep past at tens of pixels per second), and what a slow photoreceptor
+/// filters away first in dim light.
+pub const WALL_GRAIN: f64 = 0.45;
+/// Relative amplitude of the floor's grain (terrazzo/carpet speckle, 2.5 cm cells).
+pub const FLOOR_GRAIN: f64 = 0.6;
+/// Relative amplitude of the ceiling tiles' perforation texture (2 cm cells).
+pub const CEILING_GRAIN: f64 = 0.4;
 
 impl World {
     /// A procedural corridor of `length_m` metres from `seed`.
@@ -363,7 +374,7 @@ fn checked_length(length_m: f64) -> Result<f64, SimError> {
 
 /// Smooth value noise in [-1, 1] with lattice spacing `cell_m`: bilinear between hashed lattice
 /// values (cheap, seeded, and identical for any world length).
-fn value_noise(seed: u64, stream: u64, s: f64, a: f64, cell_m: f64) -> f32 {
+fn value_noise(seed: u64, stream: u64, s: f64, a: f64, cell_m: f64) -> f64 {
     let (x, y) = (s / cell_m, a / cell_m);
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
@@ -374,7 +385,7 @@ fn value_noise(seed: u64, stream: u64, s: f64, a: f64, cell_m: f64) -> f32 {
     };
     let top = v(x0, y0) + fx * (v(x0 + 1.0, y0) - v(x0, y0));
     let bot = v(x0, y0 + 1.0) + fx * (v(x0 + 1.0, y0 + 1.0) - v(x0, y0 + 1.0));
-    (top + fy * (bot - top)) as f32
+    top + fy * (bot - top)
 }
 
 /// Lines of "text": dark bars of random length inside a box, for posters, signs and notices.
@@ -413,7 +424,10 @@ fn wall(seed: u64, which: u64, total: f64) -> Texture {
         }
         s += len;
     }
-    tex.modulate(|s, a| 1.0 + 0.08 * value_noise(seed, stream::MOTTLE + which * 16, s, a, 0.6));
+    tex.modulate(|s, a| {
+        (1.0 + 0.08 * value_noise(seed, stream::MOTTLE + which * 16, s, a, 0.6))
+            * (1.0 + WALL_GRAIN * value_noise(seed, stream::GRAIN + which, s, a, 0.03))
+    });
     // Features along the wall, in route order (own stream: the section pass draws a
     // length-dependent number of values).
     let mut rng = Rng::for_stream(seed, which + 100);
@@ -527,7 +541,7 @@ fn window(tex: &mut Texture, rng: &mut Rng, s: f64) -> f64 {
     tex.fill(s - 0.05, s + w + 0.05, a0 - 0.05, a1 + 0.05, 0.15);
     let glass = rng.range(1.5, 4.0) as f32;
     tex.paint(s, s + w, a0, a1, |ss, aa| {
-        glass * (1.0 + 0.3 * value_noise(0xD00D, 7, ss, aa, 0.25))
+        glass * (1.0 + 0.3 * value_noise(0xD00D, 7, ss, aa, 0.25)) as f32
     });
     let panes = rng.below(3) + 2;
     for p in 1..panes {
@@ -580,7 +594,10 @@ fn floor(seed: u64, total: f64) -> Texture {
         }
         s += len;
     }
-    tex.modulate(|s, a| 1.0 + 0.15 * value_noise(seed, stream::MOTTLE + 64, s, a, 0.4));
+    tex.modulate(|s, a| {
+        (1.0 + 0.15 * value_noise(seed, stream::MOTTLE + 64, s, a, 0.4))
+            * (1.0 + FLOOR_GRAIN * value_noise(seed, stream::GRAIN + 8, s, a, 0.025))
+    });
     let mut rng = Rng::for_stream(seed, stream::FLOOR + 100);
     let mut s = rng.range(0.5, 3.0);
     while s < total {
@@ -621,7 +638,10 @@ fn ceiling(seed: u64, total: f64) -> Texture {
         tex.fill(0.0, total, a, a + 0.024, 0.5);
         a += 0.6;
     }
-    tex.modulate(|s, a| 1.0 + 0.05 * value_noise(seed, stream::MOTTLE + 80, s, a, 0.5));
+    tex.modulate(|s, a| {
+        (1.0 + 0.05 * value_noise(seed, stream::MOTTLE + 80, s, a, 0.5))
+            * (1.0 + CEILING_GRAIN * value_noise(seed, stream::GRAIN + 9, s, a, 0.02))
+    });
     let mut s = rng.range(0.5, 2.5);
     while s < total {
         let on = rng.chance(0.9);
