@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bias;
+mod sim;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
 #[derive(Debug, Parser)]
@@ -18,6 +19,8 @@ struct Cli {
 enum Command {
     /// Inspect bias sets and convert currents to bias words.
     Bias(bias::Args),
+    /// Simulate the DAVIS346 driving down a corridor; print the event rate per 300 ms window.
+    Sim(sim::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -26,6 +29,7 @@ pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
         Command::Bias(args) => bias::run(args),
+        Command::Sim(args) => sim::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

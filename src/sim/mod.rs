@@ -78,7 +78,7 @@ pub enum Brightness {
     High,
     /// Three stops closed: gain 1/8.
     Medium,
-    /// Six stops closed: gain 1/64 (a mid-grey wall gives 2 fA, dark surfaces approach the dark
+    /// Seven stops closed: gain 1/128 (a mid-grey wall gives 1 fA, dark surfaces approach the dark
     /// current; with jAER's default biases most signal events are lost).
     Low,
     /// Any other gain (> 0).
@@ -91,7 +91,7 @@ impl Brightness {
         match self {
             Brightness::High => 1.0,
             Brightness::Medium => 1.0 / 8.0,
-            Brightness::Low => 1.0 / 64.0,
+            Brightness::Low => 1.0 / 128.0,
             Brightness::Gain(g) => g,
         }
     }
@@ -493,6 +493,8 @@ impl Simulator {
         self.phys = phys;
         self.cutoff_stale = true;
         self.pixels.set_thresholds(phys.theta_on, phys.theta_off);
+        self.pixels
+            .set_refractory(phys.refractory_us, phys.reset_settle_us);
         let (lo, hi) = self.sampler.log_range();
         let flick = self.lighting.max_abs_offset();
         self.noise.retune(
@@ -530,8 +532,6 @@ impl Simulator {
             kick0: self.kick,
             kick_tau_us: TRANSIENT_SETTLE_US,
             kick_decay: kick_decay as f32,
-            refractory_us: self.phys.refractory_us,
-            reset_settle_us: self.phys.reset_settle_us,
             cutoff_refresh_period: self.cutoff_refresh_period(),
             cutoff_refresh_phase: (self.now_us / self.config.step_us as u64
                 % self.cutoff_refresh_period() as u64) as u32,

@@ -18,7 +18,6 @@
 //!
 //! All noise events obey the pixel's refractory period.
 
-use super::physics::reset_residual;
 use super::physics::{
     LEAK_HZ_FLOOR, LEAK_HZ_PER_GAIN, LEAK_SPREAD_DECADES, LEAK_THETA_REF, NoiseTable, PixelPhysics,
 };
@@ -160,7 +159,7 @@ impl NoiseProcesses {
     }
 
     /// Emits the noise events of the step [`t0_us`, `t1_us`) into `out` and updates the pixels
-    /// they reset. `phys` gives the bandwidth; `photo_a(p)` the pixel's photocurrent; `kick` the
+    /// they reset. `phys` gives the bandwidth (the photocurrent is the pixel's input); `kick` the
     /// transient amplitude at the step end.
     #[allow(clippy::too_many_arguments)]
     pub fn step(
@@ -193,7 +192,7 @@ impl NoiseProcesses {
             let rate = self.table.rate_hz(phys, photo_a, theta as f64);
             if self.rng.unit() * max < rate {
                 let pol = if on { Polarity::On } else { Polarity::Off };
-                if fire(pixels, p, t, t1_us, phys, kick, pol, out) {
+                if fire(pixels, p, t, t1_us, kick, pol, out) {
                     counts.shot += 1;
                 } else {
                     counts.refractory_suppressed += 1;
@@ -209,7 +208,7 @@ impl NoiseProcesses {
             let rate = self.leak_hz * 10f64.powf(LEAK_SPREAD_DECADES * spread) * LEAK_THETA_REF
                 / pixels.theta_on[p] as f64;
             if self.rng.unit() * self.leak_max_hz < rate {
-                if fire(pixels, p, t, t1_us, phys, kick, Polarity::On, out) {
+                if fire(pixels, p, t, t1_us, kick, Polarity::On, out) {
                     counts.leak += 1;
                 } else {
                     counts.refractory_suppressed += 1;
@@ -228,7 +227,7 @@ impl NoiseProcesses {
                     Polarity::Off
                 };
                 self.hot[k].next_us = self.next_time(self.hot[k].next_us, rate);
-                if fire(pixels, p, t, t1_us, phys, kick, polarity, out) {
+                if fire(pixels, p, t, t1_us, kick, polarity, out) {
                     counts.hot += 1;
                 } else {
                     counts.refractory_suppressed += 1;
@@ -246,12 +245,11 @@ fn fire(
     p: usize,
     t_us: f64,
     t1_us: f64,
-    phys: &PixelPhysics,
     kick: f32,
     polarity: Polarity,
     out: &mut Vec<Event>,
 ) -> bool {
-    let refractory = phys.refractory_us * pixels.refr_factor[p] as f64;
+    let refractory = pixels.refractory_us[p] as f64;
     let last = pixels.last_event_us[p];
     if last > t_us || t_us < last + refractory {
         return false;
@@ -268,7 +266,7 @@ fn fire(
         Polarity::On => pixels.theta_on[p],
         Polarity::Off => -pixels.theta_off[p],
     };
-    let left = theta * reset_residual(refractory, phys.reset_settle_us) as f32;
+    let left = theta * pixels.residual[p];
     let rem = ((t_us + refractory) - t1_us).max(0.0) as f32;
     pixels.refr_rem_us[p] = rem;
     // Refractory past the step end: keep the residual for the release (see the pixel path);

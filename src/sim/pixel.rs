@@ -59,6 +59,10 @@ pub struct PixelState {
     pub refr_factor: Vec<f32>,
     /// Fixed-pattern coupling of bias-change transients.
     pub coupling: Vec<f32>,
+    /// Refractory period of each pixel (nominal × mismatch), µs.
+    pub refractory_us: Vec<f32>,
+    /// Fraction of an event's step left after each pixel's reset ([`reset_residual`]).
+    pub residual: Vec<f32>,
     /// Cached τ/h of the photoreceptor for the standard step.
     pub beta: Vec<f32>,
     /// Cached e^(−h/τ) for the standard step.
@@ -107,10 +111,6 @@ pub struct StepParams {
     pub kick_tau_us: f64,
     /// e^(−h/τ_kick): the transient's decay over this (sub-)step.
     pub kick_decay: f32,
-    /// Nominal refractory period, µs.
-    pub refractory_us: f64,
-    /// Settling time constant of the reset, µs (see [`super::physics::RESET_SETTLE_US`]).
-    pub reset_settle_us: f64,
     /// The cutoff (τ/h and e^(−h/τ)) of a group is recomputed from its intensity every this many
     /// steps (1 = every step); it changes slowly because it follows the photocurrent.
     pub cutoff_refresh_period: u32,
@@ -181,9 +181,12 @@ impl PixelState {
                         as f32
                 })
                 .collect(),
+            refractory_us: Vec::new(),
+            residual: Vec::new(),
             beta: Vec::new(),
             alpha: Vec::new(),
         };
+        s.set_refractory(0.0, 0.0);
         s.beta = vec![1.0; n];
         s.alpha = vec![0.0; n];
         s.set_thresholds(0.2, 0.2);
@@ -206,6 +209,17 @@ impl PixelState {
         }
     }
 
+    /// Applies a nominal refractory period (µs) and reset settling time (µs) to every pixel.
+    pub fn set_refractory(&mut self, refractory_us: f64, settle_us: f64) {
+        self.refractory_us.clear();
+        self.residual.clear();
+        for &f in &self.refr_factor {
+            let t = refractory_us * f as f64;
+            self.refractory_us.push(t as f32);
+            self.residual.push(reset_residual(t, settle_us) as f32);
+        }
+    }
+
     /// Smallest ON and OFF thresholds in the array, ln units.
     pub fn min_thresholds(&self) -> (f32, f32) {
         let m = |v: &[f32]| v.iter().copied().fold(f32::INFINITY, f32::min);
@@ -224,6 +238,8 @@ impl PixelState {
     ) {
         let groups = PIXELS / LANES;
         let mut next = [0f32; LANES];
+        let period = p.cutoff_refresh_period.max(1);
+        let mut phase = 0u32;
         for g in 0..groups {
             let o = g * LANES;
             sample(o, &mut next);
@@ -239,8 +255,7 @@ impl PixelState {
                 1
             };
             if n == 1 {
-                let refresh = p.cutoff_refresh_all
-                    || (g as u32) % p.cutoff_refresh_period.max(1) == p.cutoff_refresh_phase;
+                let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
                 let (beta, alpha) = if refresh {
                     let (b, a) = cutoff(p, l0, l1);
                     store(&mut self.beta, o, b);
@@ -270,6 +285,7 @@ impl PixelState {
                 }
             }
             store(&mut self.input, o, l1);
+            phase = if phase + 1 == period { 0 } else { phase + 1 };
         }
     }
 
@@ -355,9 +371,9 @@ impl PixelState {
     ) {
         let theta_on = self.theta_on[px] as f64;
         let theta_off = self.theta_off[px] as f64;
-        let refractory = p.refractory_us * self.refr_factor[px] as f64;
+        let refractory = self.refractory_us[px] as f64;
         // Fraction of the last step left on the differencing capacitor after the reset.
-        let residual = reset_residual(refractory, p.reset_settle_us);
+        let residual = self.residual[px] as f64;
         let mut u = 0.0;
         let mut reference = self.reference[px] as f64;
         // y(0) in closed form.
@@ -468,6 +484,17 @@ impl Trajectory {
         if fa >= 0.0 {
             return lo;
         }
+        // Where the trajectory is this straight, the secant is the answer: the error of linear
+        // interpolation is at most curvature · Δu² / 8.
+        let x = lo / self.beta;
+        let bend = if x > 30.0 {
+            0.0
+        } else {
+            self.a0.abs() * (-x).exp() / (self.beta * self.beta)
+        } + self.kick.abs() * self.kick_rate * self.kick_rate;
+        if bend * (1.0 - lo) * (1.0 - lo) < 8e-6 {
+            return ((a * fb - b * fa) / (fb - fa)).clamp(lo, 1.0 - 1e-9);
+        }
         let mut side = 0;
         let mut c = b;
         for _ in 0..6 {
@@ -575,7 +602,7 @@ mod tests {
         assert!(fast_exp(f32x8::splat(-1000.0)).to_array()[0] < 1e-37);
     }
 
-    fn params(h_us: f64, f_bias_hz: f64, refractory_us: f64) -> StepParams {
+    fn params(h_us: f64, f_bias_hz: f64) -> StepParams {
         let h_s = h_us * 1e-6;
         StepParams {
             t0_us: 0.0,
@@ -585,8 +612,6 @@ mod tests {
             kick0: 0.0,
             kick_tau_us: 1000.0,
             kick_decay: (-h_us / 1000.0f64).exp() as f32,
-            refractory_us,
-            reset_settle_us: 0.0,
             cutoff_refresh_period: 1,
             cutoff_refresh_phase: 0,
             cutoff_refresh_all: true,
@@ -595,11 +620,12 @@ mod tests {
 
     /// Drives pixel 0 with a ramp of `rate` ln units/s for `ms` steps of 1 ms.
     fn ramp(s: &mut PixelState, rate: f64, ms: usize, f_bias: f64, refr: f64) -> Vec<Event> {
+        s.set_refractory(refr, 0.0);
         let mut out = Vec::new();
         let mut c = IntegratorCounts::default();
         let mut next = s.input.clone();
         for k in 0..ms {
-            let mut p = params(1000.0, f_bias, refr);
+            let mut p = params(1000.0, f_bias);
             p.t0_us = k as f64 * 1000.0;
             next[0] += (rate * 1e-3) as f32;
             s.step(&p, feed(&next), &mut out, &mut c);
@@ -659,7 +685,7 @@ mod tests {
         let mut t = 0.0;
         let h = 100.0f64;
         while t < tau_us - 1e-9 {
-            let mut p = params(h.min(tau_us - t), f, 0.0);
+            let mut p = params(h.min(tau_us - t), f);
             p.t0_us = t;
             p.beta_bias = (1.0 / (core::f64::consts::TAU * p.h_us * 1e-6 * f)) as f32;
             s.step(&p, feed(&next), &mut out, &mut c);
@@ -694,7 +720,7 @@ mod tests {
         }
         s.coupling.iter_mut().for_each(|c| *c = 1.0);
         let next = s.input.clone();
-        let mut p = params(1000.0, 1e3, 0.0);
+        let mut p = params(1000.0, 1e3);
         p.kick0 = 0.1;
         p.kick_tau_us = 3000.0;
         p.kick_decay = (-1000.0f64 / 3000.0).exp() as f32;
