@@ -138,7 +138,7 @@ fn lower_thresholds_give_more_events_and_more_noise() {
             lower,
             BiasAddress::OffBn,
             off.coarse,
-            (off.fine + 5).min(255),
+            off.fine.saturating_add(5),
         );
     }
     let (r0, s0) = rate(Brightness::Low, base);

@@ -51,6 +51,11 @@ use world::{WallImage, World};
 /// recomputed at once.
 pub const CUTOFF_REFRESH_US: u32 = 4000;
 
+/// Largest lateral offset drawn for a traversal, metres: the path-following repeatability of a
+/// robot driving a mapped route. Larger offsets are allowed explicitly; they change what every
+/// wall pixel sees (a wall 5 % nearer shifts its texture by 5 % of the viewing distance).
+pub const MAX_DRAWN_LATERAL_M: f64 = 0.05;
+
 /// What can go wrong building or driving a simulator.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
@@ -141,7 +146,7 @@ pub struct SimConfig {
     /// Where along the route the traversal starts, metres.
     pub start_m: f64,
     /// Camera offset from the corridor centre, metres (positive = right); `None` draws it
-    /// uniformly in ±0.15 m from the noise seed.
+    /// uniformly in ±[`MAX_DRAWN_LATERAL_M`] from the noise seed.
     pub lateral_offset_m: Option<f64>,
     /// Slow lamp brightness variation on/off.
     pub flicker: bool,
@@ -274,7 +279,7 @@ impl Simulator {
         let mut lat_rng = Rng::for_stream(config.noise_seed, stream::LATERAL);
         let lateral = config
             .lateral_offset_m
-            .unwrap_or_else(|| lat_rng.range(-0.15, 0.15));
+            .unwrap_or_else(|| lat_rng.range(-MAX_DRAWN_LATERAL_M, MAX_DRAWN_LATERAL_M));
         let geometry = CameraGeometry::new(lateral);
         let gain = config.brightness.gain();
         let sampler = SceneSampler::new(&world, &geometry, gain);

@@ -10,9 +10,9 @@
 //! - **Shot noise** (both polarities): rate f3dB · G(θ/σn) with σn the photocurrent shot noise
 //!   over the pixel bandwidth (see [`super::physics::shot_noise_sigma`]). After a noise event the
 //!   memorised level is reset to the photoreceptor output (v2e's convention).
-//! - **Leak** (ON): a drift of the memorised level that fires at [`super::physics::LEAK_HZ_FLOOR`]
-//!   + gain · [`super::physics::LEAK_HZ_PER_GAIN`] per pixel at θ_ON = 0.2, ∝ 1/θ_ON, log-normal
-//!   spread across pixels. (A drift is deterministic per pixel; its phase is random across
+//! - **Leak** (ON): a drift of the memorised level that fires at
+//!   [`super::physics::LEAK_HZ_FLOOR`] plus gain times [`super::physics::LEAK_HZ_PER_GAIN`] per
+//!   pixel at θ_ON = 0.2, ∝ 1/θ_ON, log-normal spread across pixels. (A drift is deterministic per pixel; its phase is random across
 //!   pixels, so a Poisson process of the same rate gives the same array statistics.)
 //! - **Hot pixels**: a few pixels (fixed by the sensor seed) with leak rates 10–1000× higher.
 //!
@@ -94,7 +94,7 @@ impl NoiseProcesses {
             })
             .collect();
         Self {
-            rng: Rng::for_stream(noise_seed, 0x401_5E),
+            rng: Rng::for_stream(noise_seed, 0x4015E),
             table: NoiseTable::new(),
             enabled,
             shot_max_on_hz: 0.0,

@@ -201,7 +201,9 @@ impl PixelPhysics {
     }
 
     /// Size of the kick all pixels receive when the biases change from `self` to `new`, ln
-    /// units (signed). RefrBp only gates the reset and does not couple.
+    /// units (a magnitude: each changed bias adds TRANSIENT_COUPLING · |ln(I_new/I_old)|; the
+    /// kick rises at once and settles over [`TRANSIENT_SETTLE_US`], firing ON then OFF events).
+    /// RefrBp only gates the reset and does not couple.
     pub fn transient_kick(&self, new: &PixelPhysics) -> f64 {
         let l = |a: f64, b: f64| (b / a).ln().abs();
         TRANSIENT_COUPLING

@@ -29,7 +29,7 @@ pub const MAX_SUBSTEPS: usize = 16;
 pub const MAX_EVENTS_PER_PIXEL_STEP: usize = 256;
 
 const LANES: usize = 8;
-const _: () = assert!(PIXELS % LANES == 0);
+const _: () = assert!(PIXELS.is_multiple_of(LANES));
 
 /// Per-pixel state, one entry per *slot*: pixels stored in the order the scene sampler reads
 /// them (see [`super::scene::SceneSampler::slot_pixels`]); `pixel[q]` is slot q's pixel.
@@ -470,59 +470,46 @@ impl Trajectory {
         self.l0 + self.dl - self.beta * self.dl + self.a0 * self.alpha + self.kick * self.kick_decay
     }
 
-    /// First u in [`lo`, 1] where y crosses `level` upwards (`up`) or downwards, given
-    /// y(lo) = `y_lo` and y(1) = `y_hi` (past the level): regula falsi with the Illinois
-    /// modification until the signal is within 1e-6 ln units of the level (the trajectory is
-    /// smooth and nearly linear over a step, so one or two iterations usually do). Returns `lo`
-    /// when y(lo) is already past the level (a threshold that moved onto the signal, e.g. after
-    /// a bias change).
+    /// y(u) and dy/du together (one exponential).
+    #[inline]
+    fn y_and_slope(&self, u: f64) -> (f64, f64) {
+        let x = u / self.beta;
+        let decay = if x > 30.0 { 0.0 } else { (-x).exp() };
+        let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
+        let mut d = self.dl - self.a0 / self.beta * decay;
+        if self.kick != 0.0 {
+            let k = self.kick * (-u * self.kick_rate).exp();
+            v += k;
+            d -= k * self.kick_rate;
+        }
+        (v, d)
+    }
+
+    /// First u in [`lo`, 1] where y crosses `level`, given y(lo) = `y_lo` and y(1) = `y_hi` on
+    /// either side of it: the secant as first guess, then Newton steps on the exact trajectory
+    /// until the signal is within 1e-6 ln units of the level (the trajectory is smooth and nearly
+    /// linear over a step, so one step usually does). Returns `lo` when y(lo) is already past the
+    /// level (a threshold that moved onto the signal, e.g. after a bias change).
     fn crossing(&self, lo: f64, y_lo: f64, y_hi: f64, level: f64, up: bool) -> f64 {
         let sign = if up { 1.0 } else { -1.0 };
-        let f = |u: f64| sign * (self.y(u) - level);
-        let (mut a, mut b) = (lo, 1.0);
-        let (mut fa, mut fb) = (sign * (y_lo - level), sign * (y_hi - level));
+        let (fa, fb) = (sign * (y_lo - level), sign * (y_hi - level));
         if fa >= 0.0 {
             return lo;
         }
-        // Where the trajectory is this straight, the secant is the answer: the error of linear
-        // interpolation is at most curvature · Δu² / 8.
-        let x = lo / self.beta;
-        let bend = if x > 30.0 {
-            0.0
-        } else {
-            self.a0.abs() * (-x).exp() / (self.beta * self.beta)
-        } + self.kick.abs() * self.kick_rate * self.kick_rate;
-        if bend * (1.0 - lo) * (1.0 - lo) < 8e-6 {
-            return ((a * fb - b * fa) / (fb - fa)).clamp(lo, 1.0 - 1e-9);
-        }
-        let mut side = 0;
-        let mut c = b;
-        for _ in 0..6 {
-            c = ((a * fb - b * fa) / (fb - fa)).clamp(a, b);
-            if !c.is_finite() {
-                return b;
-            }
-            let fc = f(c);
-            if fc.abs() < 1e-6 || b - a < 1e-7 {
+        let mut u = (lo + (1.0 - lo) * (-fa) / (fb - fa)).clamp(lo, 1.0);
+        for _ in 0..3 {
+            let (v, d) = self.y_and_slope(u);
+            let f = v - level;
+            if f.abs() < 1e-6 || d == 0.0 {
                 break;
             }
-            if fc > 0.0 {
-                b = c;
-                fb = fc;
-                if side == 1 {
-                    fa *= 0.5;
-                }
-                side = 1;
-            } else {
-                a = c;
-                fa = fc;
-                if side == -1 {
-                    fb *= 0.5;
-                }
-                side = -1;
+            let next = u - f / d;
+            if !next.is_finite() {
+                break;
             }
+            u = next.clamp(lo, 1.0);
         }
-        c.clamp(lo, 1.0 - 1e-9)
+        u.clamp(lo, 1.0 - 1e-9)
     }
 }
 
