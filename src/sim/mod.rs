@@ -558,7 +558,6 @@ impl Simulator {
         self.noise.step(
             t0,
             t1_us as f64,
-            &self.phys,
             &mut self.pixels,
             self.kick,
             self.config.sensor_seed,

@@ -55,6 +55,14 @@ struct HotPixel {
 pub struct NoiseProcesses {
     rng: Rng,
     table: NoiseTable,
+    /// G(θ/σn) tabulated linearly in θ/σn (index = ratio / RATIO_STEP).
+    g_by_ratio: Vec<f32>,
+    /// Cutoff (Hz) and 1/σn of the current biases at ln(I/1 fA) = `lut_l0 + i · LUT_STEP`.
+    lut_cutoff: Vec<f32>,
+    lut_inv_sigma: Vec<f32>,
+    lut_l0: f32,
+    /// Per-slot leak-rate factor (log-normal fixed pattern).
+    leak_factor: Vec<f32>,
     enabled: bool,
     shot_max_on_hz: f64,
     shot_max_off_hz: f64,
@@ -67,6 +75,12 @@ pub struct NoiseProcesses {
 
 /// Largest per-pixel leak factor used (4σ of the log-normal spread).
 const LEAK_FACTOR_MAX_SIGMA: f64 = 4.0;
+/// Resolution of the θ/σn table.
+const RATIO_STEP: f32 = 0.005;
+/// θ/σn above which noise is taken as 0 (G < 1e-12 there).
+const RATIO_MAX: f32 = 30.0;
+/// Resolution of the per-intensity cutoff/σn table, ln units.
+const LUT_STEP: f32 = 0.02;
 
 impl NoiseProcesses {
     /// Noise for a sensor with fixed pattern `sensor_seed`, randomness from `noise_seed`, light
@@ -93,9 +107,26 @@ impl NoiseProcesses {
                 next_us: f64::INFINITY,
             })
             .collect();
+        let table = NoiseTable::new();
+        let g_by_ratio = (0..=(RATIO_MAX / RATIO_STEP) as usize)
+            .map(|i| table.g(i as f64 * RATIO_STEP as f64) as f32)
+            .collect();
+        let leak_factor = slot_pixel
+            .iter()
+            .map(|&p| {
+                let z = pattern_normal(sensor_seed, fixed_pattern::LEAK, p as usize)
+                    .clamp(-LEAK_FACTOR_MAX_SIGMA, LEAK_FACTOR_MAX_SIGMA);
+                10f64.powf(LEAK_SPREAD_DECADES * z) as f32
+            })
+            .collect();
         Self {
             rng: Rng::for_stream(noise_seed, 0x4015E),
-            table: NoiseTable::new(),
+            table,
+            g_by_ratio,
+            lut_cutoff: Vec::new(),
+            lut_inv_sigma: Vec::new(),
+            lut_l0: 0.0,
+            leak_factor,
             enabled,
             shot_max_on_hz: 0.0,
             shot_max_off_hz: 0.0,
@@ -128,10 +159,18 @@ impl NoiseProcesses {
         }
         let (th_on, th_off) = pixels.min_thresholds();
         let (mut on, mut off) = (0.0f64, 0.0f64);
-        let (l_lo, l_hi) = (photo_min_a.ln(), photo_max_a.ln());
-        let n = 400;
-        for i in 0..=n {
-            let i_a = (l_lo + (l_hi - l_lo) * i as f64 / n as f64).exp();
+        // Tabulate cutoff and σn over the scene's intensities, ln(I / 1 fA).
+        let (l_lo, l_hi) = ((photo_min_a / 1e-15).ln(), (photo_max_a / 1e-15).ln());
+        let n = (((l_hi - l_lo) / LUT_STEP as f64).ceil() as usize).max(1);
+        self.lut_l0 = l_lo as f32;
+        self.lut_cutoff.clear();
+        self.lut_inv_sigma.clear();
+        for i in 0..=n + 1 {
+            let i_a = (l_lo + i as f64 * LUT_STEP as f64).exp() * 1e-15;
+            let f = phys.cutoff_hz(i_a);
+            self.lut_cutoff.push(f as f32);
+            self.lut_inv_sigma
+                .push((1.0 / super::physics::shot_noise_sigma(i_a, f)) as f32);
             on = on.max(self.table.rate_hz(phys, i_a, th_on as f64));
             off = off.max(self.table.rate_hz(phys, i_a, th_off as f64));
         }
@@ -150,6 +189,30 @@ impl NoiseProcesses {
         }
     }
 
+    /// Shot-noise rate of one polarity (Hz) of a pixel at log intensity `l` (ln(I / 1 fA)) with
+    /// threshold `theta`, from the tables (linear in intensity, nearest in θ/σn).
+    #[inline]
+    fn shot_rate_hz(&self, l: f32, theta: f32) -> f32 {
+        let u = ((l - self.lut_l0) / LUT_STEP).max(0.0);
+        let i = u as usize;
+        let f = u - i as f32;
+        let at = |v: &[f32], k: usize| v.get(k).or(v.last()).copied().unwrap_or(0.0);
+        let cutoff =
+            at(&self.lut_cutoff, i) + f * (at(&self.lut_cutoff, i + 1) - at(&self.lut_cutoff, i));
+        let inv_sigma = at(&self.lut_inv_sigma, i)
+            + f * (at(&self.lut_inv_sigma, i + 1) - at(&self.lut_inv_sigma, i));
+        let ratio = theta * inv_sigma;
+        if ratio >= RATIO_MAX {
+            return 0.0;
+        }
+        cutoff
+            * self
+                .g_by_ratio
+                .get((ratio / RATIO_STEP) as usize)
+                .copied()
+                .unwrap_or(0.0)
+    }
+
     fn next_time(&mut self, now_us: f64, rate_hz: f64) -> f64 {
         if rate_hz > 0.0 {
             now_us + self.rng.exponential(1e6 / rate_hz)
@@ -159,14 +222,13 @@ impl NoiseProcesses {
     }
 
     /// Emits the noise events of the step [`t0_us`, `t1_us`) into `out` and updates the pixels
-    /// they reset. `phys` gives the bandwidth (the photocurrent is the pixel's input); `kick` the
+    /// they reset (rates from the tables of the last [`NoiseProcesses::retune`]); `kick` is the
     /// transient amplitude at the step end.
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
         t0_us: f64,
         t1_us: f64,
-        phys: &PixelPhysics,
         pixels: &mut PixelState,
         kick: f32,
         sensor_seed: u64,
@@ -188,8 +250,7 @@ impl NoiseProcesses {
             } else {
                 (pixels.theta_off[p], self.shot_max_off_hz)
             };
-            let photo_a = (pixels.input[p] as f64).exp() * 1e-15;
-            let rate = self.table.rate_hz(phys, photo_a, theta as f64);
+            let rate = self.shot_rate_hz(pixels.input[p], theta) as f64;
             if self.rng.unit() * max < rate {
                 let pol = if on { Polarity::On } else { Polarity::Off };
                 if fire(pixels, p, t, t1_us, kick, pol, out) {
@@ -203,9 +264,7 @@ impl NoiseProcesses {
             let t = self.next_leak_us.max(t0_us);
             self.next_leak_us = self.next_time(self.next_leak_us, self.leak_max_hz * PIXELS as f64);
             let p = self.rng.below(PIXELS as u64) as usize;
-            let spread = pattern_normal(sensor_seed, fixed_pattern::LEAK, pixels.pixel[p] as usize)
-                .clamp(-LEAK_FACTOR_MAX_SIGMA, LEAK_FACTOR_MAX_SIGMA);
-            let rate = self.leak_hz * 10f64.powf(LEAK_SPREAD_DECADES * spread) * LEAK_THETA_REF
+            let rate = self.leak_hz * self.leak_factor[p] as f64 * LEAK_THETA_REF
                 / pixels.theta_on[p] as f64;
             if self.rng.unit() * self.leak_max_hz < rate {
                 if fire(pixels, p, t, t1_us, kick, Polarity::On, out) {
