@@ -19,5 +19,6 @@ pub mod events;
 pub mod groundtruth;
 pub mod recording;
 pub mod runtime;
+pub mod sim;
 pub mod source;
 pub mod vpr;

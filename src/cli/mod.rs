@@ -8,6 +8,7 @@ mod bias;
 mod decode;
 mod devices;
 mod record;
+mod sim;
 mod vpr;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
@@ -30,6 +31,8 @@ enum Command {
     Decode(decode::Args),
     /// Place recognition: descriptors and distance matrices on NumPy arrays.
     Vpr(vpr::Args),
+    /// Simulate the DAVIS346 driving down a corridor; print the event rate per 300 ms window.
+    Sim(sim::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -42,6 +45,7 @@ pub fn main() -> ExitCode {
         Command::Record(args) => record::run(args),
         Command::Decode(args) => decode::run(args),
         Command::Vpr(args) => vpr::run(args),
+        Command::Sim(args) => sim::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
