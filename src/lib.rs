@@ -14,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod aedat;
+pub mod control;
 pub mod davis346;
 pub mod events;
 pub mod groundtruth;

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bias;
+mod control;
 mod decode;
 mod devices;
 mod record;
@@ -33,6 +34,8 @@ enum Command {
     Vpr(vpr::Args),
     /// Simulate the DAVIS346 driving down a corridor; print the event rate per 300 ms window.
     Sim(sim::Args),
+    /// Run a bias controller in closed loop with the simulator; CSV per 300 ms window.
+    Control(control::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -46,6 +49,7 @@ pub fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Vpr(args) => vpr::run(args),
         Command::Sim(args) => sim::run(args),
+        Command::Control(args) => control::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
