@@ -35,11 +35,20 @@ fn in_band(r: &LoopRecord) -> bool {
 
 #[test]
 fn fast_slow_reaches_and_holds_the_band_in_low_brightness() {
-    let recs = run(ControllerKind::FastSlow, Brightness::Low, 3.0);
+    let recs = run(ControllerKind::FastSlow, Brightness::Low, 4.2);
     let rates: Vec<f64> = recs.iter().map(|r| r.rate_hz).collect();
+    // Window 0 holds the array's start-up transient (every pixel settling onto the scene), which
+    // is far above the low-light rate; the loop's work starts after it, once the jAER defaults
+    // have shown their low-light rate below R-.
+    assert!(
+        rates[1] < 5e5,
+        "low light with jAER defaults starts below the band: {rates:?}"
+    );
     let first = recs
         .iter()
+        .skip(1)
         .position(in_band)
+        .map(|i| i + 1)
         .unwrap_or_else(|| panic!("never in band: {rates:?}"));
     assert!(first <= 6, "first in band at window {first}: {rates:?}");
     let later = &recs[first..];
