@@ -10,6 +10,7 @@ mod decode;
 mod devices;
 mod record;
 mod run;
+mod sim;
 mod vpr;
 
 /// Fast-and-slow adaptive biasing for the DAVIS346 event camera, and place recognition.
@@ -36,6 +37,8 @@ enum Command {
     Vpr(vpr::Args),
     /// The closed loop end to end: simulator → emulated camera → real-time pipeline; Recall@1.
     Run(run::Args),
+    /// Simulate the DAVIS346 driving down a corridor; print the event rate per 300 ms window.
+    Sim(sim::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -50,6 +53,7 @@ pub fn main() -> ExitCode {
         Command::Control(args) => control::run(args),
         Command::Vpr(args) => vpr::run(args),
         Command::Run(args) => run::run(args),
+        Command::Sim(args) => sim::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -44,6 +44,18 @@ use scene::SceneSampler;
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
+/// How often each pixel's photoreceptor cutoff is recomputed from its photocurrent, µs. The
+/// cutoff follows the photocurrent, which changes by a few per cent per millisecond at walking
+/// speed; refreshing a quarter of the array each 1 ms step saves two exponentials per pixel-step.
+/// Pixels whose input jumps (sub-stepped groups) and every pixel after a bias change are
+/// recomputed at once.
+pub const CUTOFF_REFRESH_US: u32 = 4000;
+
+/// Largest lateral offset drawn for a traversal, metres: the path-following repeatability of a
+/// robot driving a mapped route. Larger offsets are allowed explicitly; they change what every
+/// wall pixel sees (a wall 5 % nearer shifts its texture by 5 % of the viewing distance).
+pub const MAX_DRAWN_LATERAL_M: f64 = 0.05;
+
 /// What can go wrong building or driving a simulator.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SimError {
@@ -71,7 +83,7 @@ pub enum Brightness {
     High,
     /// Three stops closed: gain 1/8.
     Medium,
-    /// Six stops closed: gain 1/64 (a mid-grey wall gives 2 fA, dark surfaces approach the dark
+    /// Seven stops closed: gain 1/128 (a mid-grey wall gives 1 fA, dark surfaces approach the dark
     /// current; with jAER's default biases most signal events are lost).
     Low,
     /// Any other gain (> 0).
@@ -84,7 +96,7 @@ impl Brightness {
         match self {
             Brightness::High => 1.0,
             Brightness::Medium => 1.0 / 8.0,
-            Brightness::Low => 1.0 / 64.0,
+            Brightness::Low => 1.0 / 128.0,
             Brightness::Gain(g) => g,
         }
     }
@@ -134,7 +146,7 @@ pub struct SimConfig {
     /// Where along the route the traversal starts, metres.
     pub start_m: f64,
     /// Camera offset from the corridor centre, metres (positive = right); `None` draws it
-    /// uniformly in ±0.15 m from the noise seed.
+    /// uniformly in ±[`MAX_DRAWN_LATERAL_M`] from the noise seed.
     pub lateral_offset_m: Option<f64>,
     /// Slow lamp brightness variation on/off.
     pub flicker: bool,
@@ -221,8 +233,8 @@ pub struct Simulator {
     biases: BiasSet,
     phys: PixelPhysics,
     kick: f32,
+    cutoff_stale: bool,
     now_us: u64,
-    next_input: Vec<f32>,
     step_events: Vec<Event>,
     pending: Vec<Event>,
     pending_head: usize,
@@ -267,7 +279,7 @@ impl Simulator {
         let mut lat_rng = Rng::for_stream(config.noise_seed, stream::LATERAL);
         let lateral = config
             .lateral_offset_m
-            .unwrap_or_else(|| lat_rng.range(-0.15, 0.15));
+            .unwrap_or_else(|| lat_rng.range(-MAX_DRAWN_LATERAL_M, MAX_DRAWN_LATERAL_M));
         let geometry = CameraGeometry::new(lateral);
         let gain = config.brightness.gain();
         let sampler = SceneSampler::new(&world, &geometry, gain);
@@ -290,10 +302,17 @@ impl Simulator {
             &mut initial,
         );
         let seed = config.noise_seed;
-        let pixels = PixelState::new(config.sensor_seed, &initial, |p| {
+        let slots = sampler.slot_pixels();
+        let pixels = PixelState::new(config.sensor_seed, &initial, slots, |p| {
             rng::unit_f64(rng::hash3(seed, stream::INITIAL, p as u64)) as f32
         });
-        let noise = NoiseProcesses::new(config.sensor_seed, config.noise_seed, gain, config.noise);
+        let noise = NoiseProcesses::new(
+            config.sensor_seed,
+            config.noise_seed,
+            gain,
+            config.noise,
+            slots,
+        );
         let biases = config.biases;
         let phys = PixelPhysics::from_biases(&biases, config.current_model);
         let mut sim = Self {
@@ -308,8 +327,8 @@ impl Simulator {
             biases,
             phys,
             kick: 0.0,
+            cutoff_stale: true,
             now_us: 0,
-            next_input: vec![0.0; PIXELS],
             step_events: Vec::with_capacity(1 << 16),
             pending: Vec::with_capacity(1 << 16),
             pending_head: 0,
@@ -399,7 +418,10 @@ impl Simulator {
 
     /// Indices (`y · 346 + x`) of the sensor's hot pixels.
     pub fn hot_pixels(&self) -> Vec<usize> {
-        self.noise.hot_pixels().collect()
+        self.noise
+            .hot_slots()
+            .map(|q| self.pixels.pixel[q] as usize)
+            .collect()
     }
 
     /// Replaces all biases now (at the current step boundary), as a controller writing every
@@ -474,7 +496,10 @@ impl Simulator {
             self.kick += self.phys.transient_kick(&phys) as f32;
         }
         self.phys = phys;
+        self.cutoff_stale = true;
         self.pixels.set_thresholds(phys.theta_on, phys.theta_off);
+        self.pixels
+            .set_refractory(phys.refractory_us, phys.reset_settle_us);
         let (lo, hi) = self.sampler.log_range();
         let flick = self.lighting.max_abs_offset();
         self.noise.retune(
@@ -486,31 +511,43 @@ impl Simulator {
         );
     }
 
+    /// Steps between recomputations of a pixel's cutoff from its photocurrent: every
+    /// [`CUTOFF_REFRESH_US`] (at least every step).
+    fn cutoff_refresh_period(&self) -> u32 {
+        (CUTOFF_REFRESH_US / self.config.step_us).max(1)
+    }
+
     /// One step of `step_us` from `now_us`: sample the scene, integrate, add noise, sort.
     fn step(&mut self) {
         let h_us = self.config.step_us as f64;
         let t0 = self.now_us as f64;
         let t1_us = self.now_us + self.config.step_us as u64;
-        let s1 = self.trajectory.position_m(t1_us);
+        let pos = self.sampler.position(self.trajectory.position_m(t1_us));
         let offset = self.lighting.log_offset(t1_us as f64) as f32;
-        self.sampler.sample(s1, offset, &mut self.next_input);
         let h_s = h_us * 1e-6;
         let tau = core::f64::consts::TAU;
         let kick_decay = (-h_us / TRANSIENT_SETTLE_US).exp();
         let params = StepParams {
             t0_us: t0,
             h_us,
-            beta_bias: (1.0 / (tau * h_s * self.phys.bias_bandwidth_hz)) as f32,
-            beta_photo: (1.0 / (tau * h_s * PHOTO_POLE_HZ_PER_A * 1e-15)) as f32,
+            beta_bias: (1.0 / (tau * h_s * self.phys.sf_pole_hz)) as f32,
+            beta_photo: (1.0
+                / (tau * h_s * (PHOTO_POLE_HZ_PER_A * 1e-15 * self.phys.pr_pole_hz).sqrt()))
+                as f32,
             kick0: self.kick,
             kick_tau_us: TRANSIENT_SETTLE_US,
             kick_decay: kick_decay as f32,
-            refractory_us: self.phys.refractory_us,
+            cutoff_refresh_period: self.cutoff_refresh_period(),
+            cutoff_refresh_phase: (self.now_us / self.config.step_us as u64
+                % self.cutoff_refresh_period() as u64) as u32,
+            cutoff_refresh_all: self.cutoff_stale,
         };
+        self.cutoff_stale = false;
         self.step_events.clear();
+        let sampler = &self.sampler;
         self.pixels.step(
             &params,
-            &self.next_input,
+            |o, lanes| sampler.sample_group(o, &pos, offset, lanes),
             &mut self.step_events,
             &mut self.integrator,
         );
@@ -521,7 +558,6 @@ impl Simulator {
         self.noise.step(
             t0,
             t1_us as f64,
-            &self.phys,
             &mut self.pixels,
             self.kick,
             self.config.sensor_seed,
