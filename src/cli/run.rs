@@ -29,7 +29,7 @@ use fastslow::vpr::{DEFAULT_TOLERANCE_M, frames::DEFAULT_WINDOW_US};
 #[derive(Debug, ClapArgs)]
 pub struct Args {
     /// Route length, metres.
-    #[arg(long, default_value_t = 15.0)]
+    #[arg(long, default_value_t = 45.0)]
     route_m: f64,
     /// Speed, m/s (constant, so that the route takes route / speed seconds of camera time).
     #[arg(long, default_value_t = 5.0)]
