@@ -210,17 +210,14 @@ fn main() -> anyhow::Result<()> {
             loop_us as f64 / 1e6
         ),
         database: format!(
-            "controller {ctrl} (a write every window; see the example's docs). References: \
-             {}",
-            format_args!(
-                "{} random descriptors (xorshift, uniform in [-2, 2)), 5,590 values each, {} matching",
-                args.references,
-                if args.quantized {
-                    "u8-quantised"
-                } else {
-                    "f32"
-                }
-            )
+            "{} random descriptors (xorshift, uniform in [-2, 2)), 5,590 values each, {} \
+             matching; controller {ctrl} (a write every window; see the example's docs)",
+            args.references,
+            if args.quantized {
+                "u8-quantised"
+            } else {
+                "f32"
+            }
         ),
         loadavg_before,
         loadavg_after: loadavg(),
