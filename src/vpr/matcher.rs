@@ -135,31 +135,18 @@ impl Matcher {
             self.stage(group, stride);
             let qs = self.queries.as_slice();
             let q = |i: usize| &qs[i * stride..(i + 1) * stride];
-            let groups4 = group.len().div_ceil(4);
             let base = g * BATCH * n;
+            // Unused lanes of a partial batch repeat query 0; their sums are dropped.
+            let pick = |j: usize| if j < group.len() { j } else { 0 };
             for (b, block) in db.as_slice().chunks(REF_BLOCK * stride).enumerate() {
                 let mut acc = [[0.0f32; BATCH]; REF_BLOCK];
                 for c in (0..stride).step_by(CHUNK) {
                     let end = (c + CHUNK).min(stride);
+                    let qc: [&[f32]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
                     for (row, acc) in block.chunks_exact(stride).zip(&mut acc) {
-                        let r = &row[c..end];
-                        for k in 0..groups4 {
-                            // Unused lanes of a partial group repeat query 0; their sums are dropped.
-                            let pick = |j: usize| {
-                                if 4 * k + j < group.len() {
-                                    4 * k + j
-                                } else {
-                                    0
-                                }
-                            };
-                            let s = kernels::sad_f32_x4(
-                                self.kernel,
-                                r,
-                                [0, 1, 2, 3].map(|j| &q(pick(j))[c..end]),
-                            );
-                            for (j, s) in s.into_iter().enumerate() {
-                                acc[(4 * k + j) % BATCH] += s;
-                            }
+                        let s = kernels::sad_f32_x8(self.kernel, &row[c..end], qc);
+                        for (a, s) in acc.iter_mut().zip(s) {
+                            *a += s;
                         }
                     }
                 }
@@ -228,23 +215,14 @@ impl Matcher {
             let qs = self.qqueries.as_slice();
             let q = |i: usize| &qs[i * stride..(i + 1) * stride];
             let base = g * BATCH * n;
+            // Unused lanes of a partial batch repeat query 0; their sums are dropped.
+            let pick = |j: usize| if j < group.len() { j } else { 0 };
             for (r, row) in db.as_slice().chunks_exact(stride).enumerate() {
-                for k in 0..group.len().div_ceil(4) {
-                    let pick = |j: usize| {
-                        if 4 * k + j < group.len() {
-                            4 * k + j
-                        } else {
-                            0
-                        }
-                    };
-                    let qk = [0, 1, 2, 3].map(|j| q(pick(j)));
-                    let z = kernels::sad_u8_x4(self.kernel, &row[..split], qk.map(|q| &q[..split]));
-                    let raw =
-                        kernels::sad_u8_x4(self.kernel, &row[split..], qk.map(|q| &q[split..]));
-                    for j in (0..4).filter(|j| 4 * k + j < group.len()) {
-                        out[base + (4 * k + j) * n + r] =
-                            (z[j] as f32 / scale + raw[j] as f32) / dim;
-                    }
+                let qk: [&[u8]; BATCH] = std::array::from_fn(|j| q(pick(j)));
+                let z = kernels::sad_u8_x8(self.kernel, &row[..split], qk.map(|q| &q[..split]));
+                let raw = kernels::sad_u8_x8(self.kernel, &row[split..], qk.map(|q| &q[split..]));
+                for j in 0..group.len() {
+                    out[base + j * n + r] = (z[j] as f32 / scale + raw[j] as f32) / dim;
                 }
             }
         }

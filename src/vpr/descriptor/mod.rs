@@ -11,6 +11,8 @@
 //! channel (normally zero), R = ON counts.
 
 mod seed;
+#[cfg(target_arch = "x86_64")]
+mod seed_x86;
 
 pub use seed::{bgr_to_gray, equalize_hist, equalize_lut, histogram, resize_quarter_area};
 
@@ -110,8 +112,15 @@ impl DescriptorExtractor {
 
     /// The 86 × 65 grey image after equalisation, grey conversion and INTER_AREA downsampling.
     pub fn small_image(&mut self, planes: FramePlanes<'_>) -> Result<&[u8], DescriptorError> {
-        let luts = luts(planes)?;
-        seed::gray_resize_quarter(planes, &luts, &mut self.small);
+        let luts = luts(self.kernel, planes)?;
+        match planes.g {
+            #[cfg(target_arch = "x86_64")]
+            None if uses_avx2(self.kernel) => {
+                // SAFETY: the CPU supports AVX2 (checked by `uses_avx2`).
+                unsafe { seed_x86::gray_resize_quarter(planes.b, planes.r, &luts, &mut self.small) }
+            }
+            _ => seed::gray_resize_quarter(planes, &luts, &mut self.small),
+        }
         Ok(&self.small)
     }
 
@@ -149,7 +158,7 @@ impl DescriptorExtractor {
         out: &mut [f32],
     ) -> Result<(), DescriptorError> {
         check_out(out.len(), FULL_DESCRIPTOR_LEN)?;
-        let luts = luts(planes)?;
+        let luts = luts(self.kernel, planes)?;
         self.gray.resize(PIXELS, 0);
         seed::gray_full(planes, &luts, &mut self.gray);
         kernels::patch_norm_f32(
@@ -212,19 +221,35 @@ fn check_plane(plane: &'static str, p: &[u8]) -> Result<(), DescriptorError> {
     Ok(())
 }
 
+/// True when `kernel` is AVX2 and the running CPU has it.
+fn uses_avx2(kernel: Kernel) -> bool {
+    kernel == Kernel::Avx2 && kernel.is_native()
+}
+
+/// [`histogram`] on `kernel` (the AVX2 version gives the identical counts).
+fn histogram_on(kernel: Kernel, src: &[u8]) -> [u32; 256] {
+    #[cfg(target_arch = "x86_64")]
+    if uses_avx2(kernel) {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { seed_x86::histogram(src) };
+    }
+    let _ = kernel;
+    histogram(src)
+}
+
 /// Equalisation LUTs of the B, G, R planes (G identity when absent).
-fn luts(planes: FramePlanes<'_>) -> Result<[[u8; 256]; 3], DescriptorError> {
+fn luts(kernel: Kernel, planes: FramePlanes<'_>) -> Result<[[u8; 256]; 3], DescriptorError> {
     check_plane("B", planes.b)?;
     check_plane("R", planes.r)?;
     let g = match planes.g {
         Some(g) => {
             check_plane("G", g)?;
-            equalize_lut(&histogram(g), g.len())
+            equalize_lut(&histogram_on(kernel, g), g.len())
         }
         None => std::array::from_fn(|i| i as u8),
     };
-    let b = equalize_lut(&histogram(planes.b), PIXELS);
-    let r = equalize_lut(&histogram(planes.r), PIXELS);
+    let b = equalize_lut(&histogram_on(kernel, planes.b), PIXELS);
+    let r = equalize_lut(&histogram_on(kernel, planes.r), PIXELS);
     Ok([b, g, r])
 }
 

@@ -68,7 +68,7 @@ pub fn bgr_to_gray(b: u8, g: u8, r: u8) -> u8 {
 
 /// Round-half-to-even of `sum / 16` (cvRound of the 4 × 4 mean).
 #[inline]
-fn mean16(sum: u32) -> u8 {
+pub(super) fn mean16(sum: u32) -> u8 {
     let (q, rem) = (sum >> 4, sum & 15);
     (q + u32::from(rem > 8 || (rem == 8 && q & 1 == 1))) as u8
 }
@@ -94,14 +94,14 @@ pub fn resize_quarter_area(src: &[u8], width: usize, height: usize, out: &mut [u
 }
 
 /// Weighted LUTs: the grey conversion's products of each equalised channel value.
-fn weighted(luts: &[[u8; 256]; 3]) -> [[u32; 256]; 3] {
+pub(super) fn weighted(luts: &[[u8; 256]; 3]) -> [[u32; 256]; 3] {
     let w = [3735u32, 19235, 9798];
     std::array::from_fn(|c| std::array::from_fn(|v| w[c] * u32::from(luts[c][v])))
 }
 
 /// Sum of the equalised grey of one 4-pixel group (`g` = `None`: channel 1 all zero).
 #[inline(always)]
-fn gray4(wl: &[[u32; 256]; 3], b: &[u8; 4], g: Option<&[u8; 4]>, r: &[u8; 4]) -> u32 {
+pub(super) fn gray4(wl: &[[u32; 256]; 3], b: &[u8; 4], g: Option<&[u8; 4]>, r: &[u8; 4]) -> u32 {
     let mut s = 0;
     for k in 0..4 {
         let gw = g.map_or(0, |g| wl[1][usize::from(g[k])]);

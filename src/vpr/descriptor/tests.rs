@@ -152,6 +152,40 @@ fn seed_matches_the_step_by_step_definition_on_every_kernel() {
 }
 
 #[test]
+fn large_counts_and_dense_frames_match_the_definition_on_every_kernel() {
+    // Counts above the vector fast paths' small-value range (≥ 9 histogram, ≥ 16 grey), in
+    // patches and everywhere, plus an all-zero frame.
+    let (mut off, mut on) = test_planes(23);
+    for (i, (b, r)) in off.iter_mut().zip(on.iter_mut()).enumerate() {
+        if (i / 346) % 7 == 3 || i % 97 < 20 {
+            *b = (i * 31 % 256) as u8;
+            *r = (i * 17 % 251) as u8;
+        }
+    }
+    let zeros = vec![0u8; PIXELS];
+    for (off, on) in [(&off, &on), (&zeros, &zeros), (&on, &zeros)] {
+        let want = naive_seed(off, on);
+        for k in Kernel::ALL {
+            let mut ex = DescriptorExtractor::new(k);
+            let mut got = vec![0.0; SEED_DESCRIPTOR_LEN];
+            let p = FramePlanes {
+                b: off,
+                g: None,
+                r: on,
+            };
+            ex.seed(p, &mut got).unwrap();
+            assert!(
+                got.iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{k:?}"
+            );
+            assert_eq!(histogram_on(k, off), histogram(off), "{k:?}");
+        }
+    }
+}
+
+#[test]
 fn interleaved_image_and_zero_green_plane_agree() {
     let (off, on) = test_planes(12);
     let zeros = vec![0u8; PIXELS];

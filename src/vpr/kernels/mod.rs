@@ -12,9 +12,8 @@
 //!   AVX2 machine makes it use AVX2.
 //! - [`Kernel::Avx2`]: hand-written `std::arch::x86_64` SAD kernels compiled with
 //!   `#[target_feature(enable = "avx2")]`, so a **default build** uses AVX2 at run time when
-//!   `is_x86_feature_detected!("avx2")` says the CPU has it. Patch normalisation has no separate
-//!   AVX2 kernel (it costs a few µs per frame through `wide`); under `Kernel::Avx2` it runs the
-//!   portable path. On other architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls
+//!   `is_x86_feature_detected!("avx2")` says the CPU has it, and the same for patch
+//!   normalisation (integer tile statistics, vector conversion and true division). On other architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls
 //!   back to the portable path, so every kernel value is safe to pass everywhere.
 //!
 //! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
@@ -148,6 +147,25 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
     }
 }
 
+/// SAD of one reference `r` against eight queries at once (one load of `r` per eight
+/// comparisons); compares the common prefix of all nine slices.
+#[inline]
+pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+    match kernel {
+        Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::sad_f32_x8(r, q) }
+        }
+        _ => {
+            let lo = portable::sad_f32_x4(r, [q[0], q[1], q[2], q[3]]);
+            let hi = portable::sad_f32_x4(r, [q[4], q[5], q[6], q[7]]);
+            std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
+        }
+    }
+}
+
 /// Sum of |a − b| over the common prefix in f64 (for the parity path).
 #[inline]
 pub fn sad_f64(kernel: Kernel, a: &[f64], b: &[f64]) -> f64 {
@@ -180,6 +198,20 @@ pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
         Kernel::Avx2 if avx2_available() => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8_x4(r, q) }
+        }
+        _ => q.map(|q| portable::sad_u8(r, q)),
+    }
+}
+
+/// u8 SAD of one reference against eight queries at once (exact).
+#[inline]
+pub fn sad_u8_x8(kernel: Kernel, r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
+    match kernel {
+        Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::sad_u8_x8(r, q) }
         }
         _ => q.map(|q| portable::sad_u8(r, q)),
     }
@@ -219,6 +251,11 @@ pub fn patch_norm_f64(
     copy_border(image, width, height, out);
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f64(image, width, height, out),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::patch_norm_tiles_f64(image, width, height, out) }
+        }
         _ => portable::patch_norm_tiles_f64(image, width, height, out),
     }
     Ok(())
@@ -236,6 +273,11 @@ pub fn patch_norm_f32(
     copy_border(image, width, height, out);
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f32(image, width, height, out),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx2 if avx2_available() => {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::patch_norm_tiles_f32(image, width, height, out) }
+        }
         _ => portable::patch_norm_tiles_f32(image, width, height, out),
     }
     Ok(())

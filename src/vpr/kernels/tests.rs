@@ -56,6 +56,30 @@ fn sad_f32_x4_every_kernel_matches_single() {
 }
 
 #[test]
+fn sad_x8_every_kernel_matches_single() {
+    let mut rng = Rng(5);
+    for n in LENS {
+        let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
+        let q: Vec<Vec<f32>> = (0..8)
+            .map(|_| (0..n).map(|_| rng.f32()).collect())
+            .collect();
+        let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
+        let ru: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
+        let qu: Vec<Vec<u8>> = (0..8).map(|_| (0..n).map(|_| rng.u8()).collect()).collect();
+        let qus: [&[u8]; 8] = std::array::from_fn(|i| &qu[i][..]);
+        for k in Kernel::ALL {
+            let got = sad_f32_x8(k, &r, qs);
+            for (g, q) in got.iter().zip(qs) {
+                let want = scalar::sad_f32(&r, q);
+                assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
+            }
+            let want = qus.map(|q| scalar::sad_u8(&ru, q));
+            assert_eq!(sad_u8_x8(k, &ru, qus), want, "{k:?} n={n}");
+        }
+    }
+}
+
+#[test]
 fn sad_u8_every_kernel_is_exact() {
     let mut rng = Rng(3);
     for n in LENS.iter().copied().chain([100_000]) {

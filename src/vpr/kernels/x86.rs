@@ -130,3 +130,127 @@ pub(super) fn sad_u8_x4(r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
     let tails = [t0, t1, t2, t3];
     std::array::from_fn(|m| hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, tails[m]))
 }
+
+/// One f32 reference against eight queries: each reference vector is loaded once and reused
+/// for eight comparisons (eight accumulators in registers).
+#[target_feature(enable = "avx2")]
+pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let (r8, r_tail) = r[..n].as_chunks::<8>();
+    let qc = q.map(|q| q[..n].as_chunks::<8>());
+    let mut acc = [_mm256_setzero_ps(); 8];
+    for (j, rv) in r8.iter().enumerate() {
+        let rv = load_ps(rv);
+        for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
+            *acc = _mm256_add_ps(*acc, absdiff_ps(rv, load_ps(&qv[j])));
+        }
+    }
+    std::array::from_fn(|m| hsum_ps(acc[m]) + super::scalar::sad_f32(r_tail, qc[m].1))
+}
+
+/// One u8 reference against eight queries (reference vector loaded once per eight PSADBW).
+#[target_feature(enable = "avx2")]
+pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let (r32, r_tail) = r[..n].as_chunks::<32>();
+    let qc = q.map(|q| q[..n].as_chunks::<32>());
+    let mut acc = [_mm256_setzero_si256(); 8];
+    for (j, rv) in r32.iter().enumerate() {
+        let rv = load_si(rv);
+        for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
+            *acc = _mm256_add_epi64(*acc, _mm256_sad_epu8(rv, load_si(&qv[j])));
+        }
+    }
+    std::array::from_fn(|m| hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, qc[m].1))
+}
+
+/// Integer sum and sum of squares of the 8 × 8 tile at (`tr`, `tc`) and its rows as u64 words.
+/// Exact for any u8 image: the sum needs 14 bits and the sum of squares 22.
+#[inline]
+fn tile_stats(image: &[u8], width: usize, tr: usize, tc: usize) -> ([u64; 8], u32, u32) {
+    let mut rows = [0u64; 8];
+    let (mut sum, mut sq) = (0u32, 0u32);
+    for (r, word) in rows.iter_mut().enumerate() {
+        let start = (tr * 8 + r) * width + tc * 8;
+        let mut row = [0u8; 8];
+        row.copy_from_slice(&image[start..start + 8]);
+        for v in row.map(u32::from) {
+            sum += v;
+            sq += v * v;
+        }
+        *word = u64::from_le_bytes(row);
+    }
+    (rows, sum, sq)
+}
+
+/// 64 · Σ(v − mean)² = 64 · Σv² − (Σv)², an exact integer (< 2^28).
+#[inline]
+fn scaled_ss(sum: u32, sq: u32) -> u64 {
+    64 * u64::from(sq) - u64::from(sum) * u64::from(sum)
+}
+
+/// Eight u8 pixels (a little-endian word) as eight i32 lanes.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn widen8(word: u64) -> __m256i {
+    _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(word as i64))
+}
+
+/// f64 patch normalisation of the full tiles. Bit-identical to the scalar definition: its
+/// f64 sum of squared deviations is exact (each term is a multiple of 2^-12 below 2^16, the
+/// total below 2^22), so it equals the integer `scaled_ss / 64`; every z-score is a true division.
+#[target_feature(enable = "avx2")]
+pub(super) fn patch_norm_tiles_f64(image: &[u8], width: usize, height: usize, out: &mut [f64]) {
+    for tr in 0..height / 8 {
+        for tc in 0..width / 8 {
+            let (rows, sum, sq) = tile_stats(image, width, tr, tc);
+            let mean = f64::from(sum) / 64.0;
+            let std = (scaled_ss(sum, sq) as f64 / 64.0 / 64.0).sqrt();
+            let (vmean, vstd) = (_mm256_set1_pd(mean), _mm256_set1_pd(std));
+            for (r, &word) in rows.iter().enumerate() {
+                let start = (tr * 8 + r) * width + tc * 8;
+                let dst = &mut out[start..start + 8];
+                if std == 0.0 {
+                    dst.fill(0.0);
+                    continue;
+                }
+                let v = widen8(word);
+                let lo = _mm256_cvtepi32_pd(_mm256_castsi256_si128(v));
+                let hi = _mm256_cvtepi32_pd(_mm256_extracti128_si256::<1>(v));
+                let lo = _mm256_div_pd(_mm256_sub_pd(lo, vmean), vstd);
+                let hi = _mm256_div_pd(_mm256_sub_pd(hi, vmean), vstd);
+                // SAFETY: `dst` holds exactly 8 f64; storeu has no alignment requirement.
+                unsafe {
+                    _mm256_storeu_pd(dst.as_mut_ptr(), lo);
+                    _mm256_storeu_pd(dst.as_mut_ptr().add(4), hi);
+                }
+            }
+        }
+    }
+}
+
+/// f32 patch normalisation of the full tiles: mean exact in f32, the standard deviation from
+/// the exact integer sum of squares (correctly rounded via f64), true f32 division.
+#[target_feature(enable = "avx2")]
+pub(super) fn patch_norm_tiles_f32(image: &[u8], width: usize, height: usize, out: &mut [f32]) {
+    for tr in 0..height / 8 {
+        for tc in 0..width / 8 {
+            let (rows, sum, sq) = tile_stats(image, width, tr, tc);
+            let mean = sum as f32 / 64.0;
+            let std = (scaled_ss(sum, sq) as f64 / 64.0 / 64.0).sqrt() as f32;
+            let (vmean, vstd) = (_mm256_set1_ps(mean), _mm256_set1_ps(std));
+            for (r, &word) in rows.iter().enumerate() {
+                let start = (tr * 8 + r) * width + tc * 8;
+                let dst = &mut out[start..start + 8];
+                if std == 0.0 {
+                    dst.fill(0.0);
+                    continue;
+                }
+                let v = _mm256_cvtepi32_ps(widen8(word));
+                let z = _mm256_div_ps(_mm256_sub_ps(v, vmean), vstd);
+                // SAFETY: `dst` holds exactly 8 f32; storeu has no alignment requirement.
+                unsafe { _mm256_storeu_ps(dst.as_mut_ptr(), z) };
+            }
+        }
+    }
+}
