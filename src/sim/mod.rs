@@ -236,7 +236,6 @@ pub struct Simulator {
     cutoff_stale: bool,
     now_us: u64,
     step_events: Vec<Event>,
-    step_keys: Vec<u64>,
     pending: Vec<Event>,
     pending_head: usize,
     bias_queue: Vec<(u64, BiasAddress, u16)>,
@@ -331,7 +330,6 @@ impl Simulator {
             cutoff_stale: true,
             now_us: 0,
             step_events: Vec::with_capacity(1 << 16),
-            step_keys: Vec::with_capacity(1 << 16),
             pending: Vec::with_capacity(1 << 16),
             pending_head: 0,
             bias_queue: Vec::new(),
@@ -566,47 +564,11 @@ impl Simulator {
             &mut self.step_events,
             &mut self.noise_counts,
         );
-        // Sort packed keys rather than events: a u64 compare instead of a tuple compare, and
-        // the key holds the whole event, so the order is exactly (t_us, y, x, polarity).
-        let base_us = self.now_us;
-        self.step_keys.clear();
-        self.step_keys
-            .extend(self.step_events.iter().map(|e| order_key(e, base_us)));
-        self.step_keys.sort_unstable();
-        self.pending
-            .extend(self.step_keys.iter().map(|&k| key_event(k, base_us)));
+        self.step_events
+            .sort_unstable_by_key(|e| (e.t_us, e.y, e.x, e.polarity));
+        self.pending.extend_from_slice(&self.step_events);
         self.now_us = t1_us;
     }
-}
-
-/// Bits of an order key below the time offset: y (16 bits), x (16 bits), polarity (1 bit).
-const KEY_TIME_SHIFT: u32 = 33;
-
-/// The event as one u64 whose integer order is (t_us, y, x, polarity): time relative to the
-/// step start `base_us` (a step is at most 10 ms, far below the 31 bits left), then row, column
-/// and polarity. Events of a step never precede its start.
-#[inline]
-fn order_key(e: &Event, base_us: u64) -> u64 {
-    (e.t_us.saturating_sub(base_us) << KEY_TIME_SHIFT)
-        | (e.y as u64) << 17
-        | (e.x as u64) << 1
-        | e.polarity as u64
-}
-
-/// The event an [`order_key`] packs.
-#[inline]
-fn key_event(k: u64, base_us: u64) -> Event {
-    let polarity = if k & 1 == 1 {
-        crate::events::Polarity::On
-    } else {
-        crate::events::Polarity::Off
-    };
-    Event::new(
-        base_us + (k >> KEY_TIME_SHIFT),
-        ((k >> 1) & 0xFFFF) as u16,
-        ((k >> 17) & 0xFFFF) as u16,
-        polarity,
-    )
 }
 
 fn validate(c: &SimConfig) -> Result<(), SimError> {
@@ -644,44 +606,5 @@ impl EventSource for Simulator {
 
     fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
         self.schedule_bias(t_us, bias, word);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::events::Polarity;
-
-    #[test]
-    fn order_keys_round_trip_and_sort_like_the_event_tuple() {
-        let base = 7_000_000u64;
-        let mut events = Vec::new();
-        for (k, &(dt, x, y)) in [
-            (999u64, 345u16, 259u16),
-            (0, 0, 0),
-            (3, 5, 2),
-            (3, 4, 2),
-            (3, 200, 1),
-        ]
-        .iter()
-        .enumerate()
-        {
-            let pol = if k % 2 == 0 {
-                Polarity::On
-            } else {
-                Polarity::Off
-            };
-            events.push(Event::new(base + dt, x, y, pol));
-            events.push(Event::new(base + dt, x, y, Polarity::Off));
-        }
-        for e in &events {
-            assert_eq!(key_event(order_key(e, base), base), *e);
-        }
-        let mut by_tuple = events.clone();
-        by_tuple.sort_by_key(|e| (e.t_us, e.y, e.x, e.polarity));
-        let mut keys: Vec<u64> = events.iter().map(|e| order_key(e, base)).collect();
-        keys.sort_unstable();
-        let by_key: Vec<Event> = keys.iter().map(|&k| key_event(k, base)).collect();
-        assert_eq!(by_key, by_tuple);
     }
 }

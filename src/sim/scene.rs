@@ -131,11 +131,8 @@ impl SceneSampler {
             // In bounds by construction (the texture covers route + view distance); `get`
             // keeps a bad geometry from panicking.
             let k = idx[lane] as usize;
-            // One bounds check for both texels on the usual path.
-            (a[lane], b[lane]) = match self.tex.get(k..k + 2) {
-                Some(&[x0, x1]) => (x0, x1),
-                _ => (self.tex.get(k).copied().unwrap_or(0.0), 0.0),
-            };
+            a[lane] = self.tex.get(k).copied().unwrap_or(0.0);
+            b[lane] = self.tex.get(k + 1).copied().unwrap_or(0.0);
         }
         let a = f32x8::new(a);
         let b = f32x8::new(b);
