@@ -15,7 +15,7 @@
 //! (libcaer's default transfer size).
 
 use std::fs::File;
-use std::io::{BufWriter, Read, Write};
+use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -57,18 +57,26 @@ enum TimeBaseArg {
     Device,
 }
 
-/// Reads the whole input (file or stdin).
-fn read_input(path: &Path) -> Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    if path.as_os_str() == "-" {
-        std::io::stdin()
-            .lock()
-            .read_to_end(&mut bytes)
-            .context("reading stdin")?;
+/// Bytes read from the start of the input to tell its format.
+const HEAD_BYTES: usize = 16;
+
+/// Opens the input (file or `-` for stdin) as a stream and reads its first [`HEAD_BYTES`] bytes
+/// for format detection; the returned reader yields the whole input, head included. Recordings
+/// and AEDAT files are decoded from this stream, so multi-gigabyte files are never held in memory.
+fn open_input(path: &Path) -> Result<(Vec<u8>, Box<dyn Read>)> {
+    let mut source: Box<dyn Read> = if path.as_os_str() == "-" {
+        Box::new(std::io::stdin())
     } else {
-        bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    }
-    Ok(bytes)
+        let file = File::open(path).with_context(|| format!("reading {}", path.display()))?;
+        Box::new(BufReader::with_capacity(1 << 20, file))
+    };
+    let mut head = Vec::with_capacity(HEAD_BYTES);
+    (&mut source)
+        .take(HEAD_BYTES as u64)
+        .read_to_end(&mut head)
+        .with_context(|| format!("reading {}", path.display()))?;
+    let stream = std::io::Cursor::new(head.clone()).chain(source);
+    Ok((head, Box::new(stream)))
 }
 
 /// Parses a transfer-size file and checks the sizes add up to `input_len`.
@@ -213,9 +221,9 @@ impl<W: Write> Outputs<W> {
 
 /// Runs `fastslow decode`.
 pub fn run(args: Args) -> Result<()> {
-    let input = read_input(&args.input)?;
+    let (head, mut input) = open_input(&args.input)?;
     let name = args.input.display().to_string();
-    let format = detect(&input);
+    let format = detect(&head);
     if format != InputFormat::Raw && args.transfer_sizes.is_some() {
         bail!("{name}: --transfer-sizes applies to raw bulk bytes, but this is a {format:?} file");
     }
@@ -239,6 +247,12 @@ pub fn run(args: Args) -> Result<()> {
     };
     let summary = match format {
         InputFormat::Raw => {
+            // Raw bytes carry no framing: the transfer split needs the whole length up front.
+            let mut bytes = Vec::new();
+            input
+                .read_to_end(&mut bytes)
+                .with_context(|| format!("reading {name}"))?;
+            let input = bytes;
             let sizes = match &args.transfer_sizes {
                 Some(path) => read_transfer_sizes(path, input.len())?,
                 None => input
@@ -248,10 +262,9 @@ pub fn run(args: Args) -> Result<()> {
             };
             decode_raw(&input, &sizes, time_base, &mut out)?
         }
-        InputFormat::Recording => decode_recording(&input, &name, time_base, &mut out)?,
+        InputFormat::Recording => decode_recording(input, &name, time_base, &mut out)?,
         InputFormat::Aedat2 => {
-            let mut reader =
-                Aedat2Reader::with_options(&input[..], &name, Aedat2Options::default())?;
+            let mut reader = Aedat2Reader::with_options(input, &name, Aedat2Options::default())?;
             // AEDAT 2.0 stamps are the camera's µs; print them as stored (unwrapped to 64 bit).
             let offset = reader.first_raw_timestamp_us().unwrap_or(0) as u64;
             let mut events = Vec::with_capacity(1 << 16);
@@ -268,7 +281,7 @@ pub fn run(args: Args) -> Result<()> {
             format!("{:?}", reader.stats())
         }
         InputFormat::Aedat4 => {
-            let mut reader = Aedat4Reader::new(&input[..], &name)?;
+            let mut reader = Aedat4Reader::new(input, &name)?;
             let mut events = Vec::with_capacity(1 << 16);
             loop {
                 events.clear();
@@ -330,7 +343,7 @@ fn decode_transfer<W: Write>(
 
 /// Decodes a fastslow recording: its transfers in order, its bias writes to `--bias-out`.
 fn decode_recording<W: Write>(
-    input: &[u8],
+    input: impl Read,
     name: &str,
     time_base: TimeBase,
     out: &mut Outputs<W>,
