@@ -16,6 +16,7 @@
 pub mod aedat;
 pub mod control;
 pub mod davis346;
+pub mod eval;
 pub mod events;
 pub mod groundtruth;
 pub mod recording;

@@ -8,6 +8,7 @@ mod bias;
 mod control;
 mod decode;
 mod devices;
+mod eval;
 mod record;
 mod run;
 mod sim;
@@ -39,6 +40,8 @@ enum Command {
     Run(run::Args),
     /// Simulate the DAVIS346 driving down a corridor; print the event rate per 300 ms window.
     Sim(sim::Args),
+    /// The paper's evaluation on the simulator: Tables I–II, PR curves, traces, ablations.
+    Eval(eval::Args),
 }
 
 /// Parses the command line, runs the subcommand, and turns an error into one line on stderr and
@@ -54,6 +57,7 @@ pub fn main() -> ExitCode {
         Command::Vpr(args) => vpr::run(args),
         Command::Run(args) => run::run(args),
         Command::Sim(args) => sim::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

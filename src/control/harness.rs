@@ -152,7 +152,18 @@ impl<S: EventSource> ClosedLoop<S> {
 
     /// Runs `duration_us` µs of camera time, calling `on_record` for every 300 ms record.
     /// Returns `false` if the source ended.
-    pub fn run_for(&mut self, duration_us: u64, mut on_record: impl FnMut(&LoopRecord)) -> bool {
+    pub fn run_for(&mut self, duration_us: u64, on_record: impl FnMut(&LoopRecord)) -> bool {
+        self.run_for_with_events(duration_us, on_record, |_| {})
+    }
+
+    /// As [`ClosedLoop::run_for`], and hands every produced chunk of events to `on_events`
+    /// (before the controller sees it), so one pass can also build frames for place recognition.
+    pub fn run_for_with_events(
+        &mut self,
+        duration_us: u64,
+        mut on_record: impl FnMut(&LoopRecord),
+        mut on_events: impl FnMut(&[Event]),
+    ) -> bool {
         if !self.started {
             let w = self.controller.start(&self.device);
             self.apply(&w);
@@ -165,6 +176,7 @@ impl<S: EventSource> ClosedLoop<S> {
             let alive = self.source.produce(next, &mut self.buf);
             self.now_us = next;
             self.summary.events += self.buf.len() as u64;
+            on_events(&self.buf);
             self.feed_records(&mut on_record);
             self.feed_control();
             if !alive {

@@ -1,0 +1,149 @@
+//! `fastslow eval`: the paper's evaluation on the simulator (Tables I–II, worst-run PR curves,
+//! traces, both ablations, our extensions), written as Markdown, CSV and PNG into `--out`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use clap::Args as ClapArgs;
+use fastslow::eval::sweep::Progress;
+use fastslow::eval::{EvalConfig, Experiment, report, run_eval};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Arguments of `fastslow eval`.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// Output directory (created): results.md, scores.csv and the figures.
+    #[arg(long, default_value = "eval-out")]
+    out: PathBuf,
+    /// The reduced configuration (12 m route, 2 + 1 repetitions): a couple of minutes.
+    #[arg(long)]
+    quick: bool,
+    /// Experiments, comma separated: tables, ablation-n, ablation-components, extensions
+    /// (default: all).
+    #[arg(long, value_delimiter = ',')]
+    experiments: Vec<String>,
+    /// Route length, metres (default 40, quick 12).
+    #[arg(long)]
+    route_m: Option<f64>,
+    /// Nominal speed, m/s.
+    #[arg(long)]
+    speed_mps: Option<f64>,
+    /// Repetitions of the tables (paper: 5).
+    #[arg(long)]
+    repetitions: Option<usize>,
+    /// Repetitions of the ablations and extensions (paper: 3).
+    #[arg(long)]
+    ablation_repetitions: Option<usize>,
+    /// Leading places dropped per traversal (reference: 200 on 100 m; default 45 = 3 s).
+    #[arg(long)]
+    drop_leading: Option<usize>,
+    /// Nuisance seed base.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Corridor seed.
+    #[arg(long)]
+    world_seed: Option<u64>,
+    /// Simulator step, µs.
+    #[arg(long)]
+    step_us: Option<u32>,
+    /// Worker threads (default: every core).
+    #[arg(long, default_value_t = 0)]
+    workers: usize,
+}
+
+/// Runs `fastslow eval`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = config_of(&args)?;
+    let command = command_line();
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} traversals, eta {eta} {msg}",
+        )
+        .map_err(|e| anyhow::anyhow!("progress style: {e}"))?
+        .progress_chars("=> "),
+    );
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let on_progress = |p: Progress| match p {
+        Progress::Planned { traversals } => bar.set_length(traversals as u64),
+        Progress::TraversalDone { camera_s, wall_s } => {
+            bar.set_message(format!("(last: {camera_s:.0} s camera in {wall_s:.0} s)"));
+            bar.inc(1);
+        }
+    };
+    let results = run_eval(&config, &on_progress).context("evaluation")?;
+    bar.finish_and_clear();
+    let files = report::write_report(&results, &args.out, &command)?;
+    if config.experiments.contains(&Experiment::Tables) {
+        print!("{}", report::tables_markdown(&results));
+    }
+    println!(
+        "{} traversals in {:.0} s on {} workers; wrote {} files to {}",
+        results.traversals.len(),
+        results.wall_s,
+        results.workers,
+        files.len(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn config_of(args: &Args) -> anyhow::Result<EvalConfig> {
+    let mut c = if args.quick {
+        EvalConfig::quick()
+    } else {
+        EvalConfig::standard()
+    };
+    if !args.experiments.is_empty() {
+        c.experiments = args
+            .experiments
+            .iter()
+            .map(|name| {
+                Experiment::ALL
+                    .into_iter()
+                    .find(|e| e.name() == name)
+                    .ok_or_else(|| {
+                        anyhow::anyhow!(
+                            "unknown experiment '{name}' (expected tables, ablation-n, \
+                             ablation-components or extensions)"
+                        )
+                    })
+            })
+            .collect::<anyhow::Result<_>>()?;
+    }
+    if let Some(v) = args.route_m {
+        c.route_m = v;
+    }
+    if let Some(v) = args.speed_mps {
+        c.speed_mps = v;
+    }
+    if let Some(v) = args.repetitions {
+        c.repetitions = v;
+    }
+    if let Some(v) = args.ablation_repetitions {
+        c.ablation_repetitions = v;
+    }
+    if let Some(v) = args.drop_leading {
+        c.rules.drop_leading = v;
+    }
+    if let Some(v) = args.seed {
+        c.nuisance_seed = v;
+    }
+    if let Some(v) = args.world_seed {
+        c.world_seed = v;
+    }
+    if let Some(v) = args.step_us {
+        c.step_us = v;
+    }
+    c.workers = args.workers;
+    c.validate()?;
+    Ok(c)
+}
+
+/// The command as typed, for the report's provenance line.
+fn command_line() -> String {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    args.insert(0, "fastslow".into());
+    args.join(" ")
+}
