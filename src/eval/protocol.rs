@@ -129,7 +129,7 @@ impl Method {
         match &self.spec {
             MethodSpec::Preset(ControllerKind::FastSlowN(5)) => "fast-slow".into(),
             MethodSpec::Preset(kind) => kind.name(),
-            MethodSpec::FastSlow(config) => format!("{config:?}"),
+            MethodSpec::FastSlow(config) => config.name.into(),
         }
     }
 }
