@@ -1,6 +1,7 @@
 //! `fastslow eval`: the paper's evaluation on the simulator (Tables I–II, worst-run PR curves,
 //! traces, both ablations, our extensions), written as Markdown, CSV and PNG into `--out`.
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -65,11 +66,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .progress_chars("=> "),
     );
     bar.enable_steady_tick(Duration::from_millis(500));
+    // indicatif draws nothing when stderr is not a terminal (CI logs, nohup): print a line per
+    // traversal there instead.
+    let plain = !std::io::stderr().is_terminal();
     let on_progress = |p: Progress| match p {
         Progress::Planned { traversals } => bar.set_length(traversals as u64),
         Progress::TraversalDone { camera_s, wall_s } => {
             bar.set_message(format!("(last: {camera_s:.0} s camera in {wall_s:.0} s)"));
             bar.inc(1);
+            if plain {
+                eprintln!(
+                    "fastslow eval: {}/{} traversals, {:.0} s elapsed (last: {camera_s:.0} s \
+                     camera in {wall_s:.0} s)",
+                    bar.position(),
+                    bar.length().unwrap_or(0),
+                    bar.elapsed().as_secs_f64()
+                );
+            }
         }
     };
     let results = run_eval(&config, &on_progress).context("evaluation")?;
