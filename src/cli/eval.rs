@@ -1,12 +1,14 @@
 //! `fastslow eval`: the paper's evaluation on the simulator (Tables I–II, worst-run PR curves,
 //! traces, both ablations, our extensions), written as Markdown, CSV and PNG into `--out`.
+//! With `--dataset DIR` the same evaluation runs on the recorded QCR-Fast-and-Slow dataset.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args as ClapArgs;
-use fastslow::eval::sweep::Progress;
+use fastslow::eval::dataset::{DatasetConfig, run_dataset};
+use fastslow::eval::sweep::{EvalResults, Progress};
 use fastslow::eval::{EvalConfig, Experiment, report, run_eval};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -50,12 +52,52 @@ pub struct Args {
     /// Worker threads (default: every core).
     #[arg(long, default_value_t = 0)]
     workers: usize,
+    /// Evaluate the recorded QCR-Fast-and-Slow dataset under DIR
+    /// (`<exp>/<iter>/aedats/*.aedat`, `<exp>/<iter>/bags/*.bag`) instead of the simulator.
+    #[arg(long, value_name = "DIR", conflicts_with_all = [
+        "quick", "experiments", "route_m", "speed_mps", "repetitions",
+        "ablation_repetitions", "seed", "world_seed", "step_us",
+    ])]
+    dataset: Option<PathBuf>,
+    /// With --dataset: experiment directories to evaluate, comma separated (default: all of
+    /// default_params, PxBw, RfPr, PxTh, Fast_Slow, constant, fast, slow, n2, n7, n10).
+    #[arg(long, value_delimiter = ',', requires = "dataset")]
+    dataset_experiments: Vec<String>,
+    /// With --dataset: ground-truth tolerance, metres (paper: 5).
+    #[arg(long, requires = "dataset")]
+    tolerance_m: Option<f64>,
 }
 
 /// Runs `fastslow eval`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let config = config_of(&args)?;
     let command = command_line();
+    let bar = progress_bar()?;
+    let on_progress = |p: Progress| match p {
+        Progress::Planned { traversals } => bar.set_length(traversals as u64),
+        Progress::TraversalDone { camera_s, wall_s } => {
+            bar.set_message(format!("(last: {camera_s:.0} s camera in {wall_s:.0} s)"));
+            bar.inc(1);
+        }
+    };
+    let (results, skipped) = match &args.dataset {
+        Some(root) => {
+            let config = dataset_config_of(&args);
+            let out = run_dataset(root, &config, &on_progress).context("dataset evaluation")?;
+            (out.results, out.skipped)
+        }
+        None => (
+            run_eval(&config_of(&args)?, &on_progress).context("evaluation")?,
+            Vec::new(),
+        ),
+    };
+    bar.finish_and_clear();
+    for line in &skipped {
+        println!("skipped (absent): {line}");
+    }
+    summarise(&results, &args, &command)
+}
+
+fn progress_bar() -> anyhow::Result<ProgressBar> {
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template(
@@ -65,18 +107,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .progress_chars("=> "),
     );
     bar.enable_steady_tick(Duration::from_millis(500));
-    let on_progress = |p: Progress| match p {
-        Progress::Planned { traversals } => bar.set_length(traversals as u64),
-        Progress::TraversalDone { camera_s, wall_s } => {
-            bar.set_message(format!("(last: {camera_s:.0} s camera in {wall_s:.0} s)"));
-            bar.inc(1);
-        }
-    };
-    let results = run_eval(&config, &on_progress).context("evaluation")?;
-    bar.finish_and_clear();
-    let files = report::write_report(&results, &args.out, &command)?;
-    if config.experiments.contains(&Experiment::Tables) {
-        print!("{}", report::tables_markdown(&results));
+    Ok(bar)
+}
+
+/// Writes the report and prints the tables and a one-line summary.
+fn summarise(results: &EvalResults, args: &Args, command: &str) -> anyhow::Result<()> {
+    let files = report::write_report(results, &args.out, command)?;
+    if results.config.experiments.contains(&Experiment::Tables) {
+        print!("{}", report::tables_markdown(results));
     }
     println!(
         "{} traversals in {:.0} s on {} workers; wrote {} files to {}",
@@ -87,6 +125,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+fn dataset_config_of(args: &Args) -> DatasetConfig {
+    let mut c = DatasetConfig {
+        experiments: args.dataset_experiments.clone(),
+        workers: args.workers,
+        ..DatasetConfig::default()
+    };
+    if let Some(v) = args.drop_leading {
+        c.rules.drop_leading = v;
+    }
+    if let Some(v) = args.tolerance_m {
+        c.tolerance_m = v;
+    }
+    c
 }
 
 fn config_of(args: &Args) -> anyhow::Result<EvalConfig> {

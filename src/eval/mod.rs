@@ -12,6 +12,7 @@
 //! are the controllers', not the nuisance draws'), and the output does not depend on how many
 //! threads ran it.
 
+pub mod dataset;
 pub mod figures;
 pub mod protocol;
 pub mod report;

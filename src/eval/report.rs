@@ -231,21 +231,29 @@ pub fn traversals_markdown(results: &EvalResults) -> String {
             let band: (u64, u64) = ts.iter().fold((0, 0), |a, t| {
                 (a.0 + t.summary.in_band, a.1 + t.summary.windows)
             });
+            // Recorded traversals have no loop trace: band, writes and rate are unknown.
+            let loop_stats = if ts.iter().any(|t| t.trace.is_empty()) {
+                "– | – | –".to_string()
+            } else {
+                format!(
+                    "{:.0} % | {:.0} | {:.2}",
+                    100.0 * band.0 as f64 / band.1.max(1) as f64,
+                    sum(&|t| t.summary.writes as f64),
+                    sum(&|t| {
+                        let secs = t.trace.last().map_or(1.0, |p| p.t_s).max(1e-3);
+                        t.summary.events as f64 / secs / 1e6
+                    }),
+                )
+            };
             let _ = writeln!(
                 s,
-                "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} | {:.0} % | {:.0} | {:.2} |",
+                "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} | {loop_stats} |",
                 m.label,
                 role.name(),
                 sum(&|t| t.filters.places as f64),
                 sum(&|t| t.filters.occupancy as f64),
                 sum(&|t| t.filters.stationary as f64),
                 sum(&|t| t.filters.burst as f64),
-                100.0 * band.0 as f64 / band.1.max(1) as f64,
-                sum(&|t| t.summary.writes as f64),
-                sum(&|t| {
-                    let secs = t.trace.last().map_or(1.0, |p| p.t_s).max(1e-3);
-                    t.summary.events as f64 / secs / 1e6
-                }),
             );
         }
     }
@@ -339,6 +347,15 @@ pub fn write_report(
 }
 
 fn header(results: &EvalResults, command: &str) -> String {
+    if let Some(source) = &results.source {
+        return format!(
+            "# fastslow evaluation on recordings\n\nCommand: `{command}`\n\n{source}\n\
+             {} traversals, {:.0} s wall on {} workers.\n\n",
+            results.traversals.len(),
+            results.wall_s,
+            results.workers
+        );
+    }
     let c = &results.config;
     let traversals = results.traversals.len();
     let camera_s: f64 = results
@@ -412,6 +429,10 @@ fn trace_figure(results: &EvalResults, path: &Path) -> Result<bool, EvalError> {
     let (Some(high), Some(low)) = (high, low) else {
         return Ok(false);
     };
+    // Recorded traversals carry no bias trace.
+    if high.trace.is_empty() || low.trace.is_empty() {
+        return Ok(false);
+    }
     figures::traces(
         path,
         &[

@@ -54,6 +54,9 @@ pub struct EvalResults {
     pub wall_s: f64,
     /// Worker threads used.
     pub workers: usize,
+    /// Where the traversals came from, as the report's opening Markdown paragraph; `None` for
+    /// the simulator (the report then describes `config`'s simulator settings).
+    pub source: Option<String>,
 }
 
 impl EvalResults {
@@ -174,6 +177,7 @@ pub fn run_eval(
             traversals: BTreeMap::new(),
             wall_s: 0.0,
             workers,
+            source: None,
         },
         error: None,
     });
