@@ -69,7 +69,12 @@ pub fn dataset_experiments() -> Vec<DatasetExperiment> {
         tables("RfPr", "lr", "RfPr", K::RfPr),
         tables("PxTh", "th", "PxTh", K::PxTh),
         tables("Fast_Slow", "c", "Ours", K::FastSlow),
-        ablation("constant", "constant", K::Constant, Experiment::AblationComponents),
+        ablation(
+            "constant",
+            "constant",
+            K::Constant,
+            Experiment::AblationComponents,
+        ),
         ablation("fast", "fast", K::Fast, Experiment::AblationComponents),
         ablation("slow", "slow", K::Slow, Experiment::AblationComponents),
         ablation("n2", "N=2", K::FastSlowN(2), Experiment::AblationN),
@@ -262,7 +267,11 @@ mod tests {
 
     #[test]
     fn a_missing_root_is_named() {
-        let e = scan(Path::new("/nonexistent/fastslow-root"), dataset_experiments()).unwrap_err();
+        let e = scan(
+            Path::new("/nonexistent/fastslow-root"),
+            dataset_experiments(),
+        )
+        .unwrap_err();
         assert_eq!(
             e.to_string(),
             "/nonexistent/fastslow-root: dataset root is not a directory"

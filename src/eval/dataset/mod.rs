@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use thiserror::Error;
 
-use crate::aedat::{AedatError, Aedat2Options};
+use crate::aedat::{Aedat2Options, AedatError};
 use crate::groundtruth::{GroundTruthError, TfFrames};
 use crate::vpr::frames::{CountMode, FrameConfig};
 
@@ -259,7 +259,10 @@ fn describe(
          places dropped; seed-mode descriptors, mean absolute difference, ground truth < {} m.\n\n",
         root.display(),
         config.rules.frames.count_mode,
-        config.rules.burst_k_sigma.map_or("off".into(), |k| k.to_string()),
+        config
+            .rules
+            .burst_k_sigma
+            .map_or("off".into(), |k| k.to_string()),
         config.rules.drop_leading,
         config.tolerance_m,
     );
@@ -374,11 +377,7 @@ impl Ctx<'_> {
         }
         let wall_s = started.elapsed().as_secs_f64();
         let experiment = &self.layout.experiments[files.experiment];
-        let key = (
-            experiment.method.key(),
-            files.iteration - 1,
-            files.role,
-        );
+        let key = (experiment.method.key(), files.iteration - 1, files.role);
         let complete = {
             let mut st = self.lock();
             st.results.traversals.insert(
@@ -406,7 +405,11 @@ impl Ctx<'_> {
         Ok(())
     }
 
-    fn score_group(&self, group: &Group, sets: &BTreeMap<Role, Places>) -> Result<(), DatasetError> {
+    fn score_group(
+        &self,
+        group: &Group,
+        sets: &BTreeMap<Role, Places>,
+    ) -> Result<(), DatasetError> {
         let experiment = &self.layout.experiments[group.experiment];
         let mut pairs = BTreeSet::new();
         for &r in experiment.references() {
@@ -428,10 +431,10 @@ impl Ctx<'_> {
                 self.config.tolerance_m,
                 self.config.sequence_length,
             )?;
-            self.lock().results.scores.insert(
-                (experiment.method.key(), group.iteration - 1, r, q),
-                score,
-            );
+            self.lock()
+                .results
+                .scores
+                .insert((experiment.method.key(), group.iteration - 1, r, q), score);
         }
         Ok(())
     }

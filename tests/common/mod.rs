@@ -1,0 +1,4 @@
+//! Helpers shared by integration tests (each test crate uses a subset).
+#![allow(dead_code)]
+
+pub mod rosbag;
