@@ -11,7 +11,8 @@
 //! - [`latency`]: allocation-free µs histograms and their `.hgrm` / Markdown reports;
 //! - [`pool`]: recycled, pre-allocated event batches (free ring + full ring per consumer);
 //! - [`pipeline`]: the embedding API ([`Pipeline::builder`]);
-//! - [`replay`]: pre-generated events looped in time (benchmarks, recordings);
+//! - [`replay`]: pre-generated events looped in time (benchmarks);
+//! - [`recorded`]: AEDAT 2.0 / AEDAT 4.0 / raw recordings streamed into the emulated camera;
 //! - [`report`]: the latency report written to `latency-reports/`.
 
 pub mod control_stage;
@@ -21,6 +22,7 @@ pub mod match_stage;
 pub mod pipeline;
 pub mod placement;
 pub mod pool;
+pub mod recorded;
 pub mod replay;
 pub mod report;
 pub mod stats;
@@ -31,6 +33,7 @@ pub use latency::LatencyHistogram;
 pub use match_stage::{MatcherMode, MatcherOutput, MatcherSettings};
 pub use pipeline::{Pipeline, PipelineBuilder, PipelineHistograms, PipelineReport, Placements};
 pub use placement::{PlacementOutcome, Priority, ThreadPlacement, apply_to_current_thread};
+pub use recorded::{RecordedSource, RecordingFormat, ReplayStatus};
 pub use replay::ReplaySource;
 pub use stats::{ControlUpdate, MAX_TOP_K, MatchResult, PipelineError, PipelineStats, Stage};
 

@@ -45,7 +45,6 @@ use crate::davis346::emulated::{EmulatorConfig, EmulatorHandle, Pacing, emulate}
 use crate::davis346::usb::{
     CameraFilter, Driver, DriverOptions, RusbOptions, StartSleeps, Transport, open_camera,
 };
-use crate::events::Event;
 use crate::source::EventSource;
 use crate::vpr::SEED_DESCRIPTOR_LEN;
 use crate::vpr::database::Database;
@@ -58,7 +57,7 @@ use super::match_stage::{
 };
 use super::placement::{PlacementOutcome, ThreadPlacement, apply_to_current_thread};
 use super::pool::batch_channel;
-use super::replay::ReplaySource;
+use super::recorded::{RecordedSource, ReplayStatus};
 use super::stats::{
     ControlUpdate, Counters, ErrorSlot, MatchResult, PipelineError, PipelineStats, Stage,
 };
@@ -105,7 +104,7 @@ enum SourceSpec {
         bool,
     ),
     Camera(CameraFilter),
-    Recording(PathBuf),
+    Recording(PathBuf, Pacing),
 }
 
 enum ControllerSpec {
@@ -174,6 +173,7 @@ pub struct Pipeline {
     controller: Option<StageHandle<(ControllerHistograms, Box<dyn Controller + Send>)>>,
     matcher: Option<StageHandle<(MatcherHistograms, MatcherOutput)>>,
     emulator: Option<EmulatorHandle>,
+    replay: Option<Arc<ReplayStatus>>,
     started: Instant,
 }
 
@@ -225,11 +225,18 @@ impl PipelineBuilder {
         self
     }
 
-    /// Events of a raw recording (`fastslow record`), decoded once and replayed in real time
-    /// through the emulated camera. Bias writes reach the emulated device but cannot change a
-    /// recording.
-    pub fn recording(mut self, path: impl Into<PathBuf>) -> Self {
-        self.source = Some(SourceSpec::Recording(path.into()));
+    /// Events of a recording — jAER AEDAT 2.0, DV AEDAT 4.0 or a raw `fastslow record` file,
+    /// detected from its first bytes — streamed once through the emulated camera in real time.
+    /// Bias writes reach the emulated device but cannot change a recording.
+    pub fn recording(self, path: impl Into<PathBuf>) -> Self {
+        self.recording_paced(path, Pacing::RealTime)
+    }
+
+    /// [`PipelineBuilder::recording`] with a choice of pacing: [`Pacing::RealTime`] plays the
+    /// recording at its own speed, [`Pacing::AsFastAsPossible`] as fast as the pipeline takes
+    /// it (nothing dropped). Watch the replay with [`Pipeline::replay_status`].
+    pub fn recording_paced(mut self, path: impl Into<PathBuf>, pacing: Pacing) -> Self {
+        self.source = Some(SourceSpec::Recording(path.into(), pacing));
         self
     }
 
@@ -294,6 +301,7 @@ impl PipelineBuilder {
         let source = self.source.ok_or_else(|| {
             PipelineError::Config("no event source (camera, emulated or recording)".into())
         })?;
+        let mut replay_status = None;
         let (transport, options, emulator, deadline) = match source {
             SourceSpec::Transport(t, o, h, rt) => (t, o, h, rt),
             SourceSpec::Camera(filter) => {
@@ -305,9 +313,15 @@ impl PipelineBuilder {
                     true,
                 )
             }
-            SourceSpec::Recording(path) => {
-                let replay = replay_recording(&path)?;
-                let (t, h) = emulate(EmulatorConfig::default(), Box::new(replay));
+            SourceSpec::Recording(path, pacing) => {
+                let replay = RecordedSource::open(&path)
+                    .map_err(|e| PipelineError::Config(format!("recording {e}")))?;
+                replay_status = Some(replay.status());
+                let config = EmulatorConfig {
+                    pacing,
+                    ..EmulatorConfig::default()
+                };
+                let (t, h) = emulate(config, Box::new(replay));
                 let o = DriverOptions {
                     sleeps: StartSleeps::NONE,
                     ..DriverOptions::default()
@@ -409,6 +423,7 @@ impl PipelineBuilder {
             controller: None,
             matcher: None,
             emulator,
+            replay: replay_status,
             started: epoch,
         };
         pipeline.controller = Some(spawn(Stage::Controller, p.controller, move || {
@@ -438,30 +453,6 @@ fn spawn<R: Send + 'static>(
             (body(), outcome)
         })
         .map_err(|source| PipelineError::Spawn { stage, source })
-}
-
-/// Decodes every transfer of a raw recording into one replay (played once).
-fn replay_recording(path: &std::path::Path) -> Result<ReplaySource, PipelineError> {
-    use crate::davis346::wire::{Decoder, DecoderConfig, Sideband};
-    use crate::recording::{RecordRef, RecordingReader};
-    let file = std::fs::File::open(path)
-        .map_err(|e| PipelineError::Config(format!("opening recording {}: {e}", path.display())))?;
-    let mut reader = RecordingReader::new(std::io::BufReader::new(file))?;
-    let mut decoder = Decoder::new(DecoderConfig::default());
-    let mut side = Sideband::with_capacity(0, 0);
-    let mut events: Vec<Event> = Vec::new();
-    let mut buf = Vec::new();
-    while let Some(rec) = reader.next_into(&mut buf)? {
-        if let RecordRef::Transfer(bytes) = rec {
-            decoder.decode(bytes, &mut events, &mut side);
-            side.clear();
-        }
-    }
-    let t0 = events.first().map_or(0, |e| e.t_us);
-    for e in &mut events {
-        e.t_us -= t0;
-    }
-    Ok(ReplaySource::new(Arc::new(events), 1, false))
 }
 
 impl Pipeline {
@@ -504,6 +495,12 @@ impl Pipeline {
     /// True once a stage failed or stopped the pipeline.
     pub fn is_stopped(&self) -> bool {
         self.stop.load(Ordering::Acquire)
+    }
+
+    /// Progress of the replayed recording (events handed to the camera, finished, read
+    /// error); `None` unless the source is [`PipelineBuilder::recording`].
+    pub fn replay_status(&self) -> Option<&ReplayStatus> {
+        self.replay.as_deref()
     }
 
     /// The emulated camera's handle, when the source is emulated.

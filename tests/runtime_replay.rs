@@ -1,0 +1,111 @@
+//! Recordings replayed into the real-time pipeline: AEDAT 2.0 (generated) and AEDAT 4.0 (the
+//! real DAVIS346 test recording), auto-detected, paced in real time or as fast as possible.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use fastslow::aedat::Aedat2Writer;
+use fastslow::davis346::emulated::Pacing;
+use fastslow::events::{Event, Polarity};
+use fastslow::runtime::{Pipeline, PipelineReport, Placements, RecordedSource, RecordingFormat};
+
+/// A 1 s AEDAT 2.0 file: 100 k events/s spread over the array.
+fn one_second_aedat2() -> (PathBuf, u64) {
+    let path = std::env::temp_dir().join(format!("fastslow-replay-{}.aedat", std::process::id()));
+    let mut w = Aedat2Writer::new(
+        BufWriter::new(File::create(&path).unwrap()),
+        1_700_000_000_000,
+    )
+    .unwrap();
+    let n = 100_000u64;
+    for i in 0..n {
+        let polarity = if i % 2 == 0 {
+            Polarity::On
+        } else {
+            Polarity::Off
+        };
+        let e = Event::new(
+            2_000 + i * 10,
+            (i * 7 % 346) as u16,
+            (i * 13 % 260) as u16,
+            polarity,
+        );
+        w.write_event(&e).unwrap();
+    }
+    w.finish().unwrap();
+    (path, n)
+}
+
+/// Replays `path` with `pacing`; returns the wall time until every event reached the camera,
+/// the events the replay handed over, and the pipeline's report.
+fn replay(path: &Path, pacing: Pacing) -> (Duration, u64, PipelineReport) {
+    let p = Pipeline::builder()
+        .recording_paced(path, pacing)
+        .placements(Placements::unpinned())
+        .start()
+        .unwrap();
+    let started = Instant::now();
+    let status = p.replay_status().unwrap();
+    while !status.is_finished() && started.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let wall = started.elapsed();
+    assert!(status.is_finished(), "replay did not finish in 20 s");
+    assert!(status.error().is_none(), "{:?}", status.error());
+    let events = status.events();
+    // Let the pipeline drain what the camera sent.
+    std::thread::sleep(Duration::from_millis(300));
+    (wall, events, p.shutdown().unwrap())
+}
+
+#[test]
+fn aedat2_replays_paced_and_as_fast_as_possible() {
+    let (path, n) = one_second_aedat2();
+    assert_eq!(
+        RecordedSource::open(&path).unwrap().format(),
+        RecordingFormat::Aedat2
+    );
+    let (paced, events, report) = replay(&path, Pacing::RealTime);
+    assert_eq!(events, n);
+    assert!(
+        paced >= Duration::from_millis(900),
+        "paced replay took {paced:?}"
+    );
+    assert!(report.stats.events >= n * 9 / 10, "{:?}", report.stats);
+
+    let (fast, events, report) = replay(&path, Pacing::AsFastAsPossible);
+    assert_eq!(events, n);
+    assert!(
+        fast < paced / 2,
+        "as fast as possible {fast:?}, paced {paced:?}"
+    );
+    assert!(report.stats.events >= n * 9 / 10, "{:?}", report.stats);
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn the_real_aedat4_recording_replays_as_fast_as_possible() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/aedat4/davis346.aedat4");
+    assert_eq!(
+        RecordedSource::open(&path).unwrap().format(),
+        RecordingFormat::Aedat4
+    );
+    // 78,830 events over 2.36 s of camera time (expected.json).
+    let (wall, events, report) = replay(&path, Pacing::AsFastAsPossible);
+    assert_eq!(events, 78_830);
+    assert!(wall < Duration::from_millis(1500), "{wall:?}");
+    assert!(report.stats.events >= 70_000, "{:?}", report.stats);
+}
+
+#[test]
+fn an_unreadable_recording_is_a_start_error_naming_the_file() {
+    let e = Pipeline::builder()
+        .recording("/nonexistent/rec.aedat")
+        .placements(Placements::unpinned())
+        .start()
+        .err()
+        .unwrap();
+    assert!(e.to_string().contains("/nonexistent/rec.aedat"), "{e}");
+}
