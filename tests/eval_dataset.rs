@@ -393,3 +393,49 @@ fn the_cli_runs_on_the_dataset() {
         .unwrap();
     assert!(!output.status.success());
 }
+
+#[test]
+fn frames_and_ground_truth_follow_the_reference_windowing() {
+    use fastslow::aedat::Aedat2Reader;
+    use fastslow::eval::dataset::{RecordingOptions, read_recording};
+    use fastslow::vpr::frames::{CountMode, reference_frames};
+    let dir = temp_dir("windowing");
+    let t = Traverse {
+        duration_us: 1_000_000,
+        ..Traverse::new(7, 3, 3.0, Condition::High, 1_700_000_123_456)
+    };
+    let (aedat, bag) = (dir.join("x.aedat"), dir.join("x.bag"));
+    t.write_aedat(&aedat);
+    t.write_bag(&bag);
+    let c = config();
+    let options = RecordingOptions {
+        rules: c.rules,
+        aedat: c.aedat,
+        tf_frames: c.tf_frames,
+    };
+    let (run, stats) = read_recording(&aedat, &bag, &options).unwrap();
+    // The reference's offline windowing of the same events (the whole file in memory here).
+    let events: Vec<Event> = Aedat2Reader::open(&aedat)
+        .unwrap()
+        .events()
+        .map(Result::unwrap)
+        .collect();
+    let (frames, _) = reference_frames(&events, 66_000, CountMode::Wrap);
+    let kept: Vec<u64> = frames
+        .iter()
+        .filter(|f| c.rules.occupancy.keeps(f))
+        .map(|f| f.start_us)
+        .collect();
+    assert_eq!(run.frame_start_us, kept);
+    assert_eq!(run.frames_total, frames.len() as u64);
+    assert_eq!(stats.aedat.dvs_events, events.len() as u64);
+    // Ground truth: the pose nearest to the window start on the shared epoch clock. Window k
+    // starts at raw time FIRST_RAW_US + 66 ms·k; poses are every 50 ms of raw time.
+    for (start, pos) in run.frame_start_us.iter().zip(&run.positions_m) {
+        let raw_us = FIRST_RAW_US + start;
+        let pose_us = (raw_us + 24_999) / 50_000 * 50_000;
+        let x = t.position_m(pose_us);
+        assert!((pos[0] - x).abs() <= 5e-4, "{start}: {pos:?} vs {x}");
+        assert_eq!(pos[1], 0.25);
+    }
+}

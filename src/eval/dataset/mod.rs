@@ -7,6 +7,10 @@
 //! complete, filling an [`EvalResults`] keyed like the simulator's (experiment → the matching
 //! method's [`Method::key`](super::Method::key), iteration k → repetition k − 1), so
 //! [`report::write_report`](super::report::write_report) writes the same tables and figures.
+//!
+//! Memory: events are streamed; a recording holds one 45 KB descriptor (5,590 f64) per frame
+//! that passes the keep rule until its iteration is scored (a 100 m traverse of ~5,000 frames
+//! ≈ 220 MB), and scoring one pair builds an n_ref × n_query f64 distance matrix.
 
 pub mod layout;
 pub mod recording;
@@ -286,6 +290,18 @@ fn describe(
         "\n{} recordings, {camera_s:.0} s of camera time, {events} DVS events.",
         recordings.len()
     );
+    let ablations = layout
+        .experiments
+        .iter()
+        .zip(&layout.iterations)
+        .any(|(e, its)| e.experiment != Experiment::Tables && !its.is_empty());
+    if ablations {
+        // The dataset records N = 5 / fast + slow once, as the tables' Fast_Slow experiment.
+        s.push_str(
+            "\nThe ablations' N=5 and fast+slow rows are the Fast_Slow experiment's iterations \
+             (the dataset has no separate recordings of them).\n",
+        );
+    }
     if !layout.skipped.is_empty() {
         s.push_str("\nSkipped (absent):\n\n");
         for line in &layout.skipped {
