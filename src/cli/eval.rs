@@ -37,7 +37,8 @@ pub struct Args {
     /// Repetitions of the ablations and extensions (paper: 3).
     #[arg(long)]
     ablation_repetitions: Option<usize>,
-    /// Leading places dropped per traversal (reference: 200 on 100 m; default 45 = 3 s).
+    /// Leading places dropped per traversal (simulator default 45 = 3 s of its 40 m route; with
+    /// --dataset default 200, the reference's).
     #[arg(long)]
     drop_leading: Option<usize>,
     /// Nuisance seed base.
