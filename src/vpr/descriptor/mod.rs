@@ -221,9 +221,10 @@ fn check_plane(plane: &'static str, p: &[u8]) -> Result<(), DescriptorError> {
     Ok(())
 }
 
-/// True when `kernel` is AVX2 and the running CPU has it.
+/// True when `kernel` is AVX2 or AVX-512 and the running CPU has AVX2 (the histogram has only
+/// an AVX2 version).
 fn uses_avx2(kernel: Kernel) -> bool {
-    kernel == Kernel::Avx2 && kernel.is_native()
+    matches!(kernel, Kernel::Avx2 | Kernel::Avx512) && Kernel::Avx2.is_native()
 }
 
 /// [`histogram`] on `kernel` (the AVX2 version gives the identical counts).

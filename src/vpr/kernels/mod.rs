@@ -16,6 +16,11 @@
 //!   normalisation (integer tile statistics, vector conversion and true division). On other architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls
 //!   back to the portable path, so every kernel value is safe to pass everywhere.
 //!
+//! - [`Kernel::Avx512`]: hand-written AVX-512 (F, BW, DQ, VL) SAD kernels and f64 patch
+//!   normalisation, selected at run time the same way; on CPUs without AVX-512 it runs the AVX2
+//!   kernels when the CPU has AVX2, else the portable path. Kernels it has no AVX-512 version of
+//!   (four-query SAD, f64 SAD, f32 patch normalisation) run the AVX2 code.
+//!
 //! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
 //! `.cargo/config.toml` changes the build; users who want `wide` itself on AVX2/AVX-512 build
 //! with `RUSTFLAGS="-C target-cpu=native"`.
@@ -27,6 +32,8 @@ mod portable;
 mod scalar;
 #[cfg(target_arch = "x86_64")]
 mod x86;
+#[cfg(target_arch = "x86_64")]
+mod x86_512;
 
 /// Which implementation of the kernels to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -37,12 +44,17 @@ pub enum Kernel {
     Portable,
     /// AVX2 intrinsics chosen at run time (x86-64 with AVX2 only; else the portable path).
     Avx2,
+    /// AVX-512 intrinsics chosen at run time (x86-64 with AVX-512 F/BW/DQ/VL only; else the
+    /// AVX2 path, else the portable one).
+    Avx512,
 }
 
 impl Kernel {
     /// The fastest kernel the running CPU supports.
     pub fn detect() -> Self {
-        if Self::Avx2.is_native() {
+        if Self::Avx512.is_native() {
+            Self::Avx512
+        } else if Self::Avx2.is_native() {
             Self::Avx2
         } else {
             Self::Portable
@@ -55,22 +67,25 @@ impl Kernel {
         match self {
             Self::Scalar | Self::Portable => true,
             Self::Avx2 => avx2_available(),
+            Self::Avx512 => avx512_available(),
         }
     }
 
     /// Short name for reports and benchmark labels: `scalar`, `wide-sse2`, `wide-neon`,
-    /// `wide-avx2`, `avx2`, or `avx2-fallback`.
+    /// `wide-avx2`, `avx2`, `avx2-fallback`, `avx512` or `avx512-fallback`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Scalar => "scalar",
             Self::Portable => portable_name(),
             Self::Avx2 if avx2_available() => "avx2",
             Self::Avx2 => "avx2-fallback",
+            Self::Avx512 if avx512_available() => "avx512",
+            Self::Avx512 => "avx512-fallback",
         }
     }
 
     /// All kernels, for tests and benchmarks.
-    pub const ALL: [Kernel; 3] = [Self::Scalar, Self::Portable, Self::Avx2];
+    pub const ALL: [Kernel; 4] = [Self::Scalar, Self::Portable, Self::Avx2, Self::Avx512];
 }
 
 const fn portable_name() -> &'static str {
@@ -95,6 +110,47 @@ fn avx2_available() -> bool {
     {
         false
     }
+}
+
+#[inline]
+fn avx512_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// True when `kernel` should run AVX2 code: `Avx2` on an AVX2 CPU, or `Avx512` on a CPU with
+/// AVX2 but not AVX-512 (or for kernels without an AVX-512 version).
+#[inline]
+fn runs_avx2(kernel: Kernel) -> bool {
+    matches!(kernel, Kernel::Avx2 | Kernel::Avx512) && avx2_available()
+}
+
+/// Hints the CPU to fetch `data` into cache ahead of use (one prefetch per 64-byte line; a
+/// no-op off x86-64). For streaming the next reference rows while the current ones are compared.
+#[inline]
+pub fn prefetch<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let p = data.as_ptr().cast::<i8>();
+        for off in (0..std::mem::size_of_val(data)).step_by(64) {
+            // SAFETY: prefetch never faults and `off` stays inside `data`.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.add(off))
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
 }
 
 /// A buffer handed to a kernel is smaller than the image it must hold.
@@ -124,7 +180,12 @@ pub fn sad_f32(kernel: Kernel, a: &[f32], b: &[f32]) -> f32 {
     match kernel {
         Kernel::Scalar => scalar::sad_f32(a, b),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_f32(a, b) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32(a, b) }
         }
@@ -139,7 +200,7 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x4(r, q) }
         }
@@ -154,7 +215,12 @@ pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_f32_x8(r, q) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x8(r, q) }
         }
@@ -181,7 +247,12 @@ pub fn sad_u8(kernel: Kernel, a: &[u8], b: &[u8]) -> u64 {
     match kernel {
         Kernel::Scalar => scalar::sad_u8(a, b),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_u8(a, b) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8(a, b) }
         }
@@ -195,7 +266,7 @@ pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8_x4(r, q) }
         }
@@ -209,7 +280,12 @@ pub fn sad_u8_x8(kernel: Kernel, r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_u8_x8(r, q) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8_x8(r, q) }
         }
@@ -252,7 +328,12 @@ pub fn patch_norm_f64(
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f64(image, width, height, out),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::patch_norm_tiles_f64(image, width, height, out) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::patch_norm_tiles_f64(image, width, height, out) }
         }
@@ -274,7 +355,7 @@ pub fn patch_norm_f32(
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f32(image, width, height, out),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::patch_norm_tiles_f32(image, width, height, out) }
         }

@@ -114,7 +114,9 @@ fn sad_f64_every_kernel_matches_scalar_closely() {
 }
 
 fn random_image(rng: &mut Rng, w: usize, h: usize, max: u8) -> Vec<u8> {
-    (0..w * h).map(|_| rng.u8() % (max + 1)).collect()
+    (0..w * h)
+        .map(|_| (u16::from(rng.u8()) % (u16::from(max) + 1)) as u8)
+        .collect()
 }
 
 #[test]
@@ -139,6 +141,31 @@ fn patch_norm_f64_is_bit_identical_across_kernels() {
             );
         }
         assert!(want[..8].iter().all(|&v| v == 0.0));
+    }
+}
+
+#[test]
+fn patch_norm_f64_is_bit_identical_on_many_tiles() {
+    // 4,000 tiles of every contrast (binary, low, full range, offset), so the AVX-512 kernel's
+    // certified reciprocal quotients and its true-division fallback both meet the definition.
+    let mut rng = Rng(7);
+    let (w, h) = (80, 400);
+    for (max, offset) in [(1u8, 0u8), (2, 100), (7, 0), (50, 3), (255, 0)] {
+        let img: Vec<u8> = random_image(&mut rng, w, h, max)
+            .iter()
+            .map(|&v| v.saturating_add(offset))
+            .collect();
+        let mut want = vec![0.0; w * h];
+        patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
+        for k in Kernel::ALL {
+            let mut got = vec![1.0; w * h];
+            patch_norm_f64(k, &img, w, h, &mut got).unwrap();
+            let bad = got
+                .iter()
+                .zip(&want)
+                .position(|(a, b)| a.to_bits() != b.to_bits());
+            assert_eq!(bad, None, "{k:?} max {max} offset {offset}");
+        }
     }
 }
 
@@ -213,5 +240,9 @@ fn kernel_names_say_which_path_runs() {
     assert_eq!(Kernel::Scalar.name(), "scalar");
     assert!(Kernel::Portable.name().starts_with("wide-"));
     assert_eq!(Kernel::Avx2.is_native(), Kernel::Avx2.name() == "avx2");
+    assert_eq!(
+        Kernel::Avx512.is_native(),
+        Kernel::Avx512.name() == "avx512"
+    );
     assert!(Kernel::detect().is_native());
 }

@@ -1,0 +1,323 @@
+//! AVX-512 kernels (`std::arch::x86_64`), compiled with `#[target_feature]` so a default build
+//! carries them; callers check `is_x86_feature_detected!` for avx512f, avx512bw, avx512dq and
+//! avx512vl first. Tails use masked loads (masked-off lanes read as zero and never fault), so no
+//! scalar remainder loop is needed.
+
+use std::arch::x86_64::*;
+
+/// Mask of the first `left.min(16)` lanes of a 16-lane vector.
+#[inline]
+fn mask16(left: usize) -> __mmask16 {
+    if left >= 16 { !0 } else { (1u16 << left) - 1 }
+}
+
+/// Mask of the first `left.min(64)` bytes of a 64-byte vector.
+#[inline]
+fn mask64(left: usize) -> __mmask64 {
+    if left >= 64 { !0 } else { (1u64 << left) - 1 }
+}
+
+/// 16 f32 at `p + i`, lanes past `n` zero.
+///
+/// # Safety
+/// `p` points to at least `n` readable f32 and `i < n`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn load16(p: *const f32, i: usize, n: usize) -> __m512 {
+    // SAFETY: lanes at or past `n` are masked off (no access, no fault); the rest are in bounds.
+    unsafe { _mm512_maskz_loadu_ps(mask16(n - i), p.add(i)) }
+}
+
+/// 64 bytes at `p + i`, bytes past `n` zero.
+///
+/// # Safety
+/// `p` points to at least `n` readable bytes and `i < n`.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn load64(p: *const u8, i: usize, n: usize) -> __m512i {
+    // SAFETY: bytes at or past `n` are masked off (no access, no fault); the rest are in bounds.
+    unsafe { _mm512_maskz_loadu_epi8(mask64(n - i), p.add(i).cast()) }
+}
+
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn absdiff_ps(x: __m512, y: __m512) -> __m512 {
+    _mm512_abs_ps(_mm512_sub_ps(x, y))
+}
+
+/// f32 SAD, four independent 16-lane accumulators (64 floats per iteration).
+#[target_feature(enable = "avx512f")]
+pub(super) fn sad_f32(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let mut acc = [_mm512_setzero_ps(); 4];
+    let mut i = 0;
+    while i + 64 <= n {
+        for (k, acc) in acc.iter_mut().enumerate() {
+            // SAFETY: i + 16k + 16 ≤ n, and both slices hold ≥ n values.
+            let (x, y) = unsafe { (load16(pa, i + 16 * k, n), load16(pb, i + 16 * k, n)) };
+            *acc = _mm512_add_ps(*acc, absdiff_ps(x, y));
+        }
+        i += 64;
+    }
+    while i < n {
+        // SAFETY: i < n, and both slices hold ≥ n values.
+        let (x, y) = unsafe { (load16(pa, i, n), load16(pb, i, n)) };
+        acc[0] = _mm512_add_ps(acc[0], absdiff_ps(x, y));
+        i += 16;
+    }
+    let total = _mm512_add_ps(_mm512_add_ps(acc[0], acc[1]), _mm512_add_ps(acc[2], acc[3]));
+    _mm512_reduce_add_ps(total)
+}
+
+/// One f32 reference against eight queries: each 16-value reference vector is loaded once and
+/// compared with the eight query vectors (eight accumulators in registers).
+#[target_feature(enable = "avx512f")]
+pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let pr = r.as_ptr();
+    let pq = q.map(<[f32]>::as_ptr);
+    let mut acc = [_mm512_setzero_ps(); 8];
+    let mut i = 0;
+    while i < n {
+        // SAFETY: i < n, and all nine slices hold ≥ n values.
+        let rv = unsafe { load16(pr, i, n) };
+        for (acc, &p) in acc.iter_mut().zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load16(p, i, n) };
+            *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
+        }
+        i += 16;
+    }
+    acc.map(|a| _mm512_reduce_add_ps(a))
+}
+
+/// u8 SAD with `_mm512_sad_epu8` (VPSADBW): 64 bytes → eight u64 partial sums per instruction.
+#[target_feature(enable = "avx512f,avx512bw")]
+pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
+    let n = a.len().min(b.len());
+    let (pa, pb) = (a.as_ptr(), b.as_ptr());
+    let mut acc = [_mm512_setzero_si512(); 4];
+    let mut i = 0;
+    while i + 256 <= n {
+        for (k, acc) in acc.iter_mut().enumerate() {
+            // SAFETY: i + 64k + 64 ≤ n, and both slices hold ≥ n bytes.
+            let (x, y) = unsafe { (load64(pa, i + 64 * k, n), load64(pb, i + 64 * k, n)) };
+            *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(x, y));
+        }
+        i += 256;
+    }
+    while i < n {
+        // SAFETY: i < n, and both slices hold ≥ n bytes.
+        let (x, y) = unsafe { (load64(pa, i, n), load64(pb, i, n)) };
+        acc[0] = _mm512_add_epi64(acc[0], _mm512_sad_epu8(x, y));
+        i += 64;
+    }
+    let total = _mm512_add_epi64(
+        _mm512_add_epi64(acc[0], acc[1]),
+        _mm512_add_epi64(acc[2], acc[3]),
+    );
+    _mm512_reduce_add_epi64(total) as u64
+}
+
+/// One u8 reference against eight queries (each 64-byte reference vector loaded once per eight
+/// VPSADBW).
+#[target_feature(enable = "avx512f,avx512bw")]
+pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let pr = r.as_ptr();
+    let pq = q.map(<[u8]>::as_ptr);
+    let mut acc = [_mm512_setzero_si512(); 8];
+    let mut i = 0;
+    while i < n {
+        // SAFETY: i < n, and all nine slices hold ≥ n bytes.
+        let rv = unsafe { load64(pr, i, n) };
+        for (acc, &p) in acc.iter_mut().zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load64(p, i, n) };
+            *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(rv, qv));
+        }
+        i += 64;
+    }
+    acc.map(|a| _mm512_reduce_add_epi64(a) as u64)
+}
+
+/// The 8 × 8 tile at (`tr`, `tc`) as one vector (row r in bytes 8r..8r+8).
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn load_tile(image: &[u8], width: usize, tr: usize, tc: usize) -> __m512i {
+    let row = |r: usize| {
+        let start = (tr * 8 + r) * width + tc * 8;
+        let mut b = [0u8; 8];
+        b.copy_from_slice(&image[start..start + 8]);
+        i64::from_le_bytes(b)
+    };
+    _mm512_set_epi64(
+        row(7),
+        row(6),
+        row(5),
+        row(4),
+        row(3),
+        row(2),
+        row(1),
+        row(0),
+    )
+}
+
+/// Exact integer sum and sum of squares of a tile's 64 pixels.
+#[inline]
+#[target_feature(enable = "avx512f,avx512bw")]
+fn tile_sums(t: __m512i) -> (u32, u32) {
+    let sum = _mm512_reduce_add_epi64(_mm512_sad_epu8(t, _mm512_setzero_si512())) as u32;
+    let lo = _mm512_cvtepu8_epi16(_mm512_castsi512_si256(t));
+    let hi = _mm512_cvtepu8_epi16(_mm512_extracti64x4_epi64::<1>(t));
+    // Pairs of squares ≤ 2 · 255² fit an i32 lane; the total needs 22 bits.
+    let sq = _mm512_add_epi32(_mm512_madd_epi16(lo, lo), _mm512_madd_epi16(hi, hi));
+    (sum, _mm512_reduce_add_epi32(sq) as u32)
+}
+
+/// Lanes where `q` is provably the correctly rounded `d / std` (see [`patch_norm_tiles_f64`]);
+/// `half_ulp_std` is `std · 2^-53`.
+#[inline]
+#[target_feature(enable = "avx512f,avx512dq,fma")]
+fn certified(d: __m512d, q: __m512d, std: __m512d, half_ulp_std: __m512d) -> __mmask8 {
+    const EXP: i64 = 0x7ff0_0000_0000_0000;
+    const MANT: i64 = 0x000f_ffff_ffff_ffff;
+    let res = _mm512_fnmadd_pd(q, std, d);
+    let qi = _mm512_castpd_si512(q);
+    // 2^e(q), times std · 2^-53 = ½ ulp(q) · std.
+    let pow2 = _mm512_castsi512_pd(_mm512_and_si512(qi, _mm512_set1_epi64(EXP)));
+    let bound = _mm512_mul_pd(pow2, half_ulp_std);
+    let close = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(_mm512_abs_pd(res), bound);
+    let not_pow2 = _mm512_test_epi64_mask(qi, _mm512_set1_epi64(MANT));
+    let exact = _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(res, _mm512_setzero_pd());
+    (close & not_pow2) | exact
+}
+
+/// f64 patch normalisation of the full tiles, bit-identical to the scalar definition
+/// `(v − mean) / std`.
+///
+/// Division is the bottleneck of the straightforward kernel (VDIVPD retires one vector per
+/// ~16 cycles), so each quotient is computed as q = d·(1/std) refined by one FMA Newton step
+/// (Markstein), and then *certified*: the FMA residual r = d − q·std is exact-rounded, and
+/// |r| < ½ ulp(q) · std proves q is the correctly rounded quotient (quotients are never exact
+/// midpoints). The bound is a power-of-two multiple of std, hence representable, so rounding of
+/// r cannot make a wrong q pass. Lanes with r = 0 are exact; when a lane fails (or q is a power
+/// of two, where the ulp below is smaller) the row is recomputed with true division.
+#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl,fma")]
+pub(super) fn patch_norm_tiles_f64(image: &[u8], width: usize, height: usize, out: &mut [f64]) {
+    let tiles_w = width / 8;
+    let n_tiles = tiles_w * (height / 8);
+    // Groups of eight tiles: their statistics (square root, reciprocal) are computed together,
+    // so those long-latency steps overlap instead of stalling every tile.
+    for first in (0..n_tiles).step_by(8) {
+        let count = (n_tiles - first).min(8);
+        let mut pixels = [[0i64; 8]; 8];
+        let (mut sums, mut sqs) = ([0u32; 8], [0u32; 8]);
+        for (i, px) in pixels.iter_mut().enumerate().take(count) {
+            let (tr, tc) = ((first + i) / tiles_w, (first + i) % tiles_w);
+            let t = load_tile(image, width, tr, tc);
+            (sums[i], sqs[i]) = tile_sums(t);
+            // SAFETY: `px` is 64 writable bytes; storeu has no alignment requirement.
+            unsafe { _mm512_storeu_si512(px.as_mut_ptr().cast(), t) };
+        }
+        let stats = group_stats(sums, sqs);
+        for (i, px) in pixels.iter().enumerate().take(count) {
+            let (tr, tc) = ((first + i) / tiles_w, (first + i) % tiles_w);
+            let [mean, std, inv, half_ulp_std] = stats.map(|s| _mm512_set1_pd(s[i]));
+            for (r, &word) in px.iter().enumerate() {
+                let start = (tr * 8 + r) * width + tc * 8;
+                let dst = &mut out[start..start + 8];
+                if stats[1][i] == 0.0 {
+                    dst.fill(0.0);
+                    continue;
+                }
+                let v = _mm256_cvtepu8_epi32(_mm_cvtsi64_si128(word));
+                // Exact: v is an integer, mean a multiple of 1/64 below 256.
+                let d = _mm512_sub_pd(_mm512_cvtepi32_pd(v), mean);
+                let q0 = _mm512_mul_pd(d, inv);
+                let q = _mm512_fmadd_pd(_mm512_fnmadd_pd(q0, std, d), inv, q0);
+                let z = if certified(d, q, std, half_ulp_std) == 0xff {
+                    q
+                } else {
+                    _mm512_div_pd(d, std)
+                };
+                // SAFETY: `dst` holds exactly 8 f64; storeu has no alignment requirement.
+                unsafe { _mm512_storeu_pd(dst.as_mut_ptr(), z) };
+            }
+        }
+    }
+}
+
+/// Mean, population std, 1/std and std · 2^-53 of eight tiles from their integer pixel sums and
+/// sums of squares. The std is the definition's: √((64 Σv² − (Σv)²) / 4096), the integer
+/// exact, the scaling a power of two, the root correctly rounded.
+#[inline]
+#[target_feature(enable = "avx512f,avx512dq")]
+fn group_stats(sums: [u32; 8], sqs: [u32; 8]) -> [[f64; 8]; 4] {
+    // SAFETY: both arrays are 32 readable bytes; loadu has no alignment requirement.
+    let (sum, sq) = unsafe {
+        (
+            _mm512_cvtepu32_epi64(_mm256_loadu_si256(sums.as_ptr().cast())),
+            _mm512_cvtepu32_epi64(_mm256_loadu_si256(sqs.as_ptr().cast())),
+        )
+    };
+    let scaled_ss = _mm512_sub_epi64(_mm512_slli_epi64::<6>(sq), _mm512_mul_epu32(sum, sum));
+    let mean = _mm512_mul_pd(_mm512_cvtepu64_pd(sum), _mm512_set1_pd(1.0 / 64.0));
+    let var = _mm512_mul_pd(_mm512_cvtepu64_pd(scaled_ss), _mm512_set1_pd(1.0 / 4096.0));
+    let std = _mm512_sqrt_pd(var);
+    let inv = _mm512_div_pd(_mm512_set1_pd(1.0), std);
+    // ½ ulp(q) · std = 2^(e(q) − 53) · std: exact, std ≥ 1/64 so nothing underflows.
+    let half = _mm512_mul_pd(std, _mm512_set1_pd(f64::from_bits(0x3ca0_0000_0000_0000)));
+    let mut out = [[0.0; 8]; 4];
+    for (o, v) in out.iter_mut().zip([mean, std, inv, half]) {
+        // SAFETY: `o` is 8 writable f64; storeu has no alignment requirement.
+        unsafe { _mm512_storeu_pd(o.as_mut_ptr(), v) };
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn avx512() -> bool {
+        super::super::avx512_available()
+    }
+
+    /// `certified` on eight (d, q) lanes with one std.
+    fn certify(d: [f64; 8], q: [f64; 8], std: f64) -> u8 {
+        // SAFETY: only called after `avx512()` said the CPU has the features.
+        unsafe {
+            certified(
+                _mm512_loadu_pd(d.as_ptr()),
+                _mm512_loadu_pd(q.as_ptr()),
+                _mm512_set1_pd(std),
+                _mm512_set1_pd(std * f64::from_bits(0x3ca0_0000_0000_0000)),
+            )
+        }
+    }
+
+    #[test]
+    fn certification_accepts_the_rounded_quotient_and_rejects_its_neighbours() {
+        if !avx512() {
+            return;
+        }
+        let mut tried = 0;
+        for k in (1u64..(1 << 28)).step_by(99_991) {
+            let std = (k as f64 / 4096.0).sqrt();
+            let d: [f64; 8] = std::array::from_fn(|i| (i as f64 * 37.0 - 130.0) / 64.0);
+            let q = d.map(|d| d / std);
+            assert_eq!(certify(d, q, std), 0xff, "k {k}");
+            for wrong in [q.map(f64::next_up), q.map(f64::next_down)] {
+                // Lanes with d = 0 stay exact (0 ± tiny is never certified as 0).
+                let m = certify(d, wrong, std);
+                for (i, &di) in d.iter().enumerate() {
+                    assert!(m & (1 << i) == 0 || di == 0.0, "k {k} lane {i}");
+                }
+                tried += 1;
+            }
+        }
+        assert!(tried > 1000);
+    }
+}
