@@ -12,6 +12,8 @@ pub const BATCH: usize = 8;
 const REF_BLOCK: usize = 4;
 /// Values per chunk of the batched pass: 512 f32 = 2 KiB per row.
 const CHUNK: usize = 512;
+/// Bytes per chunk of the batched u8 pass (8 query chunks + the block's = 24 KiB, in L1).
+const CHUNK_U8: usize = 2048;
 
 /// One reference and its distance to a query.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,7 +123,8 @@ impl Matcher {
 
     /// Distances from up to any number of queries, [`BATCH`] per pass over the database:
     /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
-    /// 2 KiB chunk against all queries of the batch while it is in L1.
+    /// 2 KiB chunk against all queries of the batch while it is in L1, prefetching the same
+    /// chunk of the next block meanwhile.
     pub fn distances_batch(
         &mut self,
         db: &Database,
@@ -138,13 +141,18 @@ impl Matcher {
             let base = g * BATCH * n;
             // Unused lanes of a partial batch repeat query 0; their sums are dropped.
             let pick = |j: usize| if j < group.len() { j } else { 0 };
-            for (b, block) in db.as_slice().chunks(REF_BLOCK * stride).enumerate() {
+            let all = db.as_slice();
+            for (b, block) in all.chunks(REF_BLOCK * stride).enumerate() {
+                let next = all.get((b + 1) * REF_BLOCK * stride..).unwrap_or(&[]);
                 let mut acc = [[0.0f32; BATCH]; REF_BLOCK];
                 for c in (0..stride).step_by(CHUNK) {
                     let end = (c + CHUNK).min(stride);
                     let qc: [&[f32]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                    for (row, acc) in block.chunks_exact(stride).zip(&mut acc) {
-                        let s = kernels::sad_f32_x8(self.kernel, &row[c..end], qc);
+                    for (i, (row, acc)) in block.chunks_exact(stride).zip(&mut acc).enumerate() {
+                        // The same chunk of the next block is fetched while this one is compared.
+                        let ahead = next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
+                        let (r, k) = (&row[c..end], self.kernel);
+                        let s = kernels::sad_f32_x8_prefetch(k, r, qc, ahead);
                         for (a, s) in acc.iter_mut().zip(s) {
                             *a += s;
                         }
@@ -198,7 +206,9 @@ impl Matcher {
     }
 
     /// Batched [`Matcher::distances_quantized`]: `out[q · db.len() + r]`, [`BATCH`] queries per
-    /// pass; each u8 reference row (5.5 KiB) stays in L1 while all queries of the batch see it.
+    /// pass. Each pass streams blocks of references once; every 1 KiB chunk of a block is
+    /// compared against all queries of the batch while it is in L1, and the same chunk of the
+    /// next block is prefetched meanwhile.
     pub fn distances_batch_quantized(
         &mut self,
         db: &QuantizedDatabase,
@@ -217,12 +227,32 @@ impl Matcher {
             let base = g * BATCH * n;
             // Unused lanes of a partial batch repeat query 0; their sums are dropped.
             let pick = |j: usize| if j < group.len() { j } else { 0 };
-            for (r, row) in db.as_slice().chunks_exact(stride).enumerate() {
-                let qk: [&[u8]; BATCH] = std::array::from_fn(|j| q(pick(j)));
-                let z = kernels::sad_u8_x8(self.kernel, &row[..split], qk.map(|q| &q[..split]));
-                let raw = kernels::sad_u8_x8(self.kernel, &row[split..], qk.map(|q| &q[split..]));
-                for j in 0..group.len() {
-                    out[base + j * n + r] = (z[j] as f32 / scale + raw[j] as f32) / dim;
+            let all = db.as_slice();
+            for (b, block) in all.chunks(REF_BLOCK * stride).enumerate() {
+                let next = all.get((b + 1) * REF_BLOCK * stride..).unwrap_or(&[]);
+                // [segment][reference][query]: segment 0 the scaled codes, 1 the raw border.
+                let mut acc = [[[0u64; BATCH]; REF_BLOCK]; 2];
+                for (seg, (lo, hi)) in [(0, split), (split, stride)].into_iter().enumerate() {
+                    for c in (lo..hi).step_by(CHUNK_U8) {
+                        let end = (c + CHUNK_U8).min(hi);
+                        let qc: [&[u8]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
+                        let rows = block.chunks_exact(stride).zip(&mut acc[seg]);
+                        for (i, (row, acc)) in rows.enumerate() {
+                            let ahead = next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
+                            let s =
+                                kernels::sad_u8_x8_prefetch(self.kernel, &row[c..end], qc, ahead);
+                            for (a, s) in acc.iter_mut().zip(s) {
+                                *a += s;
+                            }
+                        }
+                    }
+                }
+                let [z, raw] = &acc;
+                for (i, (z, raw)) in z.iter().zip(raw).enumerate().take(block.len() / stride) {
+                    for j in 0..group.len() {
+                        out[base + j * n + b * REF_BLOCK + i] =
+                            (z[j] as f32 / scale + raw[j] as f32) / dim;
+                    }
                 }
             }
         }

@@ -212,19 +212,28 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
 /// comparisons); compares the common prefix of all nine slices.
 #[inline]
 pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+    sad_f32_x8_prefetch(kernel, r, q, &[])
+}
+
+/// [`sad_f32_x8`] that also prefetches `next` (the reference data to be compared after this
+/// call) into cache; the AVX-512 kernel spreads those prefetches over its loop.
+#[inline]
+pub fn sad_f32_x8_prefetch(kernel: Kernel, r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 if avx512_available() => {
             // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::sad_f32_x8(r, q) }
+            unsafe { x86_512::sad_f32_x8(r, q, next) }
         }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
+            prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x8(r, q) }
         }
         _ => {
+            prefetch(next);
             let lo = portable::sad_f32_x4(r, [q[0], q[1], q[2], q[3]]);
             let hi = portable::sad_f32_x4(r, [q[4], q[5], q[6], q[7]]);
             std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
@@ -277,19 +286,29 @@ pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
 /// u8 SAD of one reference against eight queries at once (exact).
 #[inline]
 pub fn sad_u8_x8(kernel: Kernel, r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
+    sad_u8_x8_prefetch(kernel, r, q, &[])
+}
+
+/// [`sad_u8_x8`] that also prefetches `next` into cache, as [`sad_f32_x8_prefetch`].
+#[inline]
+pub fn sad_u8_x8_prefetch(kernel: Kernel, r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 if avx512_available() => {
             // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::sad_u8_x8(r, q) }
+            unsafe { x86_512::sad_u8_x8(r, q, next) }
         }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
+            prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8_x8(r, q) }
         }
-        _ => q.map(|q| portable::sad_u8(r, q)),
+        _ => {
+            prefetch(next);
+            q.map(|q| portable::sad_u8(r, q))
+        }
     }
 }
 

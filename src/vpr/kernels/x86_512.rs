@@ -39,13 +39,51 @@ unsafe fn load64(p: *const u8, i: usize, n: usize) -> __m512i {
     unsafe { _mm512_maskz_loadu_epi8(mask64(n - i), p.add(i).cast()) }
 }
 
+/// 16 f32 at `p + i`.
+///
+/// # Safety
+/// `p + i .. p + i + 16` is readable.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn load16_full(p: *const f32, i: usize) -> __m512 {
+    // SAFETY: the caller guarantees the 16 values are in bounds.
+    unsafe { _mm512_loadu_ps(p.add(i)) }
+}
+
+/// 64 bytes at `p + i`.
+///
+/// # Safety
+/// `p + i .. p + i + 64` is readable.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn load64_full(p: *const u8, i: usize) -> __m512i {
+    // SAFETY: the caller guarantees the 64 bytes are in bounds.
+    unsafe { _mm512_loadu_si512(p.add(i).cast()) }
+}
+
 #[inline]
 #[target_feature(enable = "avx512f")]
 fn absdiff_ps(x: __m512, y: __m512) -> __m512 {
     _mm512_abs_ps(_mm512_sub_ps(x, y))
 }
 
-/// f32 SAD, four independent 16-lane accumulators (64 floats per iteration).
+/// Bytes ahead of the current position that the single-query kernels prefetch: the hardware
+/// prefetcher alone leaves a one-core scan of DRAM ~10 % short of what it can stream.
+const PREFETCH_AHEAD: usize = 4096;
+
+/// Prefetches the four cache lines `PREFETCH_AHEAD` bytes past `p` (may be past the slice: a
+/// prefetch is only a hint, never an access, and cannot fault).
+#[inline]
+fn prefetch_ahead(p: *const u8) {
+    for line in 0..4 {
+        let target = p.wrapping_add(PREFETCH_AHEAD + 64 * line).cast::<i8>();
+        // SAFETY: prefetching never dereferences in the language's sense and never faults.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(target) };
+    }
+}
+
+/// f32 SAD, four independent 16-lane accumulators (64 floats per iteration). Prefetches the
+/// memory following `a` (the next references of a contiguous database) 4 KiB ahead.
 #[target_feature(enable = "avx512f")]
 pub(super) fn sad_f32(a: &[f32], b: &[f32]) -> f32 {
     let n = a.len().min(b.len());
@@ -53,9 +91,10 @@ pub(super) fn sad_f32(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [_mm512_setzero_ps(); 4];
     let mut i = 0;
     while i + 64 <= n {
+        prefetch_ahead(pa.wrapping_add(i).cast());
         for (k, acc) in acc.iter_mut().enumerate() {
             // SAFETY: i + 16k + 16 ≤ n, and both slices hold ≥ n values.
-            let (x, y) = unsafe { (load16(pa, i + 16 * k, n), load16(pb, i + 16 * k, n)) };
+            let (x, y) = unsafe { (load16_full(pa, i + 16 * k), load16_full(pb, i + 16 * k)) };
             *acc = _mm512_add_ps(*acc, absdiff_ps(x, y));
         }
         i += 64;
@@ -70,16 +109,40 @@ pub(super) fn sad_f32(a: &[f32], b: &[f32]) -> f32 {
     _mm512_reduce_add_ps(total)
 }
 
+/// Prefetches the cache line holding `next[i]` (the last line when `i` is past the end; nothing
+/// when `next` is empty).
+#[inline]
+fn prefetch_line<T>(next: &[T], i: usize) {
+    if let Some(last) = next.len().checked_sub(1) {
+        let p = next.as_ptr().wrapping_add(i.min(last)).cast::<i8>();
+        // SAFETY: the address is inside `next`; a prefetch never faults.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p) };
+    }
+}
+
 /// One f32 reference against eight queries: each 16-value reference vector is loaded once and
-/// compared with the eight query vectors (eight accumulators in registers).
+/// compared with the eight query vectors (eight accumulators in registers). One cache line of
+/// `next` (the reference data compared after this call) is prefetched per reference vector, so
+/// the prefetches are spread over the computation instead of queueing up in a burst.
 #[target_feature(enable = "avx512f")]
-pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let pr = r.as_ptr();
     let pq = q.map(<[f32]>::as_ptr);
     let mut acc = [_mm512_setzero_ps(); 8];
     let mut i = 0;
-    while i < n {
+    while i + 16 <= n {
+        prefetch_line(next, i);
+        // SAFETY: i + 16 ≤ n, and all nine slices hold ≥ n values.
+        let rv = unsafe { load16_full(pr, i) };
+        for (acc, &p) in acc.iter_mut().zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load16_full(p, i) };
+            *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
+        }
+        i += 16;
+    }
+    if i < n {
         // SAFETY: i < n, and all nine slices hold ≥ n values.
         let rv = unsafe { load16(pr, i, n) };
         for (acc, &p) in acc.iter_mut().zip(&pq) {
@@ -87,12 +150,12 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
             let qv = unsafe { load16(p, i, n) };
             *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
         }
-        i += 16;
     }
     acc.map(|a| _mm512_reduce_add_ps(a))
 }
 
 /// u8 SAD with `_mm512_sad_epu8` (VPSADBW): 64 bytes → eight u64 partial sums per instruction.
+/// Prefetches the memory following `a` 4 KiB ahead, as [`sad_f32`].
 #[target_feature(enable = "avx512f,avx512bw")]
 pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
     let n = a.len().min(b.len());
@@ -100,9 +163,10 @@ pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
     let mut acc = [_mm512_setzero_si512(); 4];
     let mut i = 0;
     while i + 256 <= n {
+        prefetch_ahead(pa.wrapping_add(i));
         for (k, acc) in acc.iter_mut().enumerate() {
             // SAFETY: i + 64k + 64 ≤ n, and both slices hold ≥ n bytes.
-            let (x, y) = unsafe { (load64(pa, i + 64 * k, n), load64(pb, i + 64 * k, n)) };
+            let (x, y) = unsafe { (load64_full(pa, i + 64 * k), load64_full(pb, i + 64 * k)) };
             *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(x, y));
         }
         i += 256;
@@ -121,15 +185,26 @@ pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
 }
 
 /// One u8 reference against eight queries (each 64-byte reference vector loaded once per eight
-/// VPSADBW).
+/// VPSADBW); prefetches one line of `next` per reference vector, as [`sad_f32_x8`].
 #[target_feature(enable = "avx512f,avx512bw")]
-pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
+pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let pr = r.as_ptr();
     let pq = q.map(<[u8]>::as_ptr);
     let mut acc = [_mm512_setzero_si512(); 8];
     let mut i = 0;
-    while i < n {
+    while i + 64 <= n {
+        prefetch_line(next, i);
+        // SAFETY: i + 64 ≤ n, and all nine slices hold ≥ n bytes.
+        let rv = unsafe { load64_full(pr, i) };
+        for (acc, &p) in acc.iter_mut().zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load64_full(p, i) };
+            *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(rv, qv));
+        }
+        i += 64;
+    }
+    if i < n {
         // SAFETY: i < n, and all nine slices hold ≥ n bytes.
         let rv = unsafe { load64(pr, i, n) };
         for (acc, &p) in acc.iter_mut().zip(&pq) {
@@ -137,7 +212,6 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
             let qv = unsafe { load64(p, i, n) };
             *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(rv, qv));
         }
-        i += 64;
     }
     acc.map(|a| _mm512_reduce_add_epi64(a) as u64)
 }
