@@ -1,12 +1,20 @@
-//! Streaming-read memory bandwidth of one core, to put the matcher's GB/s beside: sums a
-//! buffer of u64 (vectorised by the compiler) that is larger than L2 (32 MiB) and larger than
-//! the 300 MiB L3 of the development machine (512 MiB).
-//! `cargo bench --bench vpr_bandwidth`.
+//! Streaming-read memory bandwidth of one core, to put the matcher's GB/s beside.
+//!
+//! Reads a buffer of 32 MiB (beyond the 2 MiB L2; in the shared L3) and one of 1 GiB (well
+//! beyond the 300 MiB the VM reports as L3) with several loops, so the best a core can stream is
+//! measured rather than one loop's limit:
+//! - `u64`: the compiler-vectorised sum of u64 words with eight independent lanes (the old bench);
+//! - `avx2`: 256-bit loads, eight independent accumulators, 256 B per iteration;
+//! - `avx512`: 512-bit loads, eight accumulators, 512 B per iteration;
+//! - `avx512-pf`: the same plus software prefetch 4 KiB ahead (what the matcher kernels do);
+//! - `avx512-pf-huge`: the same on a 2 MiB-aligned buffer advised `MADV_HUGEPAGE` (Linux).
+//!
+//! `cargo bench --bench vpr_bandwidth`. The SIMD loops run only when the CPU has the features.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
-fn sum(data: &[u64]) -> u64 {
+fn sum_u64(data: &[u64]) -> u64 {
     // Eight independent lanes so the adds are not one dependency chain.
     let mut acc = [0u64; 8];
     for c in data.chunks_exact(8) {
@@ -17,12 +25,156 @@ fn sum(data: &[u64]) -> u64 {
     acc.iter().fold(0, |s, &a| s.wrapping_add(a))
 }
 
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::*;
+
+    /// Sum of the u64 words of `data` (a multiple of 32 words) with 256-bit loads.
+    #[target_feature(enable = "avx2")]
+    pub fn sum_avx2(data: &[u64]) -> u64 {
+        let mut acc = [_mm256_setzero_si256(); 8];
+        for block in data.chunks_exact(32) {
+            for (k, acc) in acc.iter_mut().enumerate() {
+                // SAFETY: words 4k..4k+4 of the 32-word block are in bounds.
+                let v = unsafe { _mm256_loadu_si256(block.as_ptr().add(4 * k).cast()) };
+                *acc = _mm256_add_epi64(*acc, v);
+            }
+        }
+        let mut lanes = [0u64; 4];
+        let total = acc
+            .iter()
+            .fold(_mm256_setzero_si256(), |s, &a| _mm256_add_epi64(s, a));
+        // SAFETY: `lanes` is 32 writable bytes.
+        unsafe { _mm256_storeu_si256(lanes.as_mut_ptr().cast(), total) };
+        lanes.iter().fold(0, |s, &a| s.wrapping_add(a))
+    }
+
+    /// Sum with 512-bit loads; with `PREFETCH` also prefetches 4 KiB ahead.
+    #[target_feature(enable = "avx512f")]
+    pub fn sum_avx512<const PREFETCH: bool>(data: &[u64]) -> u64 {
+        let mut acc = [_mm512_setzero_si512(); 8];
+        for block in data.chunks_exact(64) {
+            let p = block.as_ptr();
+            if PREFETCH {
+                for line in 0..8 {
+                    let ahead = p.cast::<i8>().wrapping_add(4096 + 64 * line);
+                    // A prefetch is a hint: it never faults, even past the end.
+                    _mm_prefetch::<_MM_HINT_T0>(ahead);
+                }
+            }
+            for (k, acc) in acc.iter_mut().enumerate() {
+                // SAFETY: words 8k..8k+8 of the 64-word block are in bounds.
+                let v = unsafe { _mm512_loadu_si512(p.add(8 * k).cast()) };
+                *acc = _mm512_add_epi64(*acc, v);
+            }
+        }
+        let total = acc
+            .iter()
+            .fold(_mm512_setzero_si512(), |s, &a| _mm512_add_epi64(s, a));
+        _mm512_reduce_add_epi64(total) as u64
+    }
+}
+
+/// A zero-filled, 2 MiB-aligned anonymous mapping advised to use transparent huge pages.
+#[cfg(target_os = "linux")]
+struct HugeBuf {
+    base: *mut libc::c_void,
+    map_len: usize,
+    data: *mut u64,
+    words: usize,
+}
+
+#[cfg(target_os = "linux")]
+impl HugeBuf {
+    fn new(bytes: usize) -> Option<Self> {
+        const HUGE: usize = 2 << 20;
+        let map_len = bytes + HUGE;
+        // SAFETY: a fresh private anonymous mapping; checked for failure below.
+        let base = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                map_len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_PRIVATE | libc::MAP_ANONYMOUS,
+                -1,
+                0,
+            )
+        };
+        if base == libc::MAP_FAILED {
+            return None;
+        }
+        let offset = (HUGE - base as usize % HUGE) % HUGE;
+        // SAFETY: offset < HUGE, so [offset, offset + bytes) lies inside the mapping.
+        let data = unsafe { base.cast::<u8>().add(offset) };
+        // SAFETY: the range is inside the mapping; the advice is only a hint.
+        unsafe { libc::madvise(data.cast(), bytes, libc::MADV_HUGEPAGE) };
+        let words = bytes / 8;
+        let mut b = Self {
+            base,
+            map_len,
+            data: data.cast(),
+            words,
+        };
+        for (i, w) in b.as_mut_slice().iter_mut().enumerate() {
+            *w = i as u64;
+        }
+        Some(b)
+    }
+
+    fn as_slice(&self) -> &[u64] {
+        // SAFETY: `data` is 8-aligned, inside the live mapping, and holds `words` words.
+        unsafe { std::slice::from_raw_parts(self.data, self.words) }
+    }
+
+    fn as_mut_slice(&mut self) -> &mut [u64] {
+        // SAFETY: as in `as_slice`; the borrow is exclusive.
+        unsafe { std::slice::from_raw_parts_mut(self.data, self.words) }
+    }
+}
+
+#[cfg(target_os = "linux")]
+impl Drop for HugeBuf {
+    fn drop(&mut self) {
+        // SAFETY: unmaps exactly the mapping created in `new`.
+        unsafe { libc::munmap(self.base, self.map_len) };
+    }
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("stream_read");
-    for mib in [32usize, 512] {
-        let data: Vec<u64> = (0..mib * 1024 * 1024 / 8).map(|i| i as u64).collect();
-        g.throughput(Throughput::Bytes((data.len() * 8) as u64));
-        g.bench_function(format!("{mib}MiB"), |b| b.iter(|| sum(black_box(&data))));
+    for mib in [32usize, 1024] {
+        let bytes = mib << 20;
+        let data: Vec<u64> = (0..bytes / 8).map(|i| i as u64).collect();
+        g.throughput(Throughput::Bytes(bytes as u64));
+        g.bench_function(format!("{mib}MiB/u64"), |b| {
+            b.iter(|| sum_u64(black_box(&data)))
+        });
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                g.bench_function(format!("{mib}MiB/avx2"), |b| {
+                    // SAFETY: the CPU supports AVX2 (checked above).
+                    b.iter(|| unsafe { simd::sum_avx2(black_box(&data)) })
+                });
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                g.bench_function(format!("{mib}MiB/avx512"), |b| {
+                    // SAFETY: the CPU supports AVX-512F (checked above).
+                    b.iter(|| unsafe { simd::sum_avx512::<false>(black_box(&data)) })
+                });
+                g.bench_function(format!("{mib}MiB/avx512-pf"), |b| {
+                    // SAFETY: as above.
+                    b.iter(|| unsafe { simd::sum_avx512::<true>(black_box(&data)) })
+                });
+                #[cfg(target_os = "linux")]
+                if let Some(huge) = HugeBuf::new(bytes) {
+                    g.bench_function(format!("{mib}MiB/avx512-pf-huge"), |b| {
+                        // SAFETY: as above.
+                        b.iter(|| unsafe { simd::sum_avx512::<true>(black_box(huge.as_slice())) })
+                    });
+                }
+            }
+        }
     }
     g.finish();
 }

@@ -1,11 +1,15 @@
 //! One query and 8 batched queries against 1,000 / 3,000 / 10,000 references (5,590-value
-//! descriptors, rows padded to 5,632), f32 and u8, per kernel, with the scalar baseline.
+//! descriptors, rows padded to 5,632), f32 and u8, per kernel, with the scalar baseline; and
+//! against 100,000 references (2.25 GB f32, 563 MB u8: far larger than any cache) for the
+//! AVX2 and AVX-512 kernels (`query_large`).
 //! Single-query groups report bytes of the database scanned per second (Throughput::Bytes;
 //! references/s = that / row bytes, 22,528 B f32 and 5,632 B u8); batched groups report
 //! query–reference comparisons per second (Throughput::Elements).
 //! `cargo bench --bench vpr_matcher`.
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{
+    BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
+};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::database::{Database, Quantizer};
 use fastslow::vpr::kernels::Kernel;
@@ -24,17 +28,56 @@ fn descriptor(seed: u64) -> Vec<f32> {
         .collect()
 }
 
+fn database(n: usize) -> Database {
+    let mut db = Database::new(SEED_DESCRIPTOR_LEN);
+    db.reserve(n);
+    for i in 0..n {
+        let _ = db.push(&descriptor(i as u64));
+    }
+    db
+}
+
+/// Single and batched queries against a database far larger than the caches.
+fn bench_large(c: &mut Criterion) {
+    let n = 100_000;
+    let queries: Vec<Vec<f32>> = (0..BATCH as u64)
+        .map(|i| descriptor(1_000_000 + i))
+        .collect();
+    let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
+    let db = database(n);
+    let qdb = db.quantize(Quantizer::default());
+    let mut out = vec![0.0f32; n * BATCH];
+    let kernels = [Kernel::Avx2, Kernel::Avx512];
+    let mut g = c.benchmark_group(format!("query_large/{n}"));
+    g.sampling_mode(SamplingMode::Flat);
+    for k in kernels {
+        let mut m = Matcher::new(k);
+        g.throughput(Throughput::Bytes(db.scan_bytes() as u64));
+        g.bench_function(BenchmarkId::new("single_f32", k.name()), |b| {
+            b.iter(|| m.distances(&db, black_box(qs[0]), &mut out[..n]))
+        });
+        g.throughput(Throughput::Bytes(qdb.scan_bytes() as u64));
+        g.bench_function(BenchmarkId::new("single_u8", k.name()), |b| {
+            b.iter(|| m.distances_quantized(&qdb, black_box(qs[0]), &mut out[..n]))
+        });
+        g.throughput(Throughput::Elements((n * BATCH) as u64));
+        g.bench_function(BenchmarkId::new("batch8_f32", k.name()), |b| {
+            b.iter(|| m.distances_batch(&db, black_box(&qs), &mut out))
+        });
+        g.bench_function(BenchmarkId::new("batch8_u8", k.name()), |b| {
+            b.iter(|| m.distances_batch_quantized(&qdb, black_box(&qs), &mut out))
+        });
+    }
+    g.finish();
+}
+
 fn bench(c: &mut Criterion) {
     let queries: Vec<Vec<f32>> = (0..BATCH as u64)
         .map(|i| descriptor(1_000_000 + i))
         .collect();
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
     for n in [1_000usize, 3_000, 10_000] {
-        let mut db = Database::new(SEED_DESCRIPTOR_LEN);
-        db.reserve(n);
-        for i in 0..n {
-            let _ = db.push(&descriptor(i as u64));
-        }
+        let db = database(n);
         let qdb = db.quantize(Quantizer::default());
         let mut out = vec![0.0f32; n * BATCH];
 
@@ -74,6 +117,6 @@ fn bench(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = bench
+    targets = bench, bench_large
 }
 criterion_main!(benches);

@@ -130,6 +130,7 @@ fn avx512_available() -> bool {
 
 /// True when `kernel` should run AVX2 code: `Avx2` on an AVX2 CPU, or `Avx512` on a CPU with
 /// AVX2 but not AVX-512 (or for kernels without an AVX-512 version).
+#[cfg(target_arch = "x86_64")]
 #[inline]
 fn runs_avx2(kernel: Kernel) -> bool {
     matches!(kernel, Kernel::Avx2 | Kernel::Avx512) && avx2_available()
