@@ -1,7 +1,7 @@
 //! SIMD kernels behind one safe API: sum of absolute differences (SAD) and 8 × 8 patch
 //! normalisation.
 //!
-//! # Kernels and how AVX2 is selected
+//! # Kernels and how AVX2 / AVX-512 are selected
 //!
 //! Every function takes a [`Kernel`]:
 //!
@@ -13,13 +13,15 @@
 //! - [`Kernel::Avx2`]: hand-written `std::arch::x86_64` SAD kernels compiled with
 //!   `#[target_feature(enable = "avx2")]`, so a **default build** uses AVX2 at run time when
 //!   `is_x86_feature_detected!("avx2")` says the CPU has it, and the same for patch
-//!   normalisation (integer tile statistics, vector conversion and true division). On other architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls
-//!   back to the portable path, so every kernel value is safe to pass everywhere.
-//!
+//!   normalisation (integer tile statistics, vector conversion and true division). On other
+//!   architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls back to the portable
+//!   path, so every kernel value is safe to pass everywhere.
 //! - [`Kernel::Avx512`]: hand-written AVX-512 (F, BW, DQ, VL) SAD kernels and f64 patch
 //!   normalisation, selected at run time the same way; on CPUs without AVX-512 it runs the AVX2
 //!   kernels when the CPU has AVX2, else the portable path. Kernels it has no AVX-512 version of
-//!   (four-query SAD, f64 SAD, f32 patch normalisation) run the AVX2 code.
+//!   (four-query SAD, f32 patch normalisation) run the AVX2 code; f64 SAD runs the portable
+//!   path, as it does for `Avx2`. The f64 patch normalisation stays bit-identical to the
+//!   definition (certified reciprocal quotients, see `x86_512.rs`).
 //!
 //! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
 //! `.cargo/config.toml` changes the build; users who want `wide` itself on AVX2/AVX-512 build
