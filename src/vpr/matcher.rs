@@ -148,13 +148,26 @@ impl Matcher {
                 for c in (0..stride).step_by(CHUNK) {
                     let end = (c + CHUNK).min(stride);
                     let qc: [&[f32]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                    for (i, (row, acc)) in block.chunks_exact(stride).zip(&mut acc).enumerate() {
-                        // The same chunk of the next block is fetched while this one is compared.
-                        let ahead = next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
-                        let (r, k) = (&row[c..end], self.kernel);
-                        let s = kernels::sad_f32_x8_prefetch(k, r, qc, ahead);
-                        for (a, s) in acc.iter_mut().zip(s) {
-                            *a += s;
+                    // Rows in pairs (each query vector loaded once per two comparisons); the
+                    // same chunk of the next block is fetched while this one is compared.
+                    let ahead = |i: usize| next.get(i * stride + c..i * stride + end);
+                    let pairs = block.chunks(2 * stride).zip(acc.chunks_mut(2));
+                    for (p, (pair, acc)) in pairs.enumerate() {
+                        let (i, k) = (2 * p, self.kernel);
+                        if let (Some(r1), [a0, a1]) =
+                            (pair.get(stride + c..stride + end), &mut *acc)
+                        {
+                            let nx = [ahead(i).unwrap_or(&[]), ahead(i + 1).unwrap_or(&[])];
+                            let s = kernels::sad_f32_2x8_prefetch(k, [&pair[c..end], r1], qc, nx);
+                            for (a, s) in a0.iter_mut().zip(s[0]).chain(a1.iter_mut().zip(s[1])) {
+                                *a += s;
+                            }
+                        } else {
+                            let nx = ahead(i).unwrap_or(&[]);
+                            let s = kernels::sad_f32_x8_prefetch(k, &pair[c..end], qc, nx);
+                            for (a, s) in acc[0].iter_mut().zip(s) {
+                                *a += s;
+                            }
                         }
                     }
                 }

@@ -244,6 +244,25 @@ pub fn sad_f32_x8_prefetch(kernel: Kernel, r: &[f32], q: [&[f32]; 8], next: &[f3
     }
 }
 
+/// [`sad_f32_x8_prefetch`] for two references at once: `[[SAD(r[i], q[j]); 8]; 2]` over the
+/// common prefix of all ten slices, prefetching both `next` slices. On AVX-512 each query
+/// vector is loaded once per two comparisons; other kernels run two eight-query calls.
+#[inline]
+pub fn sad_f32_2x8_prefetch(
+    kernel: Kernel,
+    r: [&[f32]; 2],
+    q: [&[f32]; 8],
+    next: [&[f32]; 2],
+) -> [[f32; 8]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if kernel == Kernel::Avx512 && avx512_available() {
+        // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+        return unsafe { x86_512::sad_f32_2x8(r, q, next) };
+    }
+    let n = r[0].len().min(r[1].len());
+    [0, 1].map(|i| sad_f32_x8_prefetch(kernel, &r[i][..n], q, next[i]))
+}
+
 /// Sum of |a − b| over the common prefix in f64 (for the parity path).
 #[inline]
 pub fn sad_f64(kernel: Kernel, a: &[f64], b: &[f64]) -> f64 {

@@ -80,6 +80,29 @@ fn sad_x8_every_kernel_matches_single() {
 }
 
 #[test]
+fn sad_2x8_every_kernel_matches_single() {
+    let mut rng = Rng(8);
+    for n in LENS {
+        let r: Vec<Vec<f32>> = (0..2)
+            .map(|_| (0..n + 1).map(|_| rng.f32()).collect())
+            .collect();
+        let q: Vec<Vec<f32>> = (0..8)
+            .map(|_| (0..n).map(|_| rng.f32()).collect())
+            .collect();
+        let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
+        for k in Kernel::ALL {
+            let got = sad_f32_2x8_prefetch(k, [&r[0], &r[1]], qs, [&r[1], &[]]);
+            for (g, r) in got.iter().zip(&r) {
+                for (g, q) in g.iter().zip(qs) {
+                    let want = scalar::sad_f32(r, q);
+                    assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn sad_u8_every_kernel_is_exact() {
     let mut rng = Rng(3);
     for n in LENS.iter().copied().chain([100_000]) {

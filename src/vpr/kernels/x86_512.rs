@@ -154,6 +154,44 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     acc.map(|a| _mm512_reduce_add_ps(a))
 }
 
+/// Two f32 references against eight queries: each query vector is loaded once for two
+/// comparisons (16 accumulators in registers), halving the query loads of [`sad_f32_x8`];
+/// prefetches one line of each `next` slice per reference vector.
+#[target_feature(enable = "avx512f")]
+pub(super) fn sad_f32_2x8(r: [&[f32]; 2], q: [&[f32]; 8], next: [&[f32]; 2]) -> [[f32; 8]; 2] {
+    let n = q
+        .iter()
+        .fold(r[0].len().min(r[1].len()), |n, q| n.min(q.len()));
+    let pr = r.map(<[f32]>::as_ptr);
+    let pq = q.map(<[f32]>::as_ptr);
+    let (mut acc0, mut acc1) = ([_mm512_setzero_ps(); 8], [_mm512_setzero_ps(); 8]);
+    let mut i = 0;
+    while i + 16 <= n {
+        prefetch_line(next[0], i);
+        prefetch_line(next[1], i);
+        // SAFETY: i + 16 ≤ n, and all ten slices hold ≥ n values.
+        let (r0, r1) = unsafe { (load16_full(pr[0], i), load16_full(pr[1], i)) };
+        for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load16_full(p, i) };
+            *a0 = _mm512_add_ps(*a0, absdiff_ps(r0, qv));
+            *a1 = _mm512_add_ps(*a1, absdiff_ps(r1, qv));
+        }
+        i += 16;
+    }
+    if i < n {
+        // SAFETY: i < n, and all ten slices hold ≥ n values.
+        let (r0, r1) = unsafe { (load16(pr[0], i, n), load16(pr[1], i, n)) };
+        for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load16(p, i, n) };
+            *a0 = _mm512_add_ps(*a0, absdiff_ps(r0, qv));
+            *a1 = _mm512_add_ps(*a1, absdiff_ps(r1, qv));
+        }
+    }
+    [acc0, acc1].map(|a| a.map(|v| _mm512_reduce_add_ps(v)))
+}
+
 /// u8 SAD with `_mm512_sad_epu8` (VPSADBW): 64 bytes → eight u64 partial sums per instruction.
 /// Prefetches the memory following `a` 4 KiB ahead, as [`sad_f32`].
 #[target_feature(enable = "avx512f,avx512bw")]
