@@ -1,7 +1,7 @@
 //! SIMD kernels behind one safe API: sum of absolute differences (SAD) and 8 × 8 patch
 //! normalisation.
 //!
-//! # Kernels and how AVX2 is selected
+//! # Kernels and how AVX2 / AVX-512 are selected
 //!
 //! Every function takes a [`Kernel`]:
 //!
@@ -13,8 +13,15 @@
 //! - [`Kernel::Avx2`]: hand-written `std::arch::x86_64` SAD kernels compiled with
 //!   `#[target_feature(enable = "avx2")]`, so a **default build** uses AVX2 at run time when
 //!   `is_x86_feature_detected!("avx2")` says the CPU has it, and the same for patch
-//!   normalisation (integer tile statistics, vector conversion and true division). On other architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls
-//!   back to the portable path, so every kernel value is safe to pass everywhere.
+//!   normalisation (integer tile statistics, vector conversion and true division). On other
+//!   architectures, or on x86 CPUs without AVX2, `Kernel::Avx2` falls back to the portable
+//!   path, so every kernel value is safe to pass everywhere.
+//! - [`Kernel::Avx512`]: hand-written AVX-512 (F, BW, DQ, VL) SAD kernels and f64 patch
+//!   normalisation, selected at run time the same way; on CPUs without AVX-512 it runs the AVX2
+//!   kernels when the CPU has AVX2, else the portable path. Kernels it has no AVX-512 version of
+//!   (four-query SAD, f32 patch normalisation) run the AVX2 code; f64 SAD runs the portable
+//!   path, as it does for `Avx2`. The f64 patch normalisation stays bit-identical to the
+//!   definition (certified reciprocal quotients, see `x86_512.rs`).
 //!
 //! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
 //! `.cargo/config.toml` changes the build; users who want `wide` itself on AVX2/AVX-512 build
@@ -27,6 +34,8 @@ mod portable;
 mod scalar;
 #[cfg(target_arch = "x86_64")]
 mod x86;
+#[cfg(target_arch = "x86_64")]
+mod x86_512;
 
 /// Which implementation of the kernels to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -37,12 +46,17 @@ pub enum Kernel {
     Portable,
     /// AVX2 intrinsics chosen at run time (x86-64 with AVX2 only; else the portable path).
     Avx2,
+    /// AVX-512 intrinsics chosen at run time (x86-64 with AVX-512 F/BW/DQ/VL only; else the
+    /// AVX2 path, else the portable one).
+    Avx512,
 }
 
 impl Kernel {
     /// The fastest kernel the running CPU supports.
     pub fn detect() -> Self {
-        if Self::Avx2.is_native() {
+        if Self::Avx512.is_native() {
+            Self::Avx512
+        } else if Self::Avx2.is_native() {
             Self::Avx2
         } else {
             Self::Portable
@@ -55,22 +69,25 @@ impl Kernel {
         match self {
             Self::Scalar | Self::Portable => true,
             Self::Avx2 => avx2_available(),
+            Self::Avx512 => avx512_available(),
         }
     }
 
     /// Short name for reports and benchmark labels: `scalar`, `wide-sse2`, `wide-neon`,
-    /// `wide-avx2`, `avx2`, or `avx2-fallback`.
+    /// `wide-avx2`, `avx2`, `avx2-fallback`, `avx512` or `avx512-fallback`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Scalar => "scalar",
             Self::Portable => portable_name(),
             Self::Avx2 if avx2_available() => "avx2",
             Self::Avx2 => "avx2-fallback",
+            Self::Avx512 if avx512_available() => "avx512",
+            Self::Avx512 => "avx512-fallback",
         }
     }
 
     /// All kernels, for tests and benchmarks.
-    pub const ALL: [Kernel; 3] = [Self::Scalar, Self::Portable, Self::Avx2];
+    pub const ALL: [Kernel; 4] = [Self::Scalar, Self::Portable, Self::Avx2, Self::Avx512];
 }
 
 const fn portable_name() -> &'static str {
@@ -95,6 +112,48 @@ fn avx2_available() -> bool {
     {
         false
     }
+}
+
+#[inline]
+fn avx512_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+            && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// True when `kernel` should run AVX2 code: `Avx2` on an AVX2 CPU, or `Avx512` on a CPU with
+/// AVX2 but not AVX-512 (or for kernels without an AVX-512 version).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn runs_avx2(kernel: Kernel) -> bool {
+    matches!(kernel, Kernel::Avx2 | Kernel::Avx512) && avx2_available()
+}
+
+/// Hints the CPU to fetch `data` into cache ahead of use (one prefetch per 64-byte line; a
+/// no-op off x86-64). For streaming the next reference rows while the current ones are compared.
+#[inline]
+pub fn prefetch<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let p = data.as_ptr().cast::<i8>();
+        for off in (0..std::mem::size_of_val(data)).step_by(64) {
+            // SAFETY: prefetch never faults and `off` stays inside `data`.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p.add(off))
+            };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
 }
 
 /// A buffer handed to a kernel is smaller than the image it must hold.
@@ -124,7 +183,12 @@ pub fn sad_f32(kernel: Kernel, a: &[f32], b: &[f32]) -> f32 {
     match kernel {
         Kernel::Scalar => scalar::sad_f32(a, b),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_f32(a, b) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32(a, b) }
         }
@@ -139,7 +203,7 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x4(r, q) }
         }
@@ -151,19 +215,52 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
 /// comparisons); compares the common prefix of all nine slices.
 #[inline]
 pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+    sad_f32_x8_prefetch(kernel, r, q, &[])
+}
+
+/// [`sad_f32_x8`] that also prefetches `next` (the reference data to be compared after this
+/// call) into cache; the AVX-512 kernel spreads those prefetches over its loop.
+#[inline]
+pub fn sad_f32_x8_prefetch(kernel: Kernel, r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_f32_x8(r, q, next) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
+            prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x8(r, q) }
         }
         _ => {
+            prefetch(next);
             let lo = portable::sad_f32_x4(r, [q[0], q[1], q[2], q[3]]);
             let hi = portable::sad_f32_x4(r, [q[4], q[5], q[6], q[7]]);
             std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
         }
     }
+}
+
+/// [`sad_f32_x8_prefetch`] for two references at once: `[[SAD(r[i], q[j]); 8]; 2]` over the
+/// common prefix of all ten slices, prefetching both `next` slices. On AVX-512 each query
+/// vector is loaded once per two comparisons; other kernels run two eight-query calls.
+#[inline]
+pub fn sad_f32_2x8_prefetch(
+    kernel: Kernel,
+    r: [&[f32]; 2],
+    q: [&[f32]; 8],
+    next: [&[f32]; 2],
+) -> [[f32; 8]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if kernel == Kernel::Avx512 && avx512_available() {
+        // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+        return unsafe { x86_512::sad_f32_2x8(r, q, next) };
+    }
+    let n = r[0].len().min(r[1].len());
+    [0, 1].map(|i| sad_f32_x8_prefetch(kernel, &r[i][..n], q, next[i]))
 }
 
 /// Sum of |a − b| over the common prefix in f64 (for the parity path).
@@ -181,7 +278,12 @@ pub fn sad_u8(kernel: Kernel, a: &[u8], b: &[u8]) -> u64 {
     match kernel {
         Kernel::Scalar => scalar::sad_u8(a, b),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_u8(a, b) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8(a, b) }
         }
@@ -195,7 +297,7 @@ pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8_x4(r, q) }
         }
@@ -206,14 +308,29 @@ pub fn sad_u8_x4(kernel: Kernel, r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
 /// u8 SAD of one reference against eight queries at once (exact).
 #[inline]
 pub fn sad_u8_x8(kernel: Kernel, r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
+    sad_u8_x8_prefetch(kernel, r, q, &[])
+}
+
+/// [`sad_u8_x8`] that also prefetches `next` into cache, as [`sad_f32_x8_prefetch`].
+#[inline]
+pub fn sad_u8_x8_prefetch(kernel: Kernel, r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_u8(r, q)),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::sad_u8_x8(r, q, next) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
+            prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_u8_x8(r, q) }
         }
-        _ => q.map(|q| portable::sad_u8(r, q)),
+        _ => {
+            prefetch(next);
+            q.map(|q| portable::sad_u8(r, q))
+        }
     }
 }
 
@@ -252,7 +369,12 @@ pub fn patch_norm_f64(
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f64(image, width, height, out),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::patch_norm_tiles_f64(image, width, height, out) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::patch_norm_tiles_f64(image, width, height, out) }
         }
@@ -274,7 +396,7 @@ pub fn patch_norm_f32(
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f32(image, width, height, out),
         #[cfg(target_arch = "x86_64")]
-        Kernel::Avx2 if avx2_available() => {
+        _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::patch_norm_tiles_f32(image, width, height, out) }
         }

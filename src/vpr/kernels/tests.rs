@@ -80,6 +80,29 @@ fn sad_x8_every_kernel_matches_single() {
 }
 
 #[test]
+fn sad_2x8_every_kernel_matches_single() {
+    let mut rng = Rng(8);
+    for n in LENS {
+        let r: Vec<Vec<f32>> = (0..2)
+            .map(|_| (0..n + 1).map(|_| rng.f32()).collect())
+            .collect();
+        let q: Vec<Vec<f32>> = (0..8)
+            .map(|_| (0..n).map(|_| rng.f32()).collect())
+            .collect();
+        let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
+        for k in Kernel::ALL {
+            let got = sad_f32_2x8_prefetch(k, [&r[0], &r[1]], qs, [&r[1], &[]]);
+            for (g, r) in got.iter().zip(&r) {
+                for (g, q) in g.iter().zip(qs) {
+                    let want = scalar::sad_f32(r, q);
+                    assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn sad_u8_every_kernel_is_exact() {
     let mut rng = Rng(3);
     for n in LENS.iter().copied().chain([100_000]) {
@@ -114,7 +137,9 @@ fn sad_f64_every_kernel_matches_scalar_closely() {
 }
 
 fn random_image(rng: &mut Rng, w: usize, h: usize, max: u8) -> Vec<u8> {
-    (0..w * h).map(|_| rng.u8() % (max + 1)).collect()
+    (0..w * h)
+        .map(|_| (u16::from(rng.u8()) % (u16::from(max) + 1)) as u8)
+        .collect()
 }
 
 #[test]
@@ -139,6 +164,31 @@ fn patch_norm_f64_is_bit_identical_across_kernels() {
             );
         }
         assert!(want[..8].iter().all(|&v| v == 0.0));
+    }
+}
+
+#[test]
+fn patch_norm_f64_is_bit_identical_on_many_tiles() {
+    // 4,000 tiles of every contrast (binary, low, full range, offset), so the AVX-512 kernel's
+    // certified reciprocal quotients and its true-division fallback both meet the definition.
+    let mut rng = Rng(7);
+    let (w, h) = (80, 400);
+    for (max, offset) in [(1u8, 0u8), (2, 100), (7, 0), (50, 3), (255, 0)] {
+        let img: Vec<u8> = random_image(&mut rng, w, h, max)
+            .iter()
+            .map(|&v| v.saturating_add(offset))
+            .collect();
+        let mut want = vec![0.0; w * h];
+        patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
+        for k in Kernel::ALL {
+            let mut got = vec![1.0; w * h];
+            patch_norm_f64(k, &img, w, h, &mut got).unwrap();
+            let bad = got
+                .iter()
+                .zip(&want)
+                .position(|(a, b)| a.to_bits() != b.to_bits());
+            assert_eq!(bad, None, "{k:?} max {max} offset {offset}");
+        }
     }
 }
 
@@ -213,5 +263,9 @@ fn kernel_names_say_which_path_runs() {
     assert_eq!(Kernel::Scalar.name(), "scalar");
     assert!(Kernel::Portable.name().starts_with("wide-"));
     assert_eq!(Kernel::Avx2.is_native(), Kernel::Avx2.name() == "avx2");
+    assert_eq!(
+        Kernel::Avx512.is_native(),
+        Kernel::Avx512.name() == "avx512"
+    );
     assert!(Kernel::detect().is_native());
 }
