@@ -138,6 +138,54 @@ fn descriptors_then_distances_match_the_library() {
             data: NpyData::I64(vec![0, 1])
         }
     );
+
+    // --drop-leading 1: references 1..3 against query 1 only; indices count from the kept set.
+    let out = run(&[
+        "vpr",
+        "distances",
+        "--reference",
+        s(&d),
+        "--query",
+        s(&q),
+        "--out",
+        s(&m),
+        "--top1",
+        s(&t),
+        "--drop-leading",
+        "1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let NpyArray {
+        shape,
+        data: NpyData::F64(dropped),
+    } = read_npy(&m).unwrap()
+    else {
+        panic!("dtype")
+    };
+    assert_eq!(shape, vec![2, 1]);
+    assert_eq!(dropped, vec![dm[2 + 1], dm[2 * 2 + 1]]);
+    assert_eq!(read_npy(&t).unwrap().data, NpyData::I64(vec![0]));
+    let out = run(&[
+        "vpr",
+        "distances",
+        "--reference",
+        s(&d),
+        "--query",
+        s(&q),
+        "--out",
+        s(&m),
+        "--drop-leading",
+        "2",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("leaves no query descriptors"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

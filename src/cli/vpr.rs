@@ -47,6 +47,10 @@ enum VprCommand {
         /// Also write each query's best reference index (int64, shape (Q,)).
         #[arg(long)]
         top1: Option<PathBuf>,
+        /// Drop the first N descriptors of the reference set and of the query set (each after
+        /// concatenation), as the reference pipeline does with N = 200 (§3 step 6.6).
+        #[arg(long, default_value_t = 0)]
+        drop_leading: usize,
     },
 }
 
@@ -59,7 +63,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             query,
             out,
             top1,
-        } => distances(&reference, &query, &out, top1.as_deref()),
+            drop_leading,
+        } => distances(&reference, &query, &out, top1.as_deref(), drop_leading),
     }
 }
 
@@ -143,13 +148,22 @@ fn distances(
     query: &[PathBuf],
     out: &Path,
     top1: Option<&Path>,
+    drop_leading: usize,
 ) -> anyhow::Result<()> {
     let (refs, dr) = load_descriptors(reference, "reference")?;
     let (queries, dq) = load_descriptors(query, "query")?;
     if dr != dq {
         bail!("reference descriptors have {dr} values, query descriptors {dq}");
     }
-    let d = distance_matrix_f64(Kernel::detect(), &refs, &queries, dr)?;
+    let skip = |v: &[f64], what: &str| -> anyhow::Result<std::ops::Range<usize>> {
+        let n = v.len() / dr;
+        if drop_leading >= n {
+            bail!("--drop-leading {drop_leading} leaves no {what} descriptors (the set has {n})");
+        }
+        Ok(drop_leading * dr..v.len())
+    };
+    let (rr, qr) = (skip(&refs, "reference")?, skip(&queries, "query")?);
+    let d = distance_matrix_f64(Kernel::detect(), &refs[rr], &queries[qr], dr)?;
     npy::write_npy_f64(out, &[d.n_ref(), d.n_query()], d.values())?;
     if let Some(path) = top1 {
         let best: Vec<i64> = (0..d.n_query())
