@@ -40,7 +40,7 @@ use noise::{NoiseCounts, NoiseProcesses};
 use physics::{PHOTO_POLE_HZ_PER_A, PixelPhysics, TRANSIENT_SETTLE_US};
 use pixel::{IntegratorCounts, PixelState, StepParams};
 use rng::Rng;
-use scene::SceneSampler;
+use scene::{SceneSampler, TexelCache};
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
@@ -226,6 +226,7 @@ pub struct Simulator {
     world: Arc<World>,
     geometry: CameraGeometry,
     sampler: SceneSampler,
+    texels: TexelCache,
     pixels: PixelState,
     noise: NoiseProcesses,
     trajectory: Trajectory,
@@ -320,6 +321,7 @@ impl Simulator {
             world,
             geometry,
             sampler,
+            texels: TexelCache::new(PIXELS),
             pixels,
             noise,
             trajectory,
@@ -420,7 +422,7 @@ impl Simulator {
     pub fn hot_pixels(&self) -> Vec<usize> {
         self.noise
             .hot_slots()
-            .map(|q| self.pixels.pixel[q] as usize)
+            .map(|q| self.pixels.cells[q].pixel as usize)
             .collect()
     }
 
@@ -544,10 +546,10 @@ impl Simulator {
         };
         self.cutoff_stale = false;
         self.step_events.clear();
-        let sampler = &self.sampler;
+        let (sampler, texels) = (&self.sampler, &mut self.texels);
         self.pixels.step(
             &params,
-            |o, lanes| sampler.sample_group(o, &pos, offset, lanes),
+            |o, lanes| sampler.sample_group_cached(texels, o, &pos, offset, lanes),
             &mut self.step_events,
             &mut self.integrator,
         );

@@ -184,7 +184,7 @@ impl NoiseProcesses {
         self.next_leak_us = self.next_time(now_us, self.leak_max_hz * PIXELS as f64);
         for k in 0..self.hot.len() {
             let p = self.hot[k].pixel;
-            let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.theta_on[p] as f64;
+            let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.cells[p].theta_on as f64;
             self.hot[k].next_us = self.next_time(now_us, rate);
         }
     }
@@ -246,9 +246,9 @@ impl NoiseProcesses {
             let on = self.rng.unit() * (self.shot_max_on_hz + self.shot_max_off_hz)
                 < self.shot_max_on_hz;
             let (theta, max) = if on {
-                (pixels.theta_on[p], self.shot_max_on_hz)
+                (pixels.cells[p].theta_on, self.shot_max_on_hz)
             } else {
-                (pixels.theta_off[p], self.shot_max_off_hz)
+                (pixels.cells[p].theta_off, self.shot_max_off_hz)
             };
             let rate = self.shot_rate_hz(pixels.input[p], theta) as f64;
             if self.rng.unit() * max < rate {
@@ -265,7 +265,7 @@ impl NoiseProcesses {
             self.next_leak_us = self.next_time(self.next_leak_us, self.leak_max_hz * PIXELS as f64);
             let p = self.rng.below(PIXELS as u64) as usize;
             let rate = self.leak_hz * self.leak_factor[p] as f64 * LEAK_THETA_REF
-                / pixels.theta_on[p] as f64;
+                / pixels.cells[p].theta_on as f64;
             if self.rng.unit() * self.leak_max_hz < rate {
                 if fire(pixels, p, t, t1_us, kick, Polarity::On, out) {
                     counts.leak += 1;
@@ -278,8 +278,8 @@ impl NoiseProcesses {
             while self.hot[k].next_us < t1_us {
                 let p = self.hot[k].pixel;
                 let t = self.hot[k].next_us.max(t0_us);
-                let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.theta_on[p] as f64;
-                let id = pixels.pixel[p] as u64;
+                let rate = self.hot[k].rate_hz * LEAK_THETA_REF / pixels.cells[p].theta_on as f64;
+                let id = pixels.cells[p].pixel as u64;
                 let polarity = if unit_f64(hash3(sensor_seed, fixed_pattern::HOT, id)) < 0.7 {
                     Polarity::On
                 } else {
@@ -308,32 +308,33 @@ fn fire(
     polarity: Polarity,
     out: &mut Vec<Event>,
 ) -> bool {
-    let refractory = pixels.refractory_us[p] as f64;
-    let last = pixels.last_event_us[p];
+    let cell = pixels.cells[p];
+    let refractory = cell.refractory_us as f64;
+    let last = cell.last_event_us;
     if last > t_us || t_us < last + refractory {
         return false;
     }
-    let pixel = pixels.pixel[p] as usize;
+    let pixel = cell.pixel as usize;
     out.push(Event::new(
         t_us as u64,
         (pixel % WIDTH as usize) as u16,
         (pixel / WIDTH as usize) as u16,
         polarity,
     ));
-    pixels.last_event_us[p] = t_us;
+    pixels.cells[p].last_event_us = t_us;
     let theta = match polarity {
-        Polarity::On => pixels.theta_on[p],
-        Polarity::Off => -pixels.theta_off[p],
+        Polarity::On => cell.theta_on,
+        Polarity::Off => -cell.theta_off,
     };
-    let left = theta * pixels.residual[p];
+    let left = theta * cell.residual;
     let rem = ((t_us + refractory) - t1_us).max(0.0) as f32;
-    pixels.refr_rem_us[p] = rem;
     // Refractory past the step end: keep the residual for the release (see the pixel path);
     // otherwise the reset is already over.
-    pixels.reference[p] = if rem > 0.0 {
+    let reference = if rem > 0.0 {
         left
     } else {
         pixels.lp[p] + pixels.coupling[p] * kick - left
     };
+    pixels.set_reference(p, reference, rem);
     true
 }

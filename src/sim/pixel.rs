@@ -32,41 +32,62 @@ const LANES: usize = 8;
 const _: () = assert!(PIXELS.is_multiple_of(LANES));
 
 /// Per-pixel state, one entry per *slot*: pixels stored in the order the scene sampler reads
-/// them (see [`super::scene::SceneSampler::slot_pixels`]); `pixel[q]` is slot q's pixel.
+/// them (see [`super::scene::SceneSampler::slot_pixels`]); slot q holds pixel `cells[q].pixel`.
+///
+/// The vector pass streams the whole array every step, so its arrays hold only what it needs
+/// (input, photoreceptor output, the two comparator levels, the cached cutoff); everything the
+/// scalar event path needs besides sits in one [`PixelCell`] per slot, one cache line, so a pixel
+/// that fires costs one miss instead of one per field. Refractory pixels are flagged per group
+/// of 8, so the pass reads the remaining refractory times only where some pixel is refractory.
 #[derive(Debug, Clone)]
 pub struct PixelState {
-    /// Pixel index `y · 346 + x` of each slot.
-    pub pixel: Vec<u32>,
     /// Photoreceptor output: low-passed log photocurrent, ln(I / 1 fA).
     pub lp: Vec<f32>,
     /// Input log photocurrent at the last step boundary, ln(I / 1 fA).
     pub input: Vec<f32>,
-    /// Memorised level of the differencing amplifier, same units.
-    pub reference: Vec<f32>,
-    /// ON threshold of each pixel (nominal + mismatch), ln units.
-    pub theta_on: Vec<f32>,
-    /// OFF threshold magnitude of each pixel, ln units.
-    pub theta_off: Vec<f32>,
+    /// ON comparator level: memorised level + ON threshold, ln units (meaningful while free).
+    pub on_level: Vec<f32>,
+    /// OFF comparator level: memorised level − OFF threshold, ln units (meaningful while free).
+    pub off_level: Vec<f32>,
     /// Refractory time left after the last step boundary, µs (0 = free).
     pub refr_rem_us: Vec<f32>,
-    /// Time of the pixel's last event, µs (−∞ before the first).
-    pub last_event_us: Vec<f64>,
+    /// Per group of 8 slots: bit `lane` set while that slot is refractory (`refr_rem_us > 0`).
+    pub refractory_lanes: Vec<u8>,
+    /// Fixed-pattern coupling of bias-change transients.
+    pub coupling: Vec<f32>,
+    /// Cached τ/h of the photoreceptor for the standard step.
+    pub beta: Vec<f32>,
+    /// Cached e^(−h/τ) for the standard step.
+    pub alpha: Vec<f32>,
+    /// What the scalar paths (events, noise) need of each slot.
+    pub cells: Vec<PixelCell>,
     /// Fixed-pattern ON threshold offset, ln units.
     pub mismatch_on: Vec<f32>,
     /// Fixed-pattern OFF threshold offset, ln units.
     pub mismatch_off: Vec<f32>,
     /// Fixed-pattern factor on the refractory period.
     pub refr_factor: Vec<f32>,
-    /// Fixed-pattern coupling of bias-change transients.
-    pub coupling: Vec<f32>,
-    /// Refractory period of each pixel (nominal × mismatch), µs.
-    pub refractory_us: Vec<f32>,
-    /// Fraction of an event's step left after each pixel's reset ([`reset_residual`]).
-    pub residual: Vec<f32>,
-    /// Cached τ/h of the photoreceptor for the standard step.
-    pub beta: Vec<f32>,
-    /// Cached e^(−h/τ) for the standard step.
-    pub alpha: Vec<f32>,
+}
+
+/// The per-slot values only the scalar paths read, together in one cache line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(64))]
+pub struct PixelCell {
+    /// Memorised level of the differencing amplifier, ln(I / 1 fA); while refractory, the
+    /// signed part of the last event's step still on the capacitor.
+    pub reference: f32,
+    /// ON threshold (nominal + mismatch), ln units.
+    pub theta_on: f32,
+    /// OFF threshold magnitude, ln units.
+    pub theta_off: f32,
+    /// Refractory period (nominal × mismatch), µs.
+    pub refractory_us: f32,
+    /// Fraction of an event's step left after the reset ([`reset_residual`]).
+    pub residual: f32,
+    /// Pixel index `y · 346 + x`.
+    pub pixel: u32,
+    /// Time of the last event, µs (−∞ before the first).
+    pub last_event_us: f64,
 }
 
 /// Streams of the sensor seed for fixed-pattern values.
@@ -144,86 +165,113 @@ impl PixelState {
     ) -> Self {
         let n = PIXELS;
         let px = |q: usize| slot_pixel.get(q).copied().unwrap_or(q as u32) as usize;
+        let normal = |stream: u64, q: usize| pattern_normal(sensor_seed, stream, px(q));
+        let mut lp = initial.to_vec();
+        lp.resize(n, 0.0);
         let mut s = Self {
-            pixel: (0..n).map(|q| px(q) as u32).collect(),
-            lp: initial.to_vec(),
-            input: initial.to_vec(),
-            reference: vec![0.0; n],
-            theta_on: vec![0.0; n],
-            theta_off: vec![0.0; n],
+            input: lp.clone(),
+            lp,
+            on_level: vec![0.0; n],
+            off_level: vec![0.0; n],
             refr_rem_us: vec![0.0; n],
-            last_event_us: vec![f64::NEG_INFINITY; n],
+            refractory_lanes: vec![0; n / LANES],
+            coupling: (0..n)
+                .map(|q| {
+                    (1.0 + super::physics::TRANSIENT_COUPLING_SPREAD
+                        * normal(fixed_pattern::COUPLING, q)) as f32
+                })
+                .collect(),
+            beta: vec![1.0; n],
+            alpha: vec![0.0; n],
+            cells: (0..n)
+                .map(|q| PixelCell {
+                    reference: 0.0,
+                    theta_on: 0.0,
+                    theta_off: 0.0,
+                    refractory_us: 0.0,
+                    residual: 0.0,
+                    pixel: px(q) as u32,
+                    last_event_us: f64::NEG_INFINITY,
+                })
+                .collect(),
             mismatch_on: (0..n)
                 .map(|q| {
-                    (super::physics::THETA_MISMATCH_SIGMA
-                        * pattern_normal(sensor_seed, fixed_pattern::THETA_ON, px(q)))
+                    (super::physics::THETA_MISMATCH_SIGMA * normal(fixed_pattern::THETA_ON, q))
                         as f32
                 })
                 .collect(),
             mismatch_off: (0..n)
                 .map(|q| {
-                    (super::physics::THETA_MISMATCH_SIGMA
-                        * pattern_normal(sensor_seed, fixed_pattern::THETA_OFF, px(q)))
+                    (super::physics::THETA_MISMATCH_SIGMA * normal(fixed_pattern::THETA_OFF, q))
                         as f32
                 })
                 .collect(),
             refr_factor: (0..n)
                 .map(|q| {
                     (super::physics::REFRACTORY_MISMATCH_SIGMA
-                        * pattern_normal(sensor_seed, fixed_pattern::REFRACTORY, px(q)))
+                        * normal(fixed_pattern::REFRACTORY, q))
                     .exp() as f32
                 })
                 .collect(),
-            coupling: (0..n)
-                .map(|q| {
-                    (1.0 + super::physics::TRANSIENT_COUPLING_SPREAD
-                        * pattern_normal(sensor_seed, fixed_pattern::COUPLING, px(q)))
-                        as f32
-                })
-                .collect(),
-            refractory_us: Vec::new(),
-            residual: Vec::new(),
-            beta: Vec::new(),
-            alpha: Vec::new(),
         };
         s.set_refractory(0.0, 0.0);
-        s.beta = vec![1.0; n];
-        s.alpha = vec![0.0; n];
         s.set_thresholds(0.2, 0.2);
         for q in 0..n {
             let u = spread(px(q));
-            let d = -s.theta_off[q] + u * (s.theta_on[q] + s.theta_off[q]);
-            s.reference[q] = s.lp[q] - 0.9 * d;
+            let c = s.cells[q];
+            let d = -c.theta_off + u * (c.theta_on + c.theta_off);
+            s.set_reference(q, s.lp[q] - 0.9 * d, 0.0);
         }
         s
+    }
+
+    /// Sets slot `q`'s memorised level (`reference`) and remaining refractory time (µs; while
+    /// > 0, `reference` is the residual of the last event), keeping the comparator levels and
+    /// the group's refractory flags consistent.
+    #[inline]
+    pub fn set_reference(&mut self, q: usize, reference: f32, refr_rem_us: f32) {
+        let c = &mut self.cells[q];
+        c.reference = reference;
+        self.on_level[q] = reference + c.theta_on;
+        self.off_level[q] = reference - c.theta_off;
+        self.refr_rem_us[q] = refr_rem_us;
+        let bit = 1u8 << (q % LANES);
+        let flags = &mut self.refractory_lanes[q / LANES];
+        if refr_rem_us > 0.0 {
+            *flags |= bit;
+        } else {
+            *flags &= !bit;
+        }
     }
 
     /// Applies nominal thresholds (ln units) plus each pixel's mismatch.
     pub fn set_thresholds(&mut self, theta_on: f64, theta_off: f64) {
         let min = super::physics::THETA_MIN as f32;
-        for (t, m) in self.theta_on.iter_mut().zip(&self.mismatch_on) {
-            *t = (theta_on as f32 + m).max(min);
-        }
-        for (t, m) in self.theta_off.iter_mut().zip(&self.mismatch_off) {
-            *t = (theta_off as f32 + m).max(min);
+        for q in 0..self.cells.len() {
+            let c = &mut self.cells[q];
+            c.theta_on = (theta_on as f32 + self.mismatch_on[q]).max(min);
+            c.theta_off = (theta_off as f32 + self.mismatch_off[q]).max(min);
+            self.on_level[q] = c.reference + c.theta_on;
+            self.off_level[q] = c.reference - c.theta_off;
         }
     }
 
     /// Applies a nominal refractory period (µs) and reset settling time (µs) to every pixel.
     pub fn set_refractory(&mut self, refractory_us: f64, settle_us: f64) {
-        self.refractory_us.clear();
-        self.residual.clear();
-        for &f in &self.refr_factor {
+        for (c, &f) in self.cells.iter_mut().zip(&self.refr_factor) {
             let t = refractory_us * f as f64;
-            self.refractory_us.push(t as f32);
-            self.residual.push(reset_residual(t, settle_us) as f32);
+            c.refractory_us = t as f32;
+            c.residual = reset_residual(t, settle_us) as f32;
         }
     }
 
     /// Smallest ON and OFF thresholds in the array, ln units.
     pub fn min_thresholds(&self) -> (f32, f32) {
-        let m = |v: &[f32]| v.iter().copied().fold(f32::INFINITY, f32::min);
-        (m(&self.theta_on), m(&self.theta_off))
+        self.cells
+            .iter()
+            .fold((f32::INFINITY, f32::INFINITY), |(on, off), c| {
+                (on.min(c.theta_on), off.min(c.theta_off))
+            })
     }
 
     /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
@@ -240,58 +288,69 @@ impl PixelState {
         let mut next = [0f32; LANES];
         let period = p.cutoff_refresh_period.max(1);
         let mut phase = 0u32;
+        let sub_limit = f32x8::splat(SUBSTEP_LOG_CHANGE);
         for g in 0..groups {
             let o = g * LANES;
             sample(o, &mut next);
             let l0 = load(&self.input, o);
             let l1 = f32x8::new(next);
             let dl = l1 - l0;
-            let big = dl.abs().simd_gt(f32x8::splat(SUBSTEP_LOG_CHANGE));
-            let n = if big.any() {
-                let max_change = dl.abs().to_array().into_iter().fold(0.0f32, f32::max);
-                counts.substepped_groups += 1;
-                ((max_change / SUBSTEP_LOG_CHANGE).ceil() as usize).min(MAX_SUBSTEPS)
-            } else {
-                1
-            };
-            if n == 1 {
-                let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
-                let (beta, alpha) = if refresh {
-                    let (b, a) = cutoff(p, l0, l1);
-                    store(&mut self.beta, o, b);
-                    store(&mut self.alpha, o, a);
-                    (b, a)
-                } else {
-                    (load(&self.beta, o), load(&self.alpha, o))
-                };
-                self.group_step(o, p, l0, l1, beta, alpha, out, counts);
-            } else {
-                let h = p.h_us / n as f64;
-                let decay = (-h / p.kick_tau_us).exp() as f32;
-                let mut sub = StepParams {
-                    h_us: h,
-                    beta_bias: p.beta_bias * n as f32,
-                    beta_photo: p.beta_photo * n as f32,
-                    kick_decay: decay,
-                    ..*p
-                };
-                for k in 0..n {
-                    let a = l0 + dl * f32x8::splat(k as f32 / n as f32);
-                    let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
-                    sub.t0_us = p.t0_us + k as f64 * h;
-                    let (beta, alpha) = cutoff(&sub, a, b);
-                    self.group_step(o, &sub, a, b, beta, alpha, out, counts);
-                    sub.kick0 *= decay;
-                }
-            }
             store(&mut self.input, o, l1);
+            let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
             phase = if phase + 1 == period { 0 } else { phase + 1 };
+            if dl.abs().simd_gt(sub_limit).any() {
+                self.substeps(o, p, l0, dl, out, counts);
+                continue;
+            }
+            let (beta, alpha) = if refresh {
+                let (b, a) = cutoff(p, l0, l1);
+                store(&mut self.beta, o, b);
+                store(&mut self.alpha, o, a);
+                (b, a)
+            } else {
+                (load(&self.beta, o), load(&self.alpha, o))
+            };
+            self.group_step(o, p, l0, l1, beta, alpha, out, counts);
+        }
+    }
+
+    /// A group whose input changes by more than [`SUBSTEP_LOG_CHANGE`]: the step cut into
+    /// sub-steps, each with its own cutoff (the cutoff follows the photocurrent).
+    #[inline(never)]
+    fn substeps(
+        &mut self,
+        o: usize,
+        p: &StepParams,
+        l0: f32x8,
+        dl: f32x8,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let max_change = dl.abs().to_array().into_iter().fold(0.0f32, f32::max);
+        counts.substepped_groups += 1;
+        let n = ((max_change / SUBSTEP_LOG_CHANGE).ceil() as usize).clamp(1, MAX_SUBSTEPS);
+        let h = p.h_us / n as f64;
+        let decay = (-h / p.kick_tau_us).exp() as f32;
+        let mut sub = StepParams {
+            h_us: h,
+            beta_bias: p.beta_bias * n as f32,
+            beta_photo: p.beta_photo * n as f32,
+            kick_decay: decay,
+            ..*p
+        };
+        for k in 0..n {
+            let a = l0 + dl * f32x8::splat(k as f32 / n as f32);
+            let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
+            sub.t0_us = p.t0_us + k as f64 * h;
+            let (beta, alpha) = cutoff(&sub, a, b);
+            self.group_step(o, &sub, a, b, beta, alpha, out, counts);
+            sub.kick0 *= decay;
         }
     }
 
     /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`, with cutoff `beta` = τ/h
     /// and `alpha` = e^(−h/τ).
-    #[inline]
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn group_step(
         &mut self,
@@ -307,54 +366,87 @@ impl PixelState {
         let lp0 = load(&self.lp, o);
         let bdl = beta * (l1 - l0);
         let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
-        let reference = load(&self.reference, o);
-        let theta_on = load(&self.theta_on, o);
-        let theta_off = load(&self.theta_off, o);
-        let (y1, kicked) = if p.kick0 != 0.0 {
+        store(&mut self.lp, o, lp1);
+        let on_level = load(&self.on_level, o);
+        let off_level = load(&self.off_level, o);
+        let cross = if p.kick0 != 0.0 {
             // A decaying kick is largest at the step start: test both ends.
             let c = load(&self.coupling, o);
             let y0 = lp0 + c * f32x8::splat(p.kick0);
-            let kicked = (y0 - reference).simd_ge(theta_on) | (reference - y0).simd_ge(theta_off);
-            (lp1 + c * f32x8::splat(p.kick0 * p.kick_decay), kicked)
+            let y1 = lp1 + c * f32x8::splat(p.kick0 * p.kick_decay);
+            y0.simd_ge(on_level)
+                | y0.simd_le(off_level)
+                | y1.simd_ge(on_level)
+                | y1.simd_le(off_level)
         } else {
-            (lp1, f32x8::ZERO)
+            lp1.simd_ge(on_level) | lp1.simd_le(off_level)
         };
-        let rem = load(&self.refr_rem_us, o);
-        let h = f32x8::splat(p.h_us as f32);
-        let rem1 = rem - h;
-        let free = rem.simd_le(f32x8::ZERO);
-        let release = rem.simd_gt(f32x8::ZERO) & rem1.simd_le(f32x8::ZERO);
-        let cross =
-            (y1 - reference).simd_ge(theta_on) | (reference - y1).simd_ge(theta_off) | kicked;
-        let mask = (free & cross) | release;
-        store(&mut self.lp, o, lp1);
-        store(&mut self.refr_rem_us, o, rem1.max(f32x8::ZERO));
-        let bits = mask.to_bitmask();
-        if bits != 0 {
-            let (lp0a, l0a, l1a, betaa) = (
-                lp0.to_array(),
-                l0.to_array(),
-                l1.to_array(),
-                beta.to_array(),
-            );
-            let rema = rem.to_array();
-            let alphaa = alpha.to_array();
-            for lane in 0..LANES {
-                if bits & (1 << lane) != 0 {
-                    let traj = Trajectory {
-                        l0: l0a[lane] as f64,
-                        dl: (l1a[lane] - l0a[lane]) as f64,
-                        beta: betaa[lane] as f64,
-                        a0: (lp0a[lane] - l0a[lane]) as f64
-                            + betaa[lane] as f64 * (l1a[lane] - l0a[lane]) as f64,
-                        kick: self.coupling[o + lane] as f64 * p.kick0 as f64,
-                        kick_rate: p.h_us / p.kick_tau_us,
-                        alpha: alphaa[lane] as f64,
-                        kick_decay: p.kick_decay as f64,
-                    };
-                    self.lane_events(o + lane, p, &traj, rema[lane] as f64, out, counts);
-                }
+        let g = o / LANES;
+        let refractory = self.refractory_lanes[g];
+        let mut bits = cross.to_bitmask();
+        if refractory != 0 {
+            // Refractory lanes ignore their comparators; those whose period ends in this step
+            // take the scalar path (release, then possibly new crossings).
+            let rem = load(&self.refr_rem_us, o);
+            let rem1 = rem - f32x8::splat(p.h_us as f32);
+            store(&mut self.refr_rem_us, o, rem1.max(f32x8::ZERO));
+            let release = rem1.simd_le(f32x8::ZERO).to_bitmask() & refractory as u32;
+            let still = refractory as u32 & !release;
+            bits = (bits & !(refractory as u32)) | release;
+            self.refractory_lanes[g] = still as u8;
+            if bits != 0 {
+                self.lanes_events(o, p, bits, [lp0, l0, l1, beta, alpha], rem, out, counts);
             }
+        } else if bits != 0 {
+            self.lanes_events(
+                o,
+                p,
+                bits,
+                [lp0, l0, l1, beta, alpha],
+                f32x8::ZERO,
+                out,
+                counts,
+            );
+        }
+    }
+
+    /// The scalar path of the lanes in `bits` of the group at `o`; `v` = the group's lp0, l0, l1,
+    /// β and α, `rem` its refractory times at the step start.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn lanes_events(
+        &mut self,
+        o: usize,
+        p: &StepParams,
+        bits: u32,
+        v: [f32x8; 5],
+        rem: f32x8,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let [lp0a, l0a, l1a, betaa, alphaa] = v.map(|x| x.to_array());
+        let rema = rem.to_array();
+        for lane in 0..LANES {
+            if bits & (1 << lane) == 0 {
+                continue;
+            }
+            let kick = if p.kick0 != 0.0 {
+                self.coupling[o + lane] as f64 * p.kick0 as f64
+            } else {
+                0.0
+            };
+            let traj = Trajectory {
+                l0: l0a[lane] as f64,
+                dl: (l1a[lane] - l0a[lane]) as f64,
+                beta: betaa[lane] as f64,
+                a0: (lp0a[lane] - l0a[lane]) as f64
+                    + betaa[lane] as f64 * (l1a[lane] - l0a[lane]) as f64,
+                kick,
+                kick_rate: p.h_us / p.kick_tau_us,
+                alpha: alphaa[lane] as f64,
+                kick_decay: p.kick_decay as f64,
+            };
+            self.lane_events(o + lane, p, &traj, rema[lane] as f64, out, counts);
         }
     }
 
@@ -369,13 +461,14 @@ impl PixelState {
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let theta_on = self.theta_on[px] as f64;
-        let theta_off = self.theta_off[px] as f64;
-        let refractory = self.refractory_us[px] as f64;
+        let cell = self.cells[px];
+        let theta_on = cell.theta_on as f64;
+        let theta_off = cell.theta_off as f64;
+        let refractory = cell.refractory_us as f64;
         // Fraction of the last step left on the differencing capacitor after the reset.
-        let residual = self.residual[px] as f64;
+        let residual = cell.residual as f64;
         let mut u = 0.0;
-        let mut reference = self.reference[px] as f64;
+        let mut reference = cell.reference as f64;
         // y(0) in closed form.
         let mut y_u = traj.l0 - traj.beta * traj.dl + traj.a0 + traj.kick;
         if rem_us > 0.0 {
@@ -387,6 +480,11 @@ impl PixelState {
         let y_end = traj.y_end();
         let mut emitted = 0;
         let mut rem_after = 0.0;
+        let mut last_event_us = cell.last_event_us;
+        let (x, y) = (
+            (cell.pixel % WIDTH as u32) as u16,
+            (cell.pixel / WIDTH as u32) as u16,
+        );
         loop {
             // The signal may already be past a threshold at u (a kick, a lowered threshold).
             let hi = y_end.max(y_u);
@@ -405,16 +503,10 @@ impl PixelState {
             }
             let uc = traj.crossing(u, y_u, y_end, level, polarity == Polarity::On);
             let t_us = p.t0_us + uc * p.h_us;
-            let pixel = self.pixel[px] as usize;
-            out.push(Event::new(
-                t_us as u64,
-                (pixel % WIDTH as usize) as u16,
-                (pixel / WIDTH as usize) as u16,
-                polarity,
-            ));
+            out.push(Event::new(t_us as u64, x, y, polarity));
             emitted += 1;
             counts.events += 1;
-            self.last_event_us[px] = t_us;
+            last_event_us = t_us;
             let release = uc + refractory / p.h_us;
             let left = residual
                 * if polarity == Polarity::On {
@@ -431,8 +523,8 @@ impl PixelState {
             y_u = traj.y(u);
             reference = y_u - left;
         }
-        self.reference[px] = reference as f32;
-        self.refr_rem_us[px] = rem_after as f32;
+        self.cells[px].last_event_us = last_event_us;
+        self.set_reference(px, reference as f32, rem_after as f32);
     }
 }
 
@@ -570,7 +662,9 @@ mod tests {
         s.mismatch_off.iter_mut().for_each(|m| *m = 0.0);
         s.refr_factor.iter_mut().for_each(|m| *m = 1.0);
         s.set_thresholds(theta, theta);
-        s.reference.copy_from_slice(&init);
+        for (q, &l) in init.iter().enumerate() {
+            s.set_reference(q, l, 0.0);
+        }
         s
     }
 
@@ -703,7 +797,8 @@ mod tests {
         let mut s = flat(5.0, 0.2);
         // Half the pixels sit 0.15 above their memorised level.
         for p in 0..PIXELS / 2 {
-            s.reference[p] -= 0.15;
+            let r = s.cells[p].reference;
+            s.set_reference(p, r - 0.15, 0.0);
         }
         s.coupling.iter_mut().for_each(|c| *c = 1.0);
         let next = s.input.clone();

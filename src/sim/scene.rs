@@ -139,6 +139,44 @@ impl SceneSampler {
         *out = ((b - a).mul_add(f, a) + f32x8::splat(offset)).to_array();
     }
 
+    /// Like [`SceneSampler::sample_group`], bit for bit, but reads the two texels of each slot's
+    /// lerp from `cache` and touches the texture only for slots whose texel index changed since
+    /// the cache was filled. A slot keeps reading the same texel pair for many steps (the camera
+    /// moves a fraction of a texel per step), so this turns one random texture access per pixel
+    /// and step into three sequential streams.
+    #[inline]
+    pub fn sample_group_cached(
+        &self,
+        cache: &mut TexelCache,
+        o: usize,
+        pos: &Position,
+        offset: f32,
+        out: &mut [f32; 8],
+    ) {
+        let inv = load(&self.inv_texel, o);
+        let ahead = load(&self.ahead_texels, o);
+        let u = f32x8::splat(*pos).mul_add(inv, ahead);
+        let i0 = u.trunc_int();
+        let f = u - i0.round_float();
+        let i0a = i0.to_array();
+        if cache.along.get(o..o + 8) != Some(&i0a[..]) {
+            cache.fill(self, o, &i0a);
+        }
+        let a = load(&cache.first, o);
+        let d = load(&cache.slope, o);
+        *out = (d.mul_add(f, a) + f32x8::splat(offset)).to_array();
+    }
+
+    /// Texel at `k` of the log texture (0 outside: unreachable by construction).
+    #[inline]
+    fn texel(&self, k: i64) -> f32 {
+        usize::try_from(k)
+            .ok()
+            .and_then(|k| self.tex.get(k))
+            .copied()
+            .unwrap_or(0.0)
+    }
+
     /// Writes every slot's log photocurrent at camera position `s_m` plus `offset` into `out`
     /// (length [`PIXELS`], slot order).
     pub fn sample(&self, s_m: f64, offset: f32, out: &mut [f32]) {
@@ -153,6 +191,48 @@ impl SceneSampler {
     /// Smallest and largest log photocurrent of the texture, ln(I / 1 fA).
     pub fn log_range(&self) -> (f32, f32) {
         (self.min_log, self.max_log)
+    }
+}
+
+/// The texel pair each slot's lerp last read: along-route texel index (relative to the slot's
+/// texel row), first texel and difference to the next. See
+/// [`SceneSampler::sample_group_cached`].
+#[derive(Debug, Clone)]
+pub struct TexelCache {
+    along: Vec<i32>,
+    first: Vec<f32>,
+    slope: Vec<f32>,
+}
+
+impl TexelCache {
+    /// An empty cache for `slots` slots (the first sample of every group fills it).
+    pub fn new(slots: usize) -> Self {
+        Self {
+            along: vec![i32::MIN; slots],
+            first: vec![0.0; slots],
+            slope: vec![0.0; slots],
+        }
+    }
+
+    /// Reloads the 8 slots from `o` at along-route texel indices `i0`.
+    #[inline(never)]
+    fn fill(&mut self, s: &SceneSampler, o: usize, i0: &[i32; 8]) {
+        for (lane, &i) in i0.iter().enumerate() {
+            let q = o + lane;
+            let (Some(&row), Some(along), Some(first), Some(slope)) = (
+                s.base.get(q),
+                self.along.get_mut(q),
+                self.first.get_mut(q),
+                self.slope.get_mut(q),
+            ) else {
+                return;
+            };
+            let k = row as i64 + i as i64;
+            let (a, b) = (s.texel(k), s.texel(k + 1));
+            *along = i;
+            *first = a;
+            *slope = b - a;
+        }
     }
 }
 
