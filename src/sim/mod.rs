@@ -12,7 +12,11 @@
 //! - the direct API: [`Simulator::run_until`], [`Simulator::set_biases`],
 //!   [`Simulator::position_m`], for fast offline evaluation.
 //!
-//! Time advances in fixed steps ([`SimConfig::step_us`], default 1 ms) on a grid starting at 0.
+//! Time advances in fixed steps ([`SimConfig::step_us`], default 2 ms) on a grid starting at 0.
+//! Within a step every pixel's input is a straight line and its photoreceptor is integrated in
+//! closed form, with event times interpolated on the exact trajectory, so the step sets the
+//! cost, not the timestamp accuracy; 2 ms is short against the fastest pixel's intensity changes
+//! at walking speed (pixels whose input changes more are sub-stepped).
 //! A bias write takes effect at the first step boundary at or after its time (the real bias
 //! generator needs milliseconds to settle anyway), so the event stream does not depend on how
 //! callers chunk their `produce`/`run_until` calls. The same configuration and the same
@@ -44,11 +48,12 @@ use scene::{SceneSampler, TexelCache};
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
-/// How often each pixel's photoreceptor cutoff is recomputed from its photocurrent, µs. The
+/// How often each pixel's photoreceptor cutoff is checked against its photocurrent, µs. The
 /// cutoff follows the photocurrent, which changes by a few per cent per millisecond at walking
-/// speed; refreshing a quarter of the array each 1 ms step saves two exponentials per pixel-step.
-/// Pixels whose input jumps (sub-stepped groups) and every pixel after a bias change are
-/// recomputed at once.
+/// speed; checking half the array each 2 ms step (and recomputing only pixels whose
+/// intensity moved by more than [`pixel::CUTOFF_LOG_TOLERANCE`]) saves two exponentials per
+/// pixel-step. Pixels whose input jumps (sub-stepped groups) and every pixel after a bias change
+/// are recomputed at once.
 pub const CUTOFF_REFRESH_US: u32 = 4000;
 
 /// Largest lateral offset drawn for a traversal, metres: the path-following repeatability of a
@@ -156,7 +161,7 @@ pub struct SimConfig {
     pub biases: BiasSet,
     /// How bias codes become currents.
     pub current_model: CurrentModel,
-    /// Integration step, µs (100..=10000).
+    /// Integration step, µs (100..=10000; default 2000).
     pub step_us: u32,
     /// Shot noise, leak and hot pixels on/off (off isolates signal events).
     pub noise: bool,
@@ -165,7 +170,8 @@ pub struct SimConfig {
 }
 
 impl Default for SimConfig {
-    /// World 1, traversal 1, high brightness, 1 m/s varied drive over 100 m, jAER default biases.
+    /// World 1, traversal 1, high brightness, 1 m/s varied drive over 100 m, jAER default biases,
+    /// 2 ms steps.
     fn default() -> Self {
         Self {
             world_seed: 1,
@@ -181,7 +187,7 @@ impl Default for SimConfig {
             mains_flicker: 0.0,
             biases: BiasSet::jaer_defaults(),
             current_model: CurrentModel::Jaer,
-            step_us: 1000,
+            step_us: 2000,
             noise: true,
             world: WorldSource::Procedural,
         }

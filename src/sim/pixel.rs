@@ -23,6 +23,10 @@ use crate::events::{Event, PIXELS, Polarity, WIDTH};
 
 /// Input change (ln units) above which a step is split into sub-steps.
 pub const SUBSTEP_LOG_CHANGE: f32 = 0.25;
+/// Change of a pixel's mean log intensity (ln units) since its cutoff was last computed below
+/// which the cached cutoff is kept: 0.01 ln units moves the photoreceptor loop's bandwidth
+/// (∝ √I) by 0.5 %, far less than the cutoff's own spread across pixels.
+pub const CUTOFF_LOG_TOLERANCE: f32 = 0.01;
 /// Most sub-steps per step.
 pub const MAX_SUBSTEPS: usize = 16;
 /// Most events one pixel may emit in one (sub-)step; further crossings are counted as capped.
@@ -36,8 +40,9 @@ const _: () = assert!(PIXELS.is_multiple_of(LANES));
 ///
 /// The vector pass streams the whole array every step, so its arrays hold only what it needs
 /// (input, photoreceptor output, the two comparator levels, the cached cutoff); everything the
-/// scalar event path needs besides sits in one [`PixelCell`] per slot, one cache line, so a pixel
-/// that fires costs one miss instead of one per field. Refractory pixels are flagged per group
+/// scalar event path needs besides sits in one [`PixelCell`] per slot (32 bytes, half a cache
+/// line), so a pixel that fires costs one miss instead of one per field; the scalar work of a
+/// step runs after its vector pass, prefetching those cells ahead. Refractory pixels are flagged per group
 /// of 8, so the pass reads the remaining refractory times only where some pixel is refractory.
 #[derive(Debug, Clone)]
 pub struct PixelState {
@@ -59,6 +64,8 @@ pub struct PixelState {
     pub beta: Vec<f32>,
     /// Cached e^(−h/τ) for the standard step.
     pub alpha: Vec<f32>,
+    /// Mean log intensity the cached cutoff was computed at, ln(I / 1 fA).
+    pub cutoff_log: Vec<f32>,
     /// What the scalar paths (events, noise) need of each slot.
     pub cells: Vec<PixelCell>,
     /// Fixed-pattern ON threshold offset, ln units.
@@ -67,11 +74,44 @@ pub struct PixelState {
     pub mismatch_off: Vec<f32>,
     /// Fixed-pattern factor on the refractory period.
     pub refr_factor: Vec<f32>,
+    /// Lanes of the current step waiting for the scalar path (empty between steps).
+    deferred: Vec<DeferredLane>,
+}
+
+/// A lane the vector pass found crossing or leaving its refractory period: what its scalar path
+/// needs, so it can run after the pass (a group's scalar path only touches that group's slots,
+/// and the pass never reads them again in the same step, so deferring changes nothing).
+#[derive(Debug, Clone, Copy)]
+struct DeferredLane {
+    q: u32,
+    lp0: f32,
+    l0: f32,
+    l1: f32,
+    beta: f32,
+    alpha: f32,
+    rem_us: f32,
+}
+
+/// How many deferred lanes ahead the scalar path prefetches their cells.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Asks the cache for `cell` ahead of use (no effect where there is no prefetch instruction).
+#[inline(always)]
+fn prefetch(cell: &PixelCell) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: a prefetch is a hint; it never faults or changes memory, and the address
+        // comes from a reference.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((cell as *const PixelCell).cast::<i8>()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = cell;
 }
 
 /// The per-slot values only the scalar paths read, together in one cache line.
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(C, align(64))]
+#[repr(C, align(32))]
 pub struct PixelCell {
     /// Memorised level of the differencing amplifier, ln(I / 1 fA); while refractory, the
     /// signed part of the last event's step still on the capacitor.
@@ -132,8 +172,9 @@ pub struct StepParams {
     pub kick_tau_us: f64,
     /// e^(−h/τ_kick): the transient's decay over this (sub-)step.
     pub kick_decay: f32,
-    /// The cutoff (τ/h and e^(−h/τ)) of a group is recomputed from its intensity every this many
-    /// steps (1 = every step); it changes slowly because it follows the photocurrent.
+    /// The cutoff (τ/h and e^(−h/τ)) of a group is checked against its intensity every this many
+    /// steps (1 = every step) and recomputed if the intensity moved by more than
+    /// [`CUTOFF_LOG_TOLERANCE`]; it changes slowly because it follows the photocurrent.
     pub cutoff_refresh_period: u32,
     /// Which groups refresh their cutoff this step: those with index ≡ phase (mod period).
     pub cutoff_refresh_phase: u32,
@@ -183,6 +224,7 @@ impl PixelState {
                 .collect(),
             beta: vec![1.0; n],
             alpha: vec![0.0; n],
+            cutoff_log: vec![f32::INFINITY; n],
             cells: (0..n)
                 .map(|q| PixelCell {
                     reference: 0.0,
@@ -213,6 +255,7 @@ impl PixelState {
                     .exp() as f32
                 })
                 .collect(),
+            deferred: Vec::with_capacity(1 << 12),
         };
         s.set_refractory(0.0, 0.0);
         s.set_thresholds(0.2, 0.2);
@@ -302,7 +345,7 @@ impl PixelState {
                 self.substeps(o, p, l0, dl, out, counts);
                 continue;
             }
-            let (beta, alpha) = if refresh {
+            let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
                 let (b, a) = cutoff(p, l0, l1);
                 store(&mut self.beta, o, b);
                 store(&mut self.alpha, o, a);
@@ -310,8 +353,51 @@ impl PixelState {
             } else {
                 (load(&self.beta, o), load(&self.alpha, o))
             };
-            self.group_step(o, p, l0, l1, beta, alpha, out, counts);
+            self.group_step(o, p, l0, l1, beta, alpha, true, out, counts);
         }
+        self.run_deferred(p, out, counts);
+    }
+
+    /// The scalar path of every lane the vector pass deferred, in slot order, prefetching the
+    /// cells [`PREFETCH_AHEAD`] lanes ahead.
+    fn run_deferred(
+        &mut self,
+        p: &StepParams,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let deferred = core::mem::take(&mut self.deferred);
+        for (i, d) in deferred.iter().enumerate() {
+            if let Some(cell) = deferred
+                .get(i + PREFETCH_AHEAD)
+                .and_then(|a| self.cells.get(a.q as usize))
+            {
+                prefetch(cell);
+            }
+            let q = d.q as usize;
+            let traj = Trajectory::of_lane(p, d.lp0, d.l0, d.l1, d.beta, d.alpha, self.coupling[q]);
+            self.lane_events(q, p, &traj, d.rem_us as f64, out, counts);
+        }
+        self.deferred = deferred;
+        self.deferred.clear();
+    }
+
+    /// Whether the group at `o` needs its cutoff recomputed for a step from `l0` to `l1`: after
+    /// a bias change (`p.cutoff_refresh_all`), or when some lane's mean intensity moved more than
+    /// [`CUTOFF_LOG_TOLERANCE`] from the intensity its cached cutoff was computed at (which it
+    /// then records). Skipping the rest saves two exponentials and a division per group.
+    #[inline(always)]
+    fn cutoff_moved(&mut self, o: usize, p: &StepParams, l0: f32x8, l1: f32x8) -> bool {
+        let lm = (l0 + l1) * f32x8::splat(0.5);
+        let moved = p.cutoff_refresh_all
+            || (lm - load(&self.cutoff_log, o))
+                .abs()
+                .simd_gt(f32x8::splat(CUTOFF_LOG_TOLERANCE))
+                .any();
+        if moved {
+            store(&mut self.cutoff_log, o, lm);
+        }
+        moved
     }
 
     /// A group whose input changes by more than [`SUBSTEP_LOG_CHANGE`]: the step cut into
@@ -343,13 +429,14 @@ impl PixelState {
             let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
             sub.t0_us = p.t0_us + k as f64 * h;
             let (beta, alpha) = cutoff(&sub, a, b);
-            self.group_step(o, &sub, a, b, beta, alpha, out, counts);
+            self.group_step(o, &sub, a, b, beta, alpha, false, out, counts);
             sub.kick0 *= decay;
         }
     }
 
     /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`, with cutoff `beta` = τ/h
-    /// and `alpha` = e^(−h/τ).
+    /// and `alpha` = e^(−h/τ); `defer` queues the scalar path for after the pass (sub-steps
+    /// cannot: the next sub-step needs its result).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn group_step(
@@ -360,6 +447,7 @@ impl PixelState {
         l1: f32x8,
         beta: f32x8,
         alpha: f32x8,
+        defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
@@ -395,23 +483,25 @@ impl PixelState {
             bits = (bits & !(refractory as u32)) | release;
             self.refractory_lanes[g] = still as u8;
             if bits != 0 {
-                self.lanes_events(o, p, bits, [lp0, l0, l1, beta, alpha], rem, out, counts);
+                self.lanes_events(
+                    o,
+                    p,
+                    bits,
+                    [lp0, l0, l1, beta, alpha],
+                    rem,
+                    defer,
+                    out,
+                    counts,
+                );
             }
         } else if bits != 0 {
-            self.lanes_events(
-                o,
-                p,
-                bits,
-                [lp0, l0, l1, beta, alpha],
-                f32x8::ZERO,
-                out,
-                counts,
-            );
+            let v = [lp0, l0, l1, beta, alpha];
+            self.lanes_events(o, p, bits, v, f32x8::ZERO, defer, out, counts);
         }
     }
 
-    /// The scalar path of the lanes in `bits` of the group at `o`; `v` = the group's lp0, l0, l1,
-    /// β and α, `rem` its refractory times at the step start.
+    /// The scalar path of the lanes in `bits` of the group at `o` (queued if `defer`); `v` = the
+    /// group's lp0, l0, l1, β and α, `rem` its refractory times at the step start.
     #[inline(never)]
     #[allow(clippy::too_many_arguments)]
     fn lanes_events(
@@ -421,32 +511,33 @@ impl PixelState {
         bits: u32,
         v: [f32x8; 5],
         rem: f32x8,
+        defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let [lp0a, l0a, l1a, betaa, alphaa] = v.map(|x| x.to_array());
-        let rema = rem.to_array();
+        let [lp0, l0, l1, beta, alpha] = v.map(|x| x.to_array());
+        let rem = rem.to_array();
         for lane in 0..LANES {
             if bits & (1 << lane) == 0 {
                 continue;
             }
-            let kick = if p.kick0 != 0.0 {
-                self.coupling[o + lane] as f64 * p.kick0 as f64
+            let d = DeferredLane {
+                q: (o + lane) as u32,
+                lp0: lp0[lane],
+                l0: l0[lane],
+                l1: l1[lane],
+                beta: beta[lane],
+                alpha: alpha[lane],
+                rem_us: rem[lane],
+            };
+            if defer {
+                self.deferred.push(d);
             } else {
-                0.0
-            };
-            let traj = Trajectory {
-                l0: l0a[lane] as f64,
-                dl: (l1a[lane] - l0a[lane]) as f64,
-                beta: betaa[lane] as f64,
-                a0: (lp0a[lane] - l0a[lane]) as f64
-                    + betaa[lane] as f64 * (l1a[lane] - l0a[lane]) as f64,
-                kick,
-                kick_rate: p.h_us / p.kick_tau_us,
-                alpha: alphaa[lane] as f64,
-                kick_decay: p.kick_decay as f64,
-            };
-            self.lane_events(o + lane, p, &traj, rema[lane] as f64, out, counts);
+                let q = o + lane;
+                let traj =
+                    Trajectory::of_lane(p, d.lp0, d.l0, d.l1, d.beta, d.alpha, self.coupling[q]);
+                self.lane_events(q, p, &traj, d.rem_us as f64, out, counts);
+            }
         }
     }
 
@@ -541,9 +632,44 @@ struct Trajectory {
     alpha: f64,
     /// e^(−h/τ_kick).
     kick_decay: f64,
+    /// Step length, µs.
+    h_us: f64,
 }
 
+/// A Newton correction (µs) below which a crossing time is final.
+const NEWTON_DONE_US: f64 = 0.1;
+
 impl Trajectory {
+    /// The trajectory of a lane with output `lp0` at the step start, input from `l0` to `l1`,
+    /// cutoff `beta` = τ/h and `alpha` = e^(−1/β), transient coupling `coupling`.
+    #[inline]
+    fn of_lane(
+        p: &StepParams,
+        lp0: f32,
+        l0: f32,
+        l1: f32,
+        beta: f32,
+        alpha: f32,
+        coupling: f32,
+    ) -> Self {
+        let dl = (l1 - l0) as f64;
+        Self {
+            l0: l0 as f64,
+            dl,
+            beta: beta as f64,
+            a0: (lp0 - l0) as f64 + beta as f64 * dl,
+            kick: if p.kick0 != 0.0 {
+                coupling as f64 * p.kick0 as f64
+            } else {
+                0.0
+            },
+            kick_rate: p.h_us / p.kick_tau_us,
+            alpha: alpha as f64,
+            kick_decay: p.kick_decay as f64,
+            h_us: p.h_us,
+        }
+    }
+
     #[inline]
     fn y(&self, u: f64) -> f64 {
         let x = u / self.beta;
@@ -595,11 +721,17 @@ impl Trajectory {
             if f.abs() < 1e-6 || d == 0.0 {
                 break;
             }
-            let next = u - f / d;
+            let newton = f / d;
+            let next = u - newton;
             if !next.is_finite() {
                 break;
             }
             u = next.clamp(lo, 1.0);
+            // Newton converges quadratically: after a correction of under NEWTON_DONE_US the
+            // error left is orders of magnitude below the 1 µs timestamp resolution.
+            if newton.abs() * self.h_us < NEWTON_DONE_US {
+                break;
+            }
         }
         u.clamp(lo, 1.0 - 1e-9)
     }
@@ -623,8 +755,8 @@ fn cutoff(p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
 pub fn fast_exp(x: f32x8) -> f32x8 {
     let t =
         x.clamp(f32x8::splat(-87.0), f32x8::splat(88.0)) * f32x8::splat(core::f32::consts::LOG2_E);
-    let n = t.round();
-    let f = t - n;
+    let n = t.round_int();
+    let f = t - n.round_float();
     let c = |v: f32| f32x8::splat(v);
     let ln2 = core::f32::consts::LN_2;
     let p = c(ln2.powi(5) / 120.0)
@@ -633,7 +765,7 @@ pub fn fast_exp(x: f32x8) -> f32x8 {
         .mul_add(f, c(ln2 * ln2 / 2.0))
         .mul_add(f, c(ln2))
         .mul_add(f, f32x8::ONE);
-    let bits = (n.round_int() + wide::i32x8::splat(127)) << 23;
+    let bits = (n + wide::i32x8::splat(127)) << 23;
     p * wide::bytemuck::cast::<wide::i32x8, f32x8>(bits)
 }
 

@@ -158,9 +158,11 @@ impl SceneSampler {
         let u = f32x8::splat(*pos).mul_add(inv, ahead);
         let i0 = u.trunc_int();
         let f = u - i0.round_float();
-        let i0a = i0.to_array();
-        if cache.along.get(o..o + 8) != Some(&i0a[..]) {
-            cache.fill(self, o, &i0a);
+        if !i0
+            .simd_eq(wide::i32x8::new(load_i32(&cache.along, o)))
+            .all()
+        {
+            cache.fill(self, o, &i0.to_array());
         }
         let a = load(&cache.first, o);
         let d = load(&cache.slope, o);
@@ -214,7 +216,7 @@ impl TexelCache {
         }
     }
 
-    /// Reloads the 8 slots from `o` at along-route texel indices `i0`.
+    /// Reloads those of the 8 slots from `o` whose along-route texel index `i0` changed.
     #[inline(never)]
     fn fill(&mut self, s: &SceneSampler, o: usize, i0: &[i32; 8]) {
         for (lane, &i) in i0.iter().enumerate() {
@@ -227,6 +229,9 @@ impl TexelCache {
             ) else {
                 return;
             };
+            if *along == i {
+                continue;
+            }
             let k = row as i64 + i as i64;
             let (a, b) = (s.texel(k), s.texel(k + 1));
             *along = i;
@@ -241,6 +246,13 @@ fn load(v: &[f32], o: usize) -> f32x8 {
     let mut a = [0f32; 8];
     a.copy_from_slice(&v[o..o + 8]);
     f32x8::new(a)
+}
+
+#[inline]
+fn load_i32(v: &[i32], o: usize) -> [i32; 8] {
+    let mut a = [0i32; 8];
+    a.copy_from_slice(&v[o..o + 8]);
+    a
 }
 
 #[inline]
