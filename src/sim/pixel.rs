@@ -944,4 +944,78 @@ mod tests {
         assert_eq!(out.len(), PIXELS / 2);
         assert!(out.iter().all(|e| e.t_us < 5));
     }
+
+    /// Every slot's comparator levels and refractory flag agree with its memorised level,
+    /// thresholds and refractory time (what the vector pass reads instead of them).
+    fn assert_consistent(s: &PixelState) {
+        for (q, c) in s.cells.iter().enumerate() {
+            let flagged = s.refractory_lanes[q / LANES] & (1 << (q % LANES)) != 0;
+            assert_eq!(flagged, s.refr_rem_us[q] > 0.0, "slot {q}");
+            if !flagged {
+                assert_eq!(s.on_level[q], c.reference + c.theta_on, "slot {q}");
+                assert_eq!(s.off_level[q], c.reference - c.theta_off, "slot {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn comparator_levels_and_refractory_flags_track_the_direct_values() {
+        let mut s = flat(5.0, 0.2);
+        assert_consistent(&s);
+        // Ramps of different rates and signs per pixel, a refractory period that spans steps,
+        // and a threshold change midway.
+        s.set_refractory(1500.0, 0.0);
+        let mut out = Vec::new();
+        let mut c = IntegratorCounts::default();
+        let mut next = s.input.clone();
+        for k in 0..40 {
+            let mut p = params(1000.0, 300.0);
+            p.t0_us = k as f64 * 1000.0;
+            for (q, v) in next.iter_mut().enumerate() {
+                *v += ((q % 7) as f32 - 3.0) * 0.02;
+            }
+            s.step(&p, feed(&next), &mut out, &mut c);
+            assert_consistent(&s);
+            if k == 20 {
+                s.set_thresholds(0.15, 0.25);
+                assert_consistent(&s);
+            }
+        }
+        assert!(out.len() > PIXELS, "{} events", out.len());
+    }
+
+    #[test]
+    fn cached_cutoff_is_kept_only_while_the_intensity_stays_within_tolerance() {
+        let mut s = flat(5.0, 10.0);
+        let mut out = Vec::new();
+        let mut c = IntegratorCounts::default();
+        let mut p = params(1000.0, 200.0);
+        p.beta_photo = 40.0;
+        let mut next = s.input.clone();
+        s.step(&p, feed(&next), &mut out, &mut c);
+        let p0 = p;
+        let direct = |l0: f32, l1: f32| {
+            let (b, a) = cutoff(&p0, f32x8::splat(l0), f32x8::splat(l1));
+            (b.to_array()[0], a.to_array()[0])
+        };
+        assert_eq!((s.beta[0], s.alpha[0]), direct(5.0, 5.0));
+        // A refresh step in which group 0 moves less than the tolerance and group 1 more.
+        p.cutoff_refresh_all = false;
+        next[..8]
+            .iter_mut()
+            .for_each(|v| *v += 0.5 * CUTOFF_LOG_TOLERANCE);
+        next[8] += 4.0 * CUTOFF_LOG_TOLERANCE;
+        next[9] += 0.5 * CUTOFF_LOG_TOLERANCE;
+        let (l1_0, l1_8, l1_9) = (next[0], next[8], next[9]);
+        s.step(&p, feed(&next), &mut out, &mut c);
+        assert_eq!((s.beta[0], s.alpha[0]), direct(5.0, 5.0), "kept");
+        assert_ne!((s.beta[0], s.alpha[0]), direct(5.0, l1_0));
+        assert_eq!((s.beta[8], s.alpha[8]), direct(5.0, l1_8), "recomputed");
+        assert_eq!(
+            (s.beta[9], s.alpha[9]),
+            direct(5.0, l1_9),
+            "lane of a moved group"
+        );
+        assert!(s.beta[8] < s.beta[0], "brighter is faster");
+    }
 }

@@ -294,4 +294,36 @@ mod tests {
         hi.sample(5.0, 0.0, &mut c);
         assert_eq!(a, c);
     }
+
+    #[test]
+    fn cached_lookup_matches_the_direct_one_bit_for_bit() {
+        let world = World::procedural(4, 30.0).unwrap();
+        let geo = CameraGeometry::new(0.03);
+        let s = SceneSampler::new(&world, &geo, 1.0);
+        let mut cache = TexelCache::new(PIXELS);
+        let (mut direct, mut cached) = ([0f32; 8], [0f32; 8]);
+        // Small steps forward (the cache is reused), a jump ahead, a jump back, a stop.
+        let mut positions: Vec<f32> = (0..40).map(|k| 5.0 + k as f32 * 0.002).collect();
+        positions.extend([9.0, 9.0005, 2.5, 2.5, 2.5011]);
+        let mut reloaded = 0;
+        for pos in positions {
+            let before = cache.along.clone();
+            for o in (0..PIXELS).step_by(8) {
+                s.sample_group(o, &pos, 0.01, &mut direct);
+                s.sample_group_cached(&mut cache, o, &pos, 0.01, &mut cached);
+                assert_eq!(
+                    direct.map(f32::to_bits),
+                    cached.map(f32::to_bits),
+                    "slot {o} at {pos}"
+                );
+            }
+            reloaded += before
+                .iter()
+                .zip(&cache.along)
+                .filter(|(a, b)| a != b)
+                .count();
+        }
+        // The cache does its job: most lookups of a slowly moving camera are not reloads.
+        assert!(reloaded < 45 * PIXELS / 4, "{reloaded} reloads");
+    }
 }
