@@ -268,9 +268,9 @@ impl PixelState {
         s
     }
 
-    /// Sets slot `q`'s memorised level (`reference`) and remaining refractory time (µs; while
-    /// > 0, `reference` is the residual of the last event), keeping the comparator levels and
-    /// the group's refractory flags consistent.
+    /// Sets slot `q`'s memorised level (`reference`) and remaining refractory time
+    /// (`refr_rem_us`, µs; while it is positive, `reference` is the residual of the last event),
+    /// keeping the comparator levels and the group's refractory flags consistent.
     #[inline]
     pub fn set_reference(&mut self, q: usize, reference: f32, refr_rem_us: f32) {
         let c = &mut self.cells[q];
