@@ -66,6 +66,8 @@ pub struct PixelState {
     pub alpha: Vec<f32>,
     /// Mean log intensity the cached cutoff was computed at, ln(I / 1 fA).
     pub cutoff_log: Vec<f32>,
+    /// The standard step's cutoff as a function of log intensity.
+    cutoff_table: CutoffTable,
     /// What the scalar paths (events, noise) need of each slot.
     pub cells: Vec<PixelCell>,
     /// Fixed-pattern ON threshold offset, ln units.
@@ -225,6 +227,7 @@ impl PixelState {
             beta: vec![1.0; n],
             alpha: vec![0.0; n],
             cutoff_log: vec![f32::INFINITY; n],
+            cutoff_table: CutoffTable::default(),
             cells: (0..n)
                 .map(|q| PixelCell {
                     reference: 0.0,
@@ -329,6 +332,7 @@ impl PixelState {
     ) {
         let groups = PIXELS / LANES;
         let mut next = [0f32; LANES];
+        self.cutoff_table.prepare(p);
         let period = p.cutoff_refresh_period.max(1);
         let mut phase = 0u32;
         let sub_limit = f32x8::splat(SUBSTEP_LOG_CHANGE);
@@ -346,7 +350,7 @@ impl PixelState {
                 continue;
             }
             let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
-                let (b, a) = cutoff(p, l0, l1);
+                let (b, a) = self.cutoff_table.cutoff(p, l0, l1);
                 store(&mut self.beta, o, b);
                 store(&mut self.alpha, o, a);
                 (b, a)
@@ -748,6 +752,73 @@ fn cutoff(p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
     (beta, fast_exp(-(f32x8::ONE / beta)))
 }
 
+/// The cutoff of the standard step (τ/h and e^(−h/τ), see [`cutoff`]) tabulated against log
+/// intensity and interpolated linearly: a refresh costs a few loads from a table that stays in
+/// L1 instead of two exponentials and a division per group. Nodes are exact (f64); with
+/// [`CutoffTable::PER_LN`] nodes per ln unit the interpolation error is below 1e-5 relative,
+/// the accuracy of [`fast_exp`]. Rebuilt when the step's bias-dependent constants change.
+#[derive(Debug, Clone, Default)]
+struct CutoffTable {
+    /// (β_bias, β_photo) the table was built for.
+    key: (f32, f32),
+    /// Per node: β, β(next) − β, α, α(next) − α.
+    nodes: Vec<[f32; 4]>,
+}
+
+impl CutoffTable {
+    /// Nodes per ln unit of intensity.
+    const PER_LN: f32 = 64.0;
+    /// Lowest tabulated log intensity, ln(I / 1 fA) (below the dark current of any light gain).
+    const LOG_MIN: f32 = -2.0;
+    /// Highest tabulated log intensity (a lamp at the largest light gain allowed).
+    const LOG_MAX: f32 = 20.0;
+
+    /// Makes the table match `p`.
+    fn prepare(&mut self, p: &StepParams) {
+        let key = (p.beta_bias, p.beta_photo);
+        if key == self.key && !self.nodes.is_empty() {
+            return;
+        }
+        self.key = key;
+        let n = ((Self::LOG_MAX - Self::LOG_MIN) * Self::PER_LN) as usize + 2;
+        let at = |i: usize| {
+            let l = Self::LOG_MIN as f64 + i as f64 / Self::PER_LN as f64;
+            let beta = p.beta_bias as f64 + p.beta_photo as f64 * (-0.5 * l).exp();
+            (beta, (-1.0 / beta).exp())
+        };
+        self.nodes.clear();
+        for i in 0..n {
+            let ((b0, a0), (b1, a1)) = (at(i), at(i + 1));
+            self.nodes
+                .push([b0 as f32, (b1 - b0) as f32, a0 as f32, (a1 - a0) as f32]);
+        }
+    }
+
+    /// τ/h and e^(−h/τ) of 8 pixels whose input goes from `l0` to `l1` (computed directly where a
+    /// lane falls outside the table).
+    #[inline(always)]
+    fn cutoff(&self, p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
+        let lm = (l0 + l1) * f32x8::splat(0.5);
+        let x = (lm - f32x8::splat(Self::LOG_MIN)) * f32x8::splat(Self::PER_LN);
+        let last = self.nodes.len().saturating_sub(1) as f32;
+        let inside = x.simd_ge(f32x8::ZERO) & x.simd_lt(f32x8::splat(last));
+        if !inside.all() {
+            return cutoff(p, l0, l1);
+        }
+        let i = x.trunc_int();
+        let f = x - i.round_float();
+        let (mut b, mut db, mut a, mut da) =
+            ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
+        for (lane, &k) in i.to_array().iter().enumerate() {
+            let [nb, ndb, na, nda] = self.nodes.get(k as usize).copied().unwrap_or_default();
+            (b[lane], db[lane], a[lane], da[lane]) = (nb, ndb, na, nda);
+        }
+        let beta = f32x8::new(db).mul_add(f, f32x8::new(b));
+        let alpha = f32x8::new(da).mul_add(f, f32x8::new(a));
+        (beta, alpha)
+    }
+}
+
 /// e^x for 8 lanes, relative error < 1e-5 for x in [−87, 88] (0 below): round-to-nearest
 /// range reduction to 2^f with |f| ≤ 1/2 and the degree-5 Taylor polynomial of 2^f. About a
 /// third of the cost of `f32x8::exp`, whose special-value handling the simulator does not need.
@@ -994,8 +1065,9 @@ mod tests {
         let mut next = s.input.clone();
         s.step(&p, feed(&next), &mut out, &mut c);
         let p0 = p;
+        let table = s.cutoff_table.clone();
         let direct = |l0: f32, l1: f32| {
-            let (b, a) = cutoff(&p0, f32x8::splat(l0), f32x8::splat(l1));
+            let (b, a) = table.cutoff(&p0, f32x8::splat(l0), f32x8::splat(l1));
             (b.to_array()[0], a.to_array()[0])
         };
         assert_eq!((s.beta[0], s.alpha[0]), direct(5.0, 5.0));
@@ -1017,5 +1089,41 @@ mod tests {
             "lane of a moved group"
         );
         assert!(s.beta[8] < s.beta[0], "brighter is faster");
+    }
+
+    #[test]
+    fn cutoff_table_matches_the_direct_cutoff() {
+        let mut t = CutoffTable::default();
+        let mut p = params(2000.0, 100.0);
+        p.beta_photo = 30.0;
+        t.prepare(&p);
+        let check = |t: &CutoffTable, p: &StepParams| {
+            for k in -300..2200 {
+                let l = k as f32 * 0.0097;
+                let (l0, l1) = (f32x8::splat(l - 0.003), f32x8::splat(l + 0.003));
+                let (bt, at) = t.cutoff(p, l0, l1);
+                let (bd, ad) = cutoff(p, l0, l1);
+                let (bt, at, bd, ad) = (
+                    bt.to_array()[0],
+                    at.to_array()[0],
+                    bd.to_array()[0],
+                    ad.to_array()[0],
+                );
+                assert!(((bt - bd) / bd).abs() < 2e-5, "β at {l}: {bt} vs {bd}");
+                assert!(
+                    (at - ad).abs() < 2e-5 * ad.max(1e-3),
+                    "α at {l}: {at} vs {ad}"
+                );
+            }
+        };
+        check(&t, &p);
+        // New biases rebuild it.
+        p.beta_bias *= 3.0;
+        p.beta_photo *= 0.5;
+        t.prepare(&p);
+        check(&t, &p);
+        // Outside the table: the direct computation.
+        let far = f32x8::splat(CutoffTable::LOG_MAX + 5.0);
+        assert_eq!(t.cutoff(&p, far, far), cutoff(&p, far, far));
     }
 }
