@@ -1,6 +1,7 @@
 //! Simulator speed: simulated seconds per wall-clock second for the full 346 × 260 array at high
 //! brightness, 1 m/s, jAER default biases, one thread. Criterion reports the time per 200 ms of
-//! camera time; simulated-s per wall-s = 0.2 / that time.
+//! camera time; simulated-s per wall-s = 0.2 / that time. The 2 ms step is the simulator's
+//! default ([`SimConfig::step_us`]); the 1 ms step is kept for comparison.
 //!
 //! `cargo bench --bench sim`
 

@@ -5,7 +5,8 @@
 //! thinning: candidates arrive for the whole array at N·r_max (r_max bounds every pixel's rate),
 //! each picks a pixel uniformly and is kept with probability r_pixel / r_max. The cost is per
 //! candidate, not per pixel-step, and the statistics are those of independent per-pixel
-//! processes.
+//! processes. Shot noise is thinned per threshold class (pixels ordered by threshold, the
+//! low-threshold tail in classes of its own), so each class's bound stays near its rates.
 //!
 //! - **Shot noise** (both polarities): rate f3dB · G(θ/σn) with σn the photocurrent shot noise
 //!   over the pixel bandwidth (see [`super::physics::shot_noise_sigma`]). After a noise event the
@@ -64,14 +65,35 @@ pub struct NoiseProcesses {
     /// Per-slot leak-rate factor (log-normal fixed pattern).
     leak_factor: Vec<f32>,
     enabled: bool,
-    shot_max_on_hz: f64,
-    shot_max_off_hz: f64,
-    next_shot_us: f64,
+    /// Slots sorted by ON threshold, then by OFF threshold (the mismatch order, fixed per
+    /// sensor; built at the first retune).
+    on_order: Vec<u32>,
+    off_order: Vec<u32>,
+    /// Shot-noise candidate processes, one per (polarity, threshold class).
+    shot: Vec<ShotClass>,
     leak_hz: f64,
     leak_max_hz: f64,
     next_leak_us: f64,
     hot: Vec<HotPixel>,
 }
+
+/// Shot-noise candidates of one polarity for the slots `order[start..end]` of that polarity's
+/// threshold order, at `max_hz` per slot (a bound of every rate in the class).
+#[derive(Debug, Clone)]
+struct ShotClass {
+    on: bool,
+    start: usize,
+    end: usize,
+    max_hz: f64,
+    next_us: f64,
+}
+
+/// Where the shot-noise threshold classes start in the threshold order. The rate bound of a
+/// class is set by its smallest threshold, and shot noise falls steeply with the threshold, so
+/// giving the few pixels with the lowest thresholds (the mismatch tail) their own classes keeps
+/// the bound of the other ~90 % close to their actual rates: thinning then draws far fewer
+/// candidates (each a random access to a pixel) for the same statistics.
+const SHOT_CLASS_STARTS: [usize; 4] = [0, 90, 900, 9000];
 
 /// Largest per-pixel leak factor used (4σ of the log-normal spread).
 const LEAK_FACTOR_MAX_SIGMA: f64 = 4.0;
@@ -128,9 +150,9 @@ impl NoiseProcesses {
             lut_l0: 0.0,
             leak_factor,
             enabled,
-            shot_max_on_hz: 0.0,
-            shot_max_off_hz: 0.0,
-            next_shot_us: f64::INFINITY,
+            on_order: Vec::new(),
+            off_order: Vec::new(),
+            shot: Vec::new(),
             leak_hz: LEAK_HZ_FLOOR + LEAK_HZ_PER_GAIN * gain,
             leak_max_hz: 0.0,
             next_leak_us: f64::INFINITY,
@@ -157,8 +179,29 @@ impl NoiseProcesses {
         if !self.enabled {
             return;
         }
-        let (th_on, th_off) = pixels.min_thresholds();
-        let (mut on, mut off) = (0.0f64, 0.0f64);
+        let (th_on, _) = pixels.min_thresholds();
+        if self.on_order.len() != PIXELS {
+            let order = |key: &[f32]| {
+                let mut o: Vec<u32> = (0..PIXELS as u32).collect();
+                o.sort_by(|&a, &b| key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b)));
+                o
+            };
+            self.on_order = order(&pixels.mismatch_on);
+            self.off_order = order(&pixels.mismatch_off);
+        }
+        // Smallest threshold of each class: its first slot in threshold order.
+        let mut classes: Vec<(bool, usize, usize, f64, f64)> = Vec::new();
+        for on in [true, false] {
+            for (k, &start) in SHOT_CLASS_STARTS.iter().enumerate() {
+                let end = SHOT_CLASS_STARTS.get(k + 1).copied().unwrap_or(PIXELS);
+                let order = if on { &self.on_order } else { &self.off_order };
+                let theta = order.get(start).map_or(0.0, |&q| {
+                    let c = &pixels.cells[q as usize];
+                    if on { c.theta_on } else { c.theta_off }
+                });
+                classes.push((on, start, end, theta as f64, 0.0));
+            }
+        }
         // Tabulate cutoff and σn over the scene's intensities, ln(I / 1 fA).
         let (l_lo, l_hi) = ((photo_min_a / 1e-15).ln(), (photo_max_a / 1e-15).ln());
         let n = (((l_hi - l_lo) / LUT_STEP as f64).ceil() as usize).max(1);
@@ -171,14 +214,23 @@ impl NoiseProcesses {
             self.lut_cutoff.push(f as f32);
             self.lut_inv_sigma
                 .push((1.0 / super::physics::shot_noise_sigma(i_a, f)) as f32);
-            on = on.max(self.table.rate_hz(phys, i_a, th_on as f64));
-            off = off.max(self.table.rate_hz(phys, i_a, th_off as f64));
+            for c in classes.iter_mut() {
+                c.4 = c.4.max(self.table.rate_hz(phys, i_a, c.3));
+            }
         }
-        // Margin for interpolation between the scanned intensities.
-        self.shot_max_on_hz = on * 1.05;
-        self.shot_max_off_hz = off * 1.05;
-        let total = (self.shot_max_on_hz + self.shot_max_off_hz) * PIXELS as f64;
-        self.next_shot_us = self.next_time(now_us, total);
+        self.shot.clear();
+        for (on, start, end, _, max) in classes {
+            // Margin for interpolation between the scanned intensities.
+            let max_hz = max * 1.05;
+            let next_us = self.next_time(now_us, max_hz * (end - start) as f64);
+            self.shot.push(ShotClass {
+                on,
+                start,
+                end,
+                max_hz,
+                next_us,
+            });
+        }
         let factor_max = 10f64.powf(LEAK_SPREAD_DECADES * LEAK_FACTOR_MAX_SIGMA);
         self.leak_max_hz = self.leak_hz * factor_max * LEAK_THETA_REF / th_on as f64;
         self.next_leak_us = self.next_time(now_us, self.leak_max_hz * PIXELS as f64);
@@ -238,25 +290,32 @@ impl NoiseProcesses {
         if !self.enabled {
             return;
         }
-        let shot_total = (self.shot_max_on_hz + self.shot_max_off_hz) * PIXELS as f64;
-        while self.next_shot_us < t1_us {
-            let t = self.next_shot_us.max(t0_us);
-            self.next_shot_us = self.next_time(self.next_shot_us, shot_total);
-            let p = self.rng.below(PIXELS as u64) as usize;
-            let on = self.rng.unit() * (self.shot_max_on_hz + self.shot_max_off_hz)
-                < self.shot_max_on_hz;
-            let (theta, max) = if on {
-                (pixels.cells[p].theta_on, self.shot_max_on_hz)
-            } else {
-                (pixels.cells[p].theta_off, self.shot_max_off_hz)
-            };
-            let rate = self.shot_rate_hz(pixels.input[p], theta) as f64;
-            if self.rng.unit() * max < rate {
-                let pol = if on { Polarity::On } else { Polarity::Off };
-                if fire(pixels, p, t, t1_us, kick, pol, out) {
-                    counts.shot += 1;
-                } else {
-                    counts.refractory_suppressed += 1;
+        for k in 0..self.shot.len() {
+            let ShotClass {
+                on,
+                start,
+                end,
+                max_hz,
+                ..
+            } = self.shot[k];
+            let total_hz = max_hz * (end - start) as f64;
+            while self.shot[k].next_us < t1_us {
+                let t = self.shot[k].next_us.max(t0_us);
+                self.shot[k].next_us = self.next_time(self.shot[k].next_us, total_hz);
+                let order = if on { &self.on_order } else { &self.off_order };
+                let pick = start + self.rng.below((end - start) as u64) as usize;
+                let Some(&q) = order.get(pick) else { break };
+                let p = q as usize;
+                let c = &pixels.cells[p];
+                let theta = if on { c.theta_on } else { c.theta_off };
+                let rate = self.shot_rate_hz(pixels.input[p], theta) as f64;
+                if self.rng.unit() * max_hz < rate {
+                    let pol = if on { Polarity::On } else { Polarity::Off };
+                    if fire(pixels, p, t, t1_us, kick, pol, out) {
+                        counts.shot += 1;
+                    } else {
+                        counts.refractory_suppressed += 1;
+                    }
                 }
             }
         }
@@ -337,4 +396,55 @@ fn fire(
     };
     pixels.set_reference(p, reference, rem);
     true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::davis346::bias::{BiasSet, CurrentModel};
+
+    #[test]
+    fn shot_classes_partition_the_array_and_bound_every_rate() {
+        let slots: Vec<u32> = (0..PIXELS as u32).collect();
+        let pixels = PixelState::new(346, &vec![5.0; PIXELS], &slots, |_| 0.5);
+        let phys = PixelPhysics::from_biases(&BiasSet::jaer_defaults(), CurrentModel::Jaer);
+        let mut noise = NoiseProcesses::new(346, 1, 1.0, true, &slots);
+        let (lo_a, hi_a) = (5e-15, 4e-12);
+        noise.retune(0.0, &phys, &pixels, lo_a, hi_a);
+        for on in [true, false] {
+            let mut covered = vec![false; PIXELS];
+            for c in noise.shot.iter().filter(|c| c.on == on) {
+                let order = if on {
+                    &noise.on_order
+                } else {
+                    &noise.off_order
+                };
+                for &q in &order[c.start..c.end] {
+                    assert!(!covered[q as usize], "slot {q} in two classes");
+                    covered[q as usize] = true;
+                }
+                // The direct rate of every slot of the class, at intensities across the range,
+                // stays under the class bound.
+                for &q in order[c.start..c.end].iter().step_by(97) {
+                    let cell = &pixels.cells[q as usize];
+                    let theta = if on { cell.theta_on } else { cell.theta_off };
+                    for k in 0..=60 {
+                        let l = (lo_a / 1e-15f64).ln() + k as f64 / 60.0 * (hi_a / lo_a).ln();
+                        let rate = noise.shot_rate_hz(l as f32, theta) as f64;
+                        assert!(rate <= c.max_hz, "slot {q} at {l}: {rate} > {}", c.max_hz);
+                    }
+                }
+            }
+            assert!(covered.iter().all(|&c| c), "every slot in a class");
+        }
+        // The low-threshold tail has the highest bound, the bulk a much lower one.
+        let on: Vec<f64> = noise
+            .shot
+            .iter()
+            .filter(|c| c.on)
+            .map(|c| c.max_hz)
+            .collect();
+        assert!(on.windows(2).all(|w| w[0] >= w[1]), "{on:?}");
+        assert!(on[3] < 0.1 * on[0], "{on:?}");
+    }
 }
