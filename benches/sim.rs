@@ -1,20 +1,67 @@
-//! Simulator speed: simulated seconds per wall-clock second for the full 346 × 260 array at high
+//! Simulator speed: simulated seconds per second for the full 346 × 260 array at high
 //! brightness, 1 m/s, jAER default biases, one thread. Criterion reports the time per 200 ms of
-//! camera time; simulated-s per wall-s = 0.2 / that time. The 2 ms step is the simulator's
-//! default ([`SimConfig::step_us`]); the 1 ms step is kept for comparison.
+//! camera time; simulated-s per s = 0.2 / that time. The 2 ms step is the simulator's default
+//! ([`SimConfig::step_us`]); the 1 ms step is kept for comparison.
+//!
+//! Group `sim` measures wall-clock time; group `sim_cpu` measures the CPU time of the simulating
+//! thread (`CLOCK_THREAD_CPUTIME_ID`), i.e. the cost on one core, which stays meaningful when
+//! other processes share the machine's cores (wall time then also counts time the thread waits
+//! for a core).
 //!
 //! `cargo bench --bench sim`
 
 use std::sync::Arc;
 use std::time::Duration;
 
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fastslow::sim::traversal::SpeedProfile;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 
 const CHUNK_US: u64 = 200_000;
 
-fn bench(c: &mut Criterion) {
+/// CPU time of the calling thread, ns.
+fn thread_cpu_ns() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the call only writes it.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID) failed");
+    ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
+}
+
+/// Criterion measurement: CPU time of the benchmarking thread, ns.
+struct ThreadCpuTime;
+
+/// Formats nanoseconds like criterion's wall-clock measurement.
+static WALL: WallTime = WallTime;
+
+impl Measurement for ThreadCpuTime {
+    type Intermediate = f64;
+    type Value = f64;
+    fn start(&self) -> f64 {
+        thread_cpu_ns()
+    }
+    fn end(&self, start: f64) -> f64 {
+        thread_cpu_ns() - start
+    }
+    fn add(&self, a: &f64, b: &f64) -> f64 {
+        a + b
+    }
+    fn zero(&self) -> f64 {
+        0.0
+    }
+    fn to_f64(&self, v: &f64) -> f64 {
+        *v
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        WALL.formatter()
+    }
+}
+
+fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     let base = SimConfig {
         brightness: Brightness::High,
         speed_mps: 1.0,
@@ -23,12 +70,12 @@ fn bench(c: &mut Criterion) {
         ..SimConfig::default()
     };
     let world = Simulator::build_world(&base).unwrap();
-    let mut group = c.benchmark_group("sim");
+    let mut group = c.benchmark_group(group_name);
     group.sample_size(10);
     group.measurement_time(Duration::from_secs(20));
-    // Elements = simulated µs, so criterion's throughput is simulated µs per wall second.
+    // Elements = simulated µs, so criterion's throughput is simulated µs per second.
     group.throughput(Throughput::Elements(CHUNK_US));
-    for (name, step_us) in [("high_1mps_step1ms", 1000u32), ("high_1mps_step2ms", 2000)] {
+    for (name, step_us) in [("high_1mps_step2ms", 2000u32), ("high_1mps_step1ms", 1000)] {
         let cfg = SimConfig {
             step_us,
             ..base.clone()
@@ -50,10 +97,23 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
+fn wall(c: &mut Criterion) {
+    run(c, "sim");
+}
+
+fn cpu(c: &mut Criterion<ThreadCpuTime>) {
+    run(c, "sim_cpu");
+}
+
 // No plots: criterion's plotters backend panics when the machine has no fonts.
 criterion_group! {
-    name = benches;
+    name = wall_benches;
     config = Criterion::default().without_plots();
-    targets = bench
+    targets = wall
 }
-criterion_main!(benches);
+criterion_group! {
+    name = cpu_benches;
+    config = Criterion::default().without_plots().with_measurement(ThreadCpuTime);
+    targets = cpu
+}
+criterion_main!(wall_benches, cpu_benches);

@@ -572,8 +572,10 @@ impl Simulator {
             &mut self.step_events,
             &mut self.noise_counts,
         );
-        self.step_events
-            .sort_unstable_by_key(|e| (e.t_us, e.y, e.x, e.polarity));
+        // (t, y, x, polarity) order, packed into one integer key (one compare instead of four).
+        self.step_events.sort_unstable_by_key(|e| {
+            (e.t_us as u128) << 33 | (e.y as u128) << 17 | (e.x as u128) << 1 | e.polarity as u128
+        });
         self.pending.extend_from_slice(&self.step_events);
         self.now_us = t1_us;
     }
