@@ -24,6 +24,7 @@
 
 pub mod camera;
 pub mod noise;
+pub mod order;
 pub mod physics;
 pub mod pixel;
 pub mod rng;
@@ -243,6 +244,7 @@ pub struct Simulator {
     cutoff_stale: bool,
     now_us: u64,
     step_events: Vec<Event>,
+    sort_counts: Vec<u32>,
     pending: Vec<Event>,
     pending_head: usize,
     bias_queue: Vec<(u64, BiasAddress, u16)>,
@@ -338,6 +340,7 @@ impl Simulator {
             cutoff_stale: true,
             now_us: 0,
             step_events: Vec::with_capacity(1 << 16),
+            sort_counts: Vec::with_capacity(10_001),
             pending: Vec::with_capacity(1 << 16),
             pending_head: 0,
             bias_queue: Vec::new(),
@@ -572,11 +575,13 @@ impl Simulator {
             &mut self.step_events,
             &mut self.noise_counts,
         );
-        // (t, y, x, polarity) order, packed into one integer key (one compare instead of four).
-        self.step_events.sort_unstable_by_key(|e| {
-            (e.t_us as u128) << 33 | (e.y as u128) << 17 | (e.x as u128) << 1 | e.polarity as u128
-        });
-        self.pending.extend_from_slice(&self.step_events);
+        order::append_sorted(
+            &self.step_events,
+            self.now_us,
+            self.config.step_us as usize,
+            &mut self.sort_counts,
+            &mut self.pending,
+        );
         self.now_us = t1_us;
     }
 }
