@@ -12,7 +12,11 @@
 //! - the direct API: [`Simulator::run_until`], [`Simulator::set_biases`],
 //!   [`Simulator::position_m`], for fast offline evaluation.
 //!
-//! Time advances in fixed steps ([`SimConfig::step_us`], default 1 ms) on a grid starting at 0.
+//! Time advances in fixed steps ([`SimConfig::step_us`], default 2 ms) on a grid starting at 0.
+//! Within a step every pixel's input is a straight line and its photoreceptor is integrated in
+//! closed form, with event times interpolated on the exact trajectory, so the step sets the
+//! cost, not the timestamp accuracy; 2 ms is short against the fastest pixel's intensity changes
+//! at walking speed (pixels whose input changes more are sub-stepped).
 //! A bias write takes effect at the first step boundary at or after its time (the real bias
 //! generator needs milliseconds to settle anyway), so the event stream does not depend on how
 //! callers chunk their `produce`/`run_until` calls. The same configuration and the same
@@ -20,6 +24,7 @@
 
 pub mod camera;
 pub mod noise;
+pub mod order;
 pub mod physics;
 pub mod pixel;
 pub mod rng;
@@ -40,15 +45,16 @@ use noise::{NoiseCounts, NoiseProcesses};
 use physics::{PHOTO_POLE_HZ_PER_A, PixelPhysics, TRANSIENT_SETTLE_US};
 use pixel::{IntegratorCounts, PixelState, StepParams};
 use rng::Rng;
-use scene::SceneSampler;
+use scene::{SceneSampler, TexelCache};
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
-/// How often each pixel's photoreceptor cutoff is recomputed from its photocurrent, µs. The
+/// How often each pixel's photoreceptor cutoff is checked against its photocurrent, µs. The
 /// cutoff follows the photocurrent, which changes by a few per cent per millisecond at walking
-/// speed; refreshing a quarter of the array each 1 ms step saves two exponentials per pixel-step.
-/// Pixels whose input jumps (sub-stepped groups) and every pixel after a bias change are
-/// recomputed at once.
+/// speed; checking half the array each 2 ms step (and recomputing only pixels whose
+/// intensity moved by more than [`pixel::CUTOFF_LOG_TOLERANCE`]) saves two exponentials per
+/// pixel-step. Pixels whose input jumps (sub-stepped groups) and every pixel after a bias change
+/// are recomputed at once.
 pub const CUTOFF_REFRESH_US: u32 = 4000;
 
 /// Largest lateral offset drawn for a traversal, metres: the path-following repeatability of a
@@ -156,7 +162,7 @@ pub struct SimConfig {
     pub biases: BiasSet,
     /// How bias codes become currents.
     pub current_model: CurrentModel,
-    /// Integration step, µs (100..=10000).
+    /// Integration step, µs (100..=10000; default 2000).
     pub step_us: u32,
     /// Shot noise, leak and hot pixels on/off (off isolates signal events).
     pub noise: bool,
@@ -165,7 +171,8 @@ pub struct SimConfig {
 }
 
 impl Default for SimConfig {
-    /// World 1, traversal 1, high brightness, 1 m/s varied drive over 100 m, jAER default biases.
+    /// World 1, traversal 1, high brightness, 1 m/s varied drive over 100 m, jAER default biases,
+    /// 2 ms steps.
     fn default() -> Self {
         Self {
             world_seed: 1,
@@ -181,7 +188,7 @@ impl Default for SimConfig {
             mains_flicker: 0.0,
             biases: BiasSet::jaer_defaults(),
             current_model: CurrentModel::Jaer,
-            step_us: 1000,
+            step_us: 2000,
             noise: true,
             world: WorldSource::Procedural,
         }
@@ -226,6 +233,7 @@ pub struct Simulator {
     world: Arc<World>,
     geometry: CameraGeometry,
     sampler: SceneSampler,
+    texels: TexelCache,
     pixels: PixelState,
     noise: NoiseProcesses,
     trajectory: Trajectory,
@@ -236,6 +244,7 @@ pub struct Simulator {
     cutoff_stale: bool,
     now_us: u64,
     step_events: Vec<Event>,
+    sort_counts: Vec<u32>,
     pending: Vec<Event>,
     pending_head: usize,
     bias_queue: Vec<(u64, BiasAddress, u16)>,
@@ -320,6 +329,7 @@ impl Simulator {
             world,
             geometry,
             sampler,
+            texels: TexelCache::new(PIXELS),
             pixels,
             noise,
             trajectory,
@@ -330,6 +340,7 @@ impl Simulator {
             cutoff_stale: true,
             now_us: 0,
             step_events: Vec::with_capacity(1 << 16),
+            sort_counts: Vec::with_capacity(10_001),
             pending: Vec::with_capacity(1 << 16),
             pending_head: 0,
             bias_queue: Vec::new(),
@@ -420,7 +431,7 @@ impl Simulator {
     pub fn hot_pixels(&self) -> Vec<usize> {
         self.noise
             .hot_slots()
-            .map(|q| self.pixels.pixel[q] as usize)
+            .map(|q| self.pixels.cells[q].pixel as usize)
             .collect()
     }
 
@@ -544,10 +555,10 @@ impl Simulator {
         };
         self.cutoff_stale = false;
         self.step_events.clear();
-        let sampler = &self.sampler;
+        let (sampler, texels) = (&self.sampler, &mut self.texels);
         self.pixels.step(
             &params,
-            |o, lanes| sampler.sample_group(o, &pos, offset, lanes),
+            |o, lanes| sampler.sample_group_cached(texels, o, &pos, offset, lanes),
             &mut self.step_events,
             &mut self.integrator,
         );
@@ -564,9 +575,13 @@ impl Simulator {
             &mut self.step_events,
             &mut self.noise_counts,
         );
-        self.step_events
-            .sort_unstable_by_key(|e| (e.t_us, e.y, e.x, e.polarity));
-        self.pending.extend_from_slice(&self.step_events);
+        order::append_sorted(
+            &self.step_events,
+            self.now_us,
+            self.config.step_us as usize,
+            &mut self.sort_counts,
+            &mut self.pending,
+        );
         self.now_us = t1_us;
     }
 }

@@ -139,6 +139,46 @@ impl SceneSampler {
         *out = ((b - a).mul_add(f, a) + f32x8::splat(offset)).to_array();
     }
 
+    /// Like [`SceneSampler::sample_group`], bit for bit, but reads the two texels of each slot's
+    /// lerp from `cache` and touches the texture only for slots whose texel index changed since
+    /// the cache was filled. A slot keeps reading the same texel pair for many steps (the camera
+    /// moves a fraction of a texel per step), so this turns one random texture access per pixel
+    /// and step into three sequential streams.
+    #[inline]
+    pub fn sample_group_cached(
+        &self,
+        cache: &mut TexelCache,
+        o: usize,
+        pos: &Position,
+        offset: f32,
+        out: &mut [f32; 8],
+    ) {
+        let inv = load(&self.inv_texel, o);
+        let ahead = load(&self.ahead_texels, o);
+        let u = f32x8::splat(*pos).mul_add(inv, ahead);
+        let i0 = u.trunc_int();
+        let f = u - i0.round_float();
+        if !i0
+            .simd_eq(wide::i32x8::new(load_i32(&cache.along, o)))
+            .all()
+        {
+            cache.fill(self, o, &i0.to_array());
+        }
+        let a = load(&cache.first, o);
+        let d = load(&cache.slope, o);
+        *out = (d.mul_add(f, a) + f32x8::splat(offset)).to_array();
+    }
+
+    /// Texel at `k` of the log texture (0 outside: unreachable by construction).
+    #[inline]
+    fn texel(&self, k: i64) -> f32 {
+        usize::try_from(k)
+            .ok()
+            .and_then(|k| self.tex.get(k))
+            .copied()
+            .unwrap_or(0.0)
+    }
+
     /// Writes every slot's log photocurrent at camera position `s_m` plus `offset` into `out`
     /// (length [`PIXELS`], slot order).
     pub fn sample(&self, s_m: f64, offset: f32, out: &mut [f32]) {
@@ -156,11 +196,63 @@ impl SceneSampler {
     }
 }
 
+/// The texel pair each slot's lerp last read: along-route texel index (relative to the slot's
+/// texel row), first texel and difference to the next. See
+/// [`SceneSampler::sample_group_cached`].
+#[derive(Debug, Clone)]
+pub struct TexelCache {
+    along: Vec<i32>,
+    first: Vec<f32>,
+    slope: Vec<f32>,
+}
+
+impl TexelCache {
+    /// An empty cache for `slots` slots (the first sample of every group fills it).
+    pub fn new(slots: usize) -> Self {
+        Self {
+            along: vec![i32::MIN; slots],
+            first: vec![0.0; slots],
+            slope: vec![0.0; slots],
+        }
+    }
+
+    /// Reloads those of the 8 slots from `o` whose along-route texel index `i0` changed.
+    #[inline(never)]
+    fn fill(&mut self, s: &SceneSampler, o: usize, i0: &[i32; 8]) {
+        for (lane, &i) in i0.iter().enumerate() {
+            let q = o + lane;
+            let (Some(&row), Some(along), Some(first), Some(slope)) = (
+                s.base.get(q),
+                self.along.get_mut(q),
+                self.first.get_mut(q),
+                self.slope.get_mut(q),
+            ) else {
+                return;
+            };
+            if *along == i {
+                continue;
+            }
+            let k = row as i64 + i as i64;
+            let (a, b) = (s.texel(k), s.texel(k + 1));
+            *along = i;
+            *first = a;
+            *slope = b - a;
+        }
+    }
+}
+
 #[inline]
 fn load(v: &[f32], o: usize) -> f32x8 {
     let mut a = [0f32; 8];
     a.copy_from_slice(&v[o..o + 8]);
     f32x8::new(a)
+}
+
+#[inline]
+fn load_i32(v: &[i32], o: usize) -> [i32; 8] {
+    let mut a = [0i32; 8];
+    a.copy_from_slice(&v[o..o + 8]);
+    a
 }
 
 #[inline]
@@ -201,5 +293,37 @@ mod tests {
         assert!(changed > PIXELS / 4, "{changed}");
         hi.sample(5.0, 0.0, &mut c);
         assert_eq!(a, c);
+    }
+
+    #[test]
+    fn cached_lookup_matches_the_direct_one_bit_for_bit() {
+        let world = World::procedural(4, 30.0).unwrap();
+        let geo = CameraGeometry::new(0.03);
+        let s = SceneSampler::new(&world, &geo, 1.0);
+        let mut cache = TexelCache::new(PIXELS);
+        let (mut direct, mut cached) = ([0f32; 8], [0f32; 8]);
+        // Small steps forward (the cache is reused), a jump ahead, a jump back, a stop.
+        let mut positions: Vec<f32> = (0..40).map(|k| 5.0 + k as f32 * 0.002).collect();
+        positions.extend([9.0, 9.0005, 2.5, 2.5, 2.5011]);
+        let mut reloaded = 0;
+        for pos in positions {
+            let before = cache.along.clone();
+            for o in (0..PIXELS).step_by(8) {
+                s.sample_group(o, &pos, 0.01, &mut direct);
+                s.sample_group_cached(&mut cache, o, &pos, 0.01, &mut cached);
+                assert_eq!(
+                    direct.map(f32::to_bits),
+                    cached.map(f32::to_bits),
+                    "slot {o} at {pos}"
+                );
+            }
+            reloaded += before
+                .iter()
+                .zip(&cache.along)
+                .filter(|(a, b)| a != b)
+                .count();
+        }
+        // The cache does its job: most lookups of a slowly moving camera are not reloads.
+        assert!(reloaded < 45 * PIXELS / 4, "{reloaded} reloads");
     }
 }
