@@ -19,14 +19,14 @@ pub struct Args {
     /// Output directory (created): results.md, scores.csv and the figures.
     #[arg(long, default_value = "eval-out")]
     out: PathBuf,
-    /// The reduced configuration (12 m route, 2 + 1 repetitions): a couple of minutes.
+    /// The reduced configuration (5 m route, one repetition of everything): about two minutes.
     #[arg(long)]
     quick: bool,
     /// Experiments, comma separated: tables, ablation-n, ablation-components, extensions
     /// (default: all).
     #[arg(long, value_delimiter = ',')]
     experiments: Vec<String>,
-    /// Route length, metres (default 40, quick 12).
+    /// Route length, metres (default 30, quick 5).
     #[arg(long)]
     route_m: Option<f64>,
     /// Nominal speed, m/s.

@@ -274,10 +274,10 @@ pub struct EvalConfig {
 }
 
 impl EvalConfig {
-    /// The configuration behind the committed results: a 40 m stretch of the corridor at
+    /// The configuration behind the committed results: a 30 m stretch of the corridor at
     /// 1 m/s with stops, 5 + 3 repetitions, every experiment. The paper drove 100 m; the
-    /// shorter route keeps the whole sweep (233 traversals) near an hour on two cores, and the
-    /// reference's 200 leading frames (13 s, a third of the route) become the first 3 s.
+    /// shorter route keeps the whole sweep (233 traversals, ≈ 2 h of camera time) under an hour
+    /// on two cores, and the reference's 200 leading frames (13 s) become the first 3 s (45).
     pub fn standard() -> Self {
         let rules = PlaceRules {
             drop_leading: 45,
@@ -287,7 +287,7 @@ impl EvalConfig {
             world_seed: 1,
             sensor_seed: 346,
             nuisance_seed: 2024,
-            route_m: 40.0,
+            route_m: 30.0,
             speed_mps: 1.0,
             speed_profile: SpeedProfile::Varied,
             step_us: 2000,
