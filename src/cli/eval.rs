@@ -38,7 +38,7 @@ pub struct Args {
     /// Repetitions of the ablations and extensions (paper: 3).
     #[arg(long)]
     ablation_repetitions: Option<usize>,
-    /// Leading places dropped per traversal (simulator default 45 = 3 s of its 40 m route; with
+    /// Leading places dropped per traversal (simulator default 45 = 3 s of its 30 m route; with
     /// --dataset default 200, the reference's).
     #[arg(long)]
     drop_leading: Option<usize>,
