@@ -2,12 +2,14 @@
 //! window, a summary line, and optionally the paper's Fig. 2 as a PNG.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args as ClapArgs;
 use fastslow::control::{ClosedLoop, ControllerKind, LoopRecord};
 use fastslow::davis346::bias::{BiasAddress, BiasSet, CurrentModel};
+use fastslow::eval::figures;
+use fastslow::eval::traversal::TracePoint;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 
 /// Arguments of `fastslow control`.
@@ -94,7 +96,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         s.writes,
     )?;
     if let Some(path) = &args.plot {
-        plot::figure(path, &records, cl.controller().name())
+        // The paper's Fig. 2, drawn by the evaluation's figure code (DiffBn, constant under every
+        // controller, is in the CSV only).
+        let trace: Vec<TracePoint> = records.iter().map(TracePoint::from_record).collect();
+        figures::traces(path, &[(cl.controller().name().to_owned(), &trace[..])])
             .with_context(|| format!("drawing {}", path.display()))?;
     }
     Ok(())
@@ -110,110 +115,4 @@ fn write_record(out: &mut impl Write, r: &LoopRecord) -> std::io::Result<()> {
 
 fn amps(biases: &BiasSet, b: BiasAddress) -> f64 {
     biases.current_amperes(b, CurrentModel::Jaer).unwrap_or(0.0)
-}
-
-/// The figure: bias currents over time above, event rate with the band below.
-mod plot {
-    use super::*;
-    use plotters::prelude::*;
-    use plotters::style::{FontStyle, register_font};
-
-    const COLOURS: [RGBColor; 6] = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(127, 127, 127),
-    ];
-
-    /// Log-axis range holding every positive value of `values`, padded by a factor 2.
-    fn log_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
-        let (lo, hi) = values
-            .filter(|v| *v > 0.0 && v.is_finite())
-            .fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(v), hi.max(v)));
-        if lo > hi {
-            return 1.0..10.0;
-        }
-        lo / 2.0..hi * 2.0
-    }
-
-    pub(super) fn figure(path: &Path, records: &[LoopRecord], name: &str) -> anyhow::Result<()> {
-        // The bundled DejaVu Sans: no system fonts needed.
-        register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
-            .map_err(|_| anyhow::anyhow!("bundled font could not be loaded"))?;
-        let t_end = records.last().map_or(1.0, |r| r.t_us as f64 * 1e-6);
-        let root = BitMapBackend::new(path, (1200, 900)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let (top, bottom) = root.split_vertically(450);
-
-        let bias_range = log_range(
-            records
-                .iter()
-                .flat_map(|r| COLUMNS.iter().map(move |&b| amps(&r.biases, b))),
-        );
-        let mut chart = ChartBuilder::on(&top)
-            .caption(format!("{name}: bias currents"), ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0f64..t_end, bias_range.log_scale())?;
-        chart
-            .configure_mesh()
-            .x_desc("time (s)")
-            .y_desc("current (A)")
-            .y_label_formatter(&|v| format!("{v:.0e}"))
-            .draw()?;
-        for (i, &b) in COLUMNS.iter().enumerate() {
-            let colour = COLOURS[i];
-            chart
-                .draw_series(LineSeries::new(
-                    records
-                        .iter()
-                        .map(|r| (r.t_us as f64 * 1e-6, amps(&r.biases, b))),
-                    colour.stroke_width(2),
-                ))?
-                .label(b.name())
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-
-        let band = records.iter().rev().find_map(|r| r.band_hz);
-        let rate_range = log_range(
-            records
-                .iter()
-                .map(|r| r.rate_hz)
-                .chain(band.into_iter().flat_map(|(a, b)| [a, b])),
-        );
-        let mut chart = ChartBuilder::on(&bottom)
-            .caption("event rate and band", ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(80)
-            .build_cartesian_2d(0f64..t_end, rate_range.log_scale())?;
-        chart
-            .configure_mesh()
-            .x_desc("time (s)")
-            .y_desc("events/s")
-            .y_label_formatter(&|v| format!("{v:.0e}"))
-            .draw()?;
-        chart.draw_series(LineSeries::new(
-            records.iter().map(|r| (r.t_us as f64 * 1e-6, r.rate_hz)),
-            BLACK.stroke_width(2),
-        ))?;
-        if let Some((lo, hi)) = band {
-            for edge in [lo, hi] {
-                chart.draw_series(LineSeries::new(
-                    [(0.0, edge), (t_end, edge)],
-                    RED.stroke_width(1),
-                ))?;
-            }
-        }
-        root.present()?;
-        Ok(())
-    }
 }

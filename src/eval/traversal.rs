@@ -45,7 +45,8 @@ pub struct TracePoint {
 }
 
 impl TracePoint {
-    fn from_record(r: &LoopRecord) -> Self {
+    /// The point of one 300 ms loop record.
+    pub fn from_record(r: &LoopRecord) -> Self {
         let mut currents_a = [0.0; 5];
         let mut fine = [0; 5];
         for (i, &b) in TRACED_BIASES.iter().enumerate() {
