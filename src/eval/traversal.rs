@@ -92,7 +92,7 @@ impl Default for PlaceRules {
 
 /// The raw outcome of one traversal: every frame that passed the keep rule, with its
 /// descriptor, plus the loop's trace.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct TraversalRun {
     /// Seed-mode descriptors of the kept frames, row-major, 5,590 f64 each.
     pub descriptors: Vec<f64>,
@@ -210,15 +210,7 @@ pub fn run_traversal(
     let mut lp = ClosedLoop::new(sim, controller, device).with_step_us(chunk_us);
     let mut builder = FrameBuilder::new(rules.frames);
     let mut extractor = DescriptorExtractor::new(Kernel::detect());
-    let mut run = TraversalRun {
-        descriptors: Vec::new(),
-        frame_start_us: Vec::new(),
-        positions_m: Vec::new(),
-        nnz: Vec::new(),
-        frames_total: 0,
-        trace: Vec::new(),
-        summary: LoopSummary::default(),
-    };
+    let mut run = TraversalRun::default();
     let mut descriptor = vec![0.0f64; SEED_DESCRIPTOR_LEN];
     let mut failure = None;
     let mut trace = Vec::new();

@@ -12,7 +12,6 @@
 use std::path::Path;
 
 use crate::aedat::{Aedat2Options, Aedat2Reader, Aedat2Stats};
-use crate::control::LoopSummary;
 use crate::events::Event;
 use crate::groundtruth::{TfFrames, TfStats, Trajectory, read_rosbag_poses};
 use crate::vpr::SEED_DESCRIPTOR_LEN;
@@ -75,7 +74,7 @@ pub fn read_recording(
     let mut reader = Aedat2Reader::open_with(aedat, options.aedat)?;
     let mut builder = FrameBuilder::new(options.rules.frames);
     let mut extractor = DescriptorExtractor::new(Kernel::detect());
-    let mut run = empty_run();
+    let mut run = TraversalRun::default();
     let mut descriptor = vec![0.0f64; SEED_DESCRIPTOR_LEN];
     let mut batch: Vec<Event> = Vec::with_capacity(16_384);
     let mut epoch_offset_us: Option<u64> = None;
@@ -120,18 +119,6 @@ pub fn read_recording(
     run.summary.events = stats.aedat.dvs_events;
     stats.camera_s = first_us.map_or(0.0, |f| last_us.saturating_sub(f) as f64 * 1e-6);
     Ok((run, stats))
-}
-
-fn empty_run() -> TraversalRun {
-    TraversalRun {
-        descriptors: Vec::new(),
-        frame_start_us: Vec::new(),
-        positions_m: Vec::new(),
-        nnz: Vec::new(),
-        frames_total: 0,
-        trace: Vec::new(),
-        summary: LoopSummary::default(),
-    }
 }
 
 /// Stores a kept frame with the ground truth nearest its window start; returns true when that
