@@ -8,12 +8,17 @@ use crate::vpr::kernels::{self, Kernel};
 
 /// Queries handled per pass over the database by the batched functions.
 pub const BATCH: usize = 8;
-/// References per block of the batched pass (their chunks stay in L1 with the queries').
+/// References per block of the batched pass (the next block's chunk is prefetched while this
+/// block's is compared).
 const REF_BLOCK: usize = 4;
-/// Values per chunk of the batched pass: 512 f32 = 2 KiB per row.
-const CHUNK: usize = 512;
-/// Bytes per chunk of the batched u8 pass (8 query chunks + the block's = 24 KiB, in L1).
-const CHUNK_U8: usize = 2048;
+/// Values per chunk of the batched f32 pass: 1,024 f32 = 4 KiB per row, so the eight query
+/// chunks (32 KiB) and the block's (16 KiB) fit the 48 KiB L1 of this machine's cores. 512 was
+/// ~8 % slower (the per-call reductions weigh more); larger chunks measured the same.
+const CHUNK: usize = 1024;
+/// Bytes per chunk of the batched u8 pass: more than a seed-mode segment, so each row segment is
+/// one kernel call. Smaller chunks (1–2 KiB, all in L1) measured 20–30 % slower: the sixteen
+/// vector reductions per call cost more than reading the queries from L2.
+const CHUNK_U8: usize = 8192;
 
 /// One reference and its distance to a query.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,7 +128,7 @@ impl Matcher {
 
     /// Distances from up to any number of queries, [`BATCH`] per pass over the database:
     /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
-    /// 2 KiB chunk against all queries of the batch while it is in L1, prefetching the same
+    /// 4 KiB chunk against all queries of the batch while it is in L1, prefetching the same
     /// chunk of the next block meanwhile.
     pub fn distances_batch(
         &mut self,
@@ -219,9 +224,9 @@ impl Matcher {
     }
 
     /// Batched [`Matcher::distances_quantized`]: `out[q · db.len() + r]`, [`BATCH`] queries per
-    /// pass. Each pass streams blocks of references once; every 1 KiB chunk of a block is
-    /// compared against all queries of the batch while it is in L1, and the same chunk of the
-    /// next block is prefetched meanwhile.
+    /// pass. Each pass streams blocks of references once; every row segment of a block (up to
+    /// 8 KiB) is compared against all queries of the batch, two rows at a time (each query vector loaded
+    /// once per two comparisons), and the same chunk of the next block is prefetched meanwhile.
     pub fn distances_batch_quantized(
         &mut self,
         db: &QuantizedDatabase,
@@ -249,13 +254,27 @@ impl Matcher {
                     for c in (lo..hi).step_by(CHUNK_U8) {
                         let end = (c + CHUNK_U8).min(hi);
                         let qc: [&[u8]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                        let rows = block.chunks_exact(stride).zip(&mut acc[seg]);
-                        for (i, (row, acc)) in rows.enumerate() {
-                            let ahead = next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
-                            let s =
-                                kernels::sad_u8_x8_prefetch(self.kernel, &row[c..end], qc, ahead);
-                            for (a, s) in acc.iter_mut().zip(s) {
-                                *a += s;
+                        let ahead =
+                            |i: usize| next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
+                        // Rows in pairs, as in `distances_batch`.
+                        let pairs = block.chunks(2 * stride).zip(acc[seg].chunks_mut(2));
+                        for (p, (pair, acc)) in pairs.enumerate() {
+                            let (i, k) = (2 * p, self.kernel);
+                            if let (Some(r1), [a0, a1]) =
+                                (pair.get(stride + c..stride + end), &mut *acc)
+                            {
+                                let nx = [ahead(i), ahead(i + 1)];
+                                let s =
+                                    kernels::sad_u8_2x8_prefetch(k, [&pair[c..end], r1], qc, nx);
+                                for (a, s) in a0.iter_mut().zip(s[0]).chain(a1.iter_mut().zip(s[1]))
+                                {
+                                    *a += s;
+                                }
+                            } else {
+                                let s = kernels::sad_u8_x8_prefetch(k, &pair[c..end], qc, ahead(i));
+                                for (a, s) in acc[0].iter_mut().zip(s) {
+                                    *a += s;
+                                }
                             }
                         }
                     }

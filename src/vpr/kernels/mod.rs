@@ -334,6 +334,25 @@ pub fn sad_u8_x8_prefetch(kernel: Kernel, r: &[u8], q: [&[u8]; 8], next: &[u8]) 
     }
 }
 
+/// [`sad_u8_x8_prefetch`] for two references at once: `[[SAD(r[i], q[j]); 8]; 2]` over the
+/// common prefix of all ten slices (exact), prefetching both `next` slices. On AVX-512 each
+/// query vector is loaded once per two comparisons; other kernels run two eight-query calls.
+#[inline]
+pub fn sad_u8_2x8_prefetch(
+    kernel: Kernel,
+    r: [&[u8]; 2],
+    q: [&[u8]; 8],
+    next: [&[u8]; 2],
+) -> [[u64; 8]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if kernel == Kernel::Avx512 && avx512_available() {
+        // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+        return unsafe { x86_512::sad_u8_2x8(r, q, next) };
+    }
+    let n = r[0].len().min(r[1].len());
+    [0, 1].map(|i| sad_u8_x8_prefetch(kernel, &r[i][..n], q, next[i]))
+}
+
 fn check_shape(
     input: usize,
     output: usize,

@@ -98,6 +98,16 @@ fn sad_2x8_every_kernel_matches_single() {
                     assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
                 }
             }
+            let ru: Vec<Vec<u8>> = (0..2)
+                .map(|_| (0..n + 1).map(|_| rng.u8()).collect())
+                .collect();
+            let qu: Vec<Vec<u8>> = (0..8).map(|_| (0..n).map(|_| rng.u8()).collect()).collect();
+            let qus: [&[u8]; 8] = std::array::from_fn(|i| &qu[i][..]);
+            let got = sad_u8_2x8_prefetch(k, [&ru[0], &ru[1]], qus, [&ru[1], &[]]);
+            for (g, r) in got.iter().zip(&ru) {
+                let want = qus.map(|q| scalar::sad_u8(r, q));
+                assert_eq!(*g, want, "{k:?} n={n}");
+            }
         }
     }
 }

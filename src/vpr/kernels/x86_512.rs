@@ -254,6 +254,45 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     acc.map(|a| _mm512_reduce_add_epi64(a) as u64)
 }
 
+/// Two u8 references against eight queries: each 64-byte query vector is loaded once for two
+/// VPSADBW (16 accumulators in registers), halving the query loads of [`sad_u8_x8`], which
+/// otherwise compete with the reference stream for the load ports; prefetches one line of each
+/// `next` slice per reference vector.
+#[target_feature(enable = "avx512f,avx512bw")]
+pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u64; 8]; 2] {
+    let n = q
+        .iter()
+        .fold(r[0].len().min(r[1].len()), |n, q| n.min(q.len()));
+    let pr = r.map(<[u8]>::as_ptr);
+    let pq = q.map(<[u8]>::as_ptr);
+    let (mut acc0, mut acc1) = ([_mm512_setzero_si512(); 8], [_mm512_setzero_si512(); 8]);
+    let mut i = 0;
+    while i + 64 <= n {
+        prefetch_line(next[0], i);
+        prefetch_line(next[1], i);
+        // SAFETY: i + 64 ≤ n, and all ten slices hold ≥ n bytes.
+        let (r0, r1) = unsafe { (load64_full(pr[0], i), load64_full(pr[1], i)) };
+        for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load64_full(p, i) };
+            *a0 = _mm512_add_epi64(*a0, _mm512_sad_epu8(r0, qv));
+            *a1 = _mm512_add_epi64(*a1, _mm512_sad_epu8(r1, qv));
+        }
+        i += 64;
+    }
+    if i < n {
+        // SAFETY: i < n, and all ten slices hold ≥ n bytes.
+        let (r0, r1) = unsafe { (load64(pr[0], i, n), load64(pr[1], i, n)) };
+        for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load64(p, i, n) };
+            *a0 = _mm512_add_epi64(*a0, _mm512_sad_epu8(r0, qv));
+            *a1 = _mm512_add_epi64(*a1, _mm512_sad_epu8(r1, qv));
+        }
+    }
+    [acc0, acc1].map(|a| a.map(|v| _mm512_reduce_add_epi64(v) as u64))
+}
+
 /// The 8 × 8 tile at (`tr`, `tc`) as one vector (row r in bytes 8r..8r+8).
 #[inline]
 #[target_feature(enable = "avx512f")]

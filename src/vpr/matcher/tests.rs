@@ -95,6 +95,28 @@ fn quantized_distances_are_exact_on_grid_values_and_batch_agrees() {
 }
 
 #[test]
+fn batched_quantized_distances_equal_single_across_chunks_and_odd_blocks() {
+    // 8,300 values cross the u8 pass's 8 KiB chunk; 7 references leave an odd row in the last
+    // block (the two-row kernel's single-row path); 9 queries make a second, partial batch.
+    let mut rng = Rng(21);
+    let dim = 8300;
+    let (db, _) = db_of(&mut rng, 7, dim);
+    let qdb = db.quantize(Quantizer::default());
+    let queries: Vec<Vec<f32>> = (0..9).map(|_| rng.vec(dim)).collect();
+    let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
+    for k in Kernel::ALL {
+        let mut m = Matcher::new(k);
+        let mut batch = vec![0.0; qs.len() * qdb.len()];
+        m.distances_batch_quantized(&qdb, &qs, &mut batch).unwrap();
+        for (qi, q) in qs.iter().enumerate() {
+            let mut single = vec![0.0; qdb.len()];
+            m.distances_quantized(&qdb, q, &mut single).unwrap();
+            assert_eq!(single, batch[qi * qdb.len()..(qi + 1) * qdb.len()], "{k:?} q{qi}");
+        }
+    }
+}
+
+#[test]
 fn top1_and_top_k_order_and_ties() {
     let d = [3.0, 1.0, 2.0, 1.0, f32::NAN, 0.5];
     assert_eq!(
