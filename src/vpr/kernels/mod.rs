@@ -19,9 +19,10 @@
 //! - [`Kernel::Avx512`]: hand-written AVX-512 (F, BW, DQ, VL) SAD kernels and f64 patch
 //!   normalisation, selected at run time the same way; on CPUs without AVX-512 it runs the AVX2
 //!   kernels when the CPU has AVX2, else the portable path. Kernels it has no AVX-512 version of
-//!   (four-query SAD, f32 patch normalisation) run the AVX2 code; f64 SAD runs the portable
+//!   (four-query SAD) run the AVX2 code; f64 SAD runs the portable
 //!   path, as it does for `Avx2`. The f64 patch normalisation stays bit-identical to the
-//!   definition (certified reciprocal quotients, see `x86_512.rs`).
+//!   definition (certified reciprocal quotients, see `x86_512.rs`); the f32 one is
+//!   bit-identical to the AVX2 kernel.
 //!
 //! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
 //! `.cargo/config.toml` changes the build; users who want `wide` itself on AVX2/AVX-512 build
@@ -414,6 +415,11 @@ pub fn patch_norm_f32(
     copy_border(image, width, height, out);
     match kernel {
         Kernel::Scalar => scalar::patch_norm_tiles_f32(image, width, height, out),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::patch_norm_tiles_f32(image, width, height, out) }
+        }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).

@@ -219,6 +219,28 @@ fn patch_norm_f32_matches_f64_definition() {
 }
 
 #[test]
+fn patch_norm_f32_avx512_is_bit_identical_to_avx2() {
+    if !(Kernel::Avx512.is_native() && Kernel::Avx2.is_native()) {
+        return;
+    }
+    let mut rng = Rng(16);
+    // The full array (1,376 tiles), 75 × 29 (27 tiles: a partial group of eight, raw border
+    // columns and rows), and a flat image (std 0 everywhere).
+    for (w, h, flat) in [(346, 260, false), (75, 29, false), (86, 65, true)] {
+        let img = if flat {
+            vec![9u8; w * h]
+        } else {
+            random_image(&mut rng, w, h, 200)
+        };
+        let (mut a, mut b) = (vec![0.0f32; w * h], vec![0.0f32; w * h]);
+        patch_norm_f32(Kernel::Avx2, &img, w, h, &mut a).unwrap();
+        patch_norm_f32(Kernel::Avx512, &img, w, h, &mut b).unwrap();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+    }
+}
+
+#[test]
 fn patch_norm_known_answer() {
     // 8 × 9 image: one tile with columns alternating 0 and 2 (mean 1, std 1), plus a raw column.
     let (w, h) = (9, 8);

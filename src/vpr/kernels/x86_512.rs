@@ -400,6 +400,55 @@ pub(super) fn patch_norm_tiles_f64(image: &[u8], width: usize, height: usize, ou
     }
 }
 
+/// f32 patch normalisation of the full tiles, bit-identical to the AVX2 kernel: the mean exact,
+/// the standard deviation the correctly rounded f64 root of the exact integer variance, rounded
+/// to f32, then true f32 division (VDIVPS on 16 lanes is cheap enough that no reciprocal trick
+/// is needed). Tiles go in groups of eight so their roots overlap, as in
+/// [`patch_norm_tiles_f64`].
+#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
+pub(super) fn patch_norm_tiles_f32(image: &[u8], width: usize, height: usize, out: &mut [f32]) {
+    let tiles_w = width / 8;
+    let n_tiles = tiles_w * (height / 8);
+    for first in (0..n_tiles).step_by(8) {
+        let count = (n_tiles - first).min(8);
+        let mut pixels = [[0u8; 64]; 8];
+        let (mut sums, mut sqs) = ([0u32; 8], [0u32; 8]);
+        for (i, px) in pixels.iter_mut().enumerate().take(count) {
+            let (tr, tc) = ((first + i) / tiles_w, (first + i) % tiles_w);
+            let t = load_tile(image, width, tr, tc);
+            (sums[i], sqs[i]) = tile_sums(t);
+            // SAFETY: `px` is 64 writable bytes; storeu has no alignment requirement.
+            unsafe { _mm512_storeu_si512(px.as_mut_ptr().cast(), t) };
+        }
+        let [mean, std, _, _] = group_stats(sums, sqs);
+        for (i, px) in pixels.iter().enumerate().take(count) {
+            let (tr, tc) = ((first + i) / tiles_w, (first + i) % tiles_w);
+            let row = |r: usize| (tr * 8 + r) * width + tc * 8;
+            if std[i] == 0.0 {
+                (0..8).for_each(|r| out[row(r)..row(r) + 8].fill(0.0));
+                continue;
+            }
+            let (m, sd) = (
+                _mm512_set1_ps(mean[i] as f32),
+                _mm512_set1_ps(std[i] as f32),
+            );
+            // Two tile rows (16 pixels) per vector.
+            for (k, two_rows) in px.chunks_exact(16).enumerate() {
+                // SAFETY: `two_rows` is 16 readable bytes; loadu has no alignment requirement.
+                let b = unsafe { _mm_loadu_si128(two_rows.as_ptr().cast()) };
+                let v = _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(b));
+                let z = _mm512_div_ps(_mm512_sub_ps(v, m), sd);
+                let halves = [_mm512_castps512_ps256(z), _mm512_extractf32x8_ps::<1>(z)];
+                for (h, half) in halves.into_iter().enumerate() {
+                    let dst = &mut out[row(2 * k + h)..row(2 * k + h) + 8];
+                    // SAFETY: `dst` holds exactly 8 f32; storeu has no alignment requirement.
+                    unsafe { _mm256_storeu_ps(dst.as_mut_ptr(), half) };
+                }
+            }
+        }
+    }
+}
+
 /// Mean, population std, 1/std and std · 2^-53 of eight tiles from their integer pixel sums and
 /// sums of squares. The std is the definition's: √((64 Σv² − (Σv)²) / 4096), the integer
 /// exact, the scaling a power of two, the root correctly rounded.

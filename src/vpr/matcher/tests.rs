@@ -111,7 +111,11 @@ fn batched_quantized_distances_equal_single_across_chunks_and_odd_blocks() {
         for (qi, q) in qs.iter().enumerate() {
             let mut single = vec![0.0; qdb.len()];
             m.distances_quantized(&qdb, q, &mut single).unwrap();
-            assert_eq!(single, batch[qi * qdb.len()..(qi + 1) * qdb.len()], "{k:?} q{qi}");
+            assert_eq!(
+                single,
+                batch[qi * qdb.len()..(qi + 1) * qdb.len()],
+                "{k:?} q{qi}"
+            );
         }
     }
 }
