@@ -1,0 +1,148 @@
+//! What fraction of one core's streaming-read bandwidth a single-query scan reaches, measured
+//! so that the machine's drifting memory bandwidth cancels out: every round reads the same
+//! database buffer once with the plain streaming loop (`common/stream.rs`, AVX-512 with 4 KiB
+//! prefetch, the best loop of `vpr_bandwidth`) and once with the matcher, back to back, and the
+//! ratio of the two rates is taken per round. Reports the median and range over the rounds for
+//! the f32 and the u8 database of 100,000 seed-mode descriptors (2.25 GB and 563 MB: far beyond
+//! the caches), with the kernel `Kernel::detect()` picks, and the batched (8-query) rates on
+//! the same databases.
+//!
+//! `cargo bench --bench vpr_scan_fraction` (a bench binary, not criterion: the pairing of each
+//! scan with its own bandwidth reading is the point). `FASTSLOW_SCAN_REFS=N` changes the size.
+
+#[path = "common/stream.rs"]
+mod stream;
+
+use fastslow::vpr::SEED_DESCRIPTOR_LEN;
+use fastslow::vpr::database::{Database, Quantizer};
+use fastslow::vpr::kernels::Kernel;
+use fastslow::vpr::matcher::{BATCH, Matcher};
+use std::hint::black_box;
+use std::time::Instant;
+
+const ROUNDS: usize = 7;
+
+fn descriptor(seed: u64) -> Vec<f32> {
+    let mut s = seed | 1;
+    (0..SEED_DESCRIPTOR_LEN)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s % 6000) as f32 / 1000.0 - 3.0
+        })
+        .collect()
+}
+
+/// The best streaming read of `words` this CPU has (AVX-512 with prefetch, else the portable
+/// eight-lane loop).
+fn stream_read(words: &[u64]) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F (checked just above).
+        return unsafe { stream::simd::sum_avx512::<true>(words) };
+    }
+    stream::sum_u64(words)
+}
+
+/// The u64 words of a 64-byte-aligned database buffer (the unaligned ends, empty for these
+/// buffers, are left out).
+fn words_of<T: Copy>(data: &[T]) -> &[u64] {
+    // SAFETY: every bit pattern is a valid u64, and `align_to` only returns the aligned middle.
+    unsafe { data.align_to::<u64>().1 }
+}
+
+/// Seconds of the fastest of three runs of `f`.
+fn best_of_three(mut f: impl FnMut()) -> f64 {
+    (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Median, minimum and maximum of `v`.
+fn summary(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 2], v[0], v[v.len() - 1])
+}
+
+fn main() {
+    let n: usize = std::env::var("FASTSLOW_SCAN_REFS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000);
+    let kernel = Kernel::detect();
+    let mut db = Database::new(SEED_DESCRIPTOR_LEN);
+    db.reserve(n);
+    for i in 0..n {
+        let _ = db.push(&descriptor(i as u64));
+    }
+    let qdb = db.quantize(Quantizer::default());
+    let queries: Vec<Vec<f32>> = (0..BATCH as u64).map(|i| descriptor(1 << 40 | i)).collect();
+    let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
+    let mut m = Matcher::new(kernel);
+    let mut out = vec![0.0f32; n * BATCH];
+    let (f32_bytes, u8_bytes) = (db.scan_bytes() as f64, qdb.scan_bytes() as f64);
+    println!(
+        "{n} references × {SEED_DESCRIPTOR_LEN} values; kernel {}; {ROUNDS} rounds, best of 3 per reading",
+        kernel.name()
+    );
+    let (mut fr, mut ur, mut fb, mut ub) = (vec![], vec![], vec![], vec![]);
+    let (mut f_bw, mut u_bw) = (vec![], vec![]);
+    for round in 1..=ROUNDS {
+        let s_f = best_of_three(|| {
+            black_box(stream_read(black_box(words_of(db.as_slice()))));
+        });
+        let t_f = best_of_three(|| {
+            m.distances(&db, qs[0], &mut out[..n]).expect("sizes match");
+        });
+        let s_u = best_of_three(|| {
+            black_box(stream_read(black_box(words_of(qdb.as_slice()))));
+        });
+        let t_u = best_of_three(|| {
+            m.distances_quantized(&qdb, qs[0], &mut out[..n])
+                .expect("sizes match");
+        });
+        let b_f = best_of_three(|| m.distances_batch(&db, &qs, &mut out).expect("sizes match"));
+        let b_u = best_of_three(|| {
+            m.distances_batch_quantized(&qdb, &qs, &mut out)
+                .expect("sizes match")
+        });
+        println!(
+            "round {round}: f32 stream {:.2} GB/s, scan {:.2} GB/s ({:.0} %); u8 stream {:.2} GB/s, \
+             scan {:.2} GB/s ({:.0} %); batch8 f32 {:.2} M, u8 {:.2} M comparisons/s",
+            f32_bytes / s_f / 1e9,
+            f32_bytes / t_f / 1e9,
+            100.0 * s_f / t_f,
+            u8_bytes / s_u / 1e9,
+            u8_bytes / t_u / 1e9,
+            100.0 * s_u / t_u,
+            (n * BATCH) as f64 / b_f / 1e6,
+            (n * BATCH) as f64 / b_u / 1e6,
+        );
+        fr.push(s_f / t_f);
+        ur.push(s_u / t_u);
+        f_bw.push(f32_bytes / s_f / 1e9);
+        u_bw.push(u8_bytes / s_u / 1e9);
+        fb.push((n * BATCH) as f64 / b_f / 1e6);
+        ub.push((n * BATCH) as f64 / b_u / 1e6);
+    }
+    let line = |name: &str, v: Vec<f64>, scale: f64, unit: &str| {
+        let (med, lo, hi) = summary(v);
+        println!(
+            "{name:<34} median {:.2}{unit}  (range {:.2}–{:.2})",
+            med * scale,
+            lo * scale,
+            hi * scale
+        );
+    };
+    line("single f32: scan / stream", fr, 100.0, " %");
+    line("single u8: scan / stream", ur, 100.0, " %");
+    line("stream read of the f32 buffer", f_bw, 1.0, " GB/s");
+    line("stream read of the u8 buffer", u_bw, 1.0, " GB/s");
+    line("batch8 f32", fb, 1.0, " M comparisons/s");
+    line("batch8 u8", ub, 1.0, " M comparisons/s");
+}
