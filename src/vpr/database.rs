@@ -20,6 +20,7 @@ use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
 use crate::vpr::aligned::AlignedBuf;
+use wide::f32x8;
 
 /// The file magic.
 pub const MAGIC: [u8; 8] = *b"FSVPRDB\0";
@@ -392,15 +393,35 @@ impl Default for Quantizer {
 /// Values of the seed layout inside full 8 × 8 patches.
 const SEED_TILED: usize = 64 * 80;
 
-fn is_seed_border(k: usize) -> bool {
-    k / crate::vpr::SMALL_WIDTH >= 64 || k % crate::vpr::SMALL_WIDTH >= 80
+/// Magnitude above which [`round_half_away`] saturates (2^30: inside i32, and every f32 there is
+/// an integer already).
+const ROUND_LIMIT: f32 = (1u32 << 30) as f32;
+
+/// `x` rounded half away from zero, as `f32::round` but branch-free and without its libm call
+/// (baseline x86-64 has no rounding instruction, and quantising one query takes ~5,600 of
+/// these), so the quantising loops vectorise: truncate toward zero, then step by the exactly
+/// computed fraction. Equal to `x.round()` for every x of magnitude below 2^30 and for NaN;
+/// larger magnitudes come out as ±2^30, which clamps to the same code.
+#[inline]
+fn round_half_away(x: f32) -> f32 {
+    let x = x.clamp(-ROUND_LIMIT, ROUND_LIMIT); // NaN stays NaN
+    let t = x as i32 as f32;
+    let f = x - t;
+    let step = f32::from(u8::from(f >= 0.5)) - f32::from(u8::from(f <= -0.5));
+    // NaN: t is 0 and f NaN; x + 0 passes it on.
+    // The sign of x, as `round` keeps it (−0.3 → −0).
+    if x.is_nan() {
+        x
+    } else {
+        (t + step).copysign(x)
+    }
 }
 
 impl Quantizer {
     /// The z-score code of `v`.
     #[inline]
     pub fn quantize(&self, v: f32) -> u8 {
-        (self.offset + (self.scale * v).round()).clamp(0.0, 255.0) as u8
+        (self.offset + round_half_away(self.scale * v)).clamp(0.0, 255.0) as u8
     }
 
     /// Where the raw segment starts in a quantised row of `dim` values (`None`: one uniform
@@ -409,26 +430,58 @@ impl Quantizer {
         (self.raw_border && dim == crate::vpr::SEED_DESCRIPTOR_LEN).then_some(SEED_TILED)
     }
 
-    /// Quantises a `src` descriptor into the row layout described above (`dst` ≥ src length).
-    pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
-        if self.raw_segment_start(src.len()).is_some() {
-            let (mut z, mut raw) = (0, SEED_TILED);
-            for (k, &v) in src.iter().enumerate() {
-                let slot = if is_seed_border(k) { &mut raw } else { &mut z };
-                if let Some(d) = dst.get_mut(*slot) {
-                    *d = if is_seed_border(k) {
-                        v.round().clamp(0.0, 255.0) as u8
-                    } else {
-                        self.quantize(v)
-                    };
-                }
-                *slot += 1;
-            }
-        } else {
-            for (d, &s) in dst.iter_mut().zip(src) {
-                *d = self.quantize(s);
+    /// [`Quantizer::quantize`] of each value of `src` into `dst` (the shorter length), eight
+    /// lanes at a time with `wide` (the scalar `quantize` does not vectorise: its saturating
+    /// float-to-int casts are scalar code). The same rounding as [`round_half_away`]; NaN
+    /// gives code 0, as the scalar path.
+    fn quantize_run(&self, src: &[f32], dst: &mut [u8]) {
+        let n = src.len().min(dst.len());
+        let (s8, s_tail) = src[..n].as_chunks::<8>();
+        let (d8, d_tail) = dst[..n].as_chunks_mut::<8>();
+        let (scale, offset) = (f32x8::splat(self.scale), f32x8::splat(self.offset));
+        let limit = f32x8::splat(ROUND_LIMIT);
+        let (half, one) = (f32x8::splat(0.5), f32x8::ONE);
+        for (s, d) in s8.iter().zip(d8) {
+            let x = f32x8::new(*s) * scale;
+            let nan = x.is_nan();
+            let x = x.fast_clamp(-limit, limit);
+            let t = f32x8::from_i32x8(x.fast_trunc_int());
+            let f = x - t;
+            let step = (f.simd_ge(half) & one) - (f.simd_le(-half) & one);
+            let c = (offset + t + step).fast_clamp(f32x8::ZERO, f32x8::splat(255.0));
+            let c = nan.select(f32x8::ZERO, c).fast_trunc_int().to_array();
+            for (d, c) in d.iter_mut().zip(c) {
+                *d = c as u8; // 0..=255 after the clamp
             }
         }
+        for (d, &v) in d_tail.iter_mut().zip(s_tail) {
+            *d = self.quantize(v);
+        }
+    }
+
+    /// Quantises a `src` descriptor into the row layout described above (`dst` ≥ src length).
+    pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
+        let z_codes = |src: &[f32], dst: &mut [u8]| self.quantize_run(src, dst);
+        let raw_codes = |src: &[f32], dst: &mut [u8]| {
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = round_half_away(v).clamp(0.0, 255.0) as u8;
+            }
+        };
+        if self.raw_segment_start(src.len()).is_none() {
+            return z_codes(src, dst);
+        }
+        // Runs, not values, so the loops vectorise: in each of the first 64 rows the first 80
+        // columns are inside full patches (z codes) and the last 6 are border; row 64 is all
+        // border. Raw codes go after the z codes, in row-major order.
+        let (z_dst, raw_dst) = dst.split_at_mut(SEED_TILED.min(dst.len()));
+        let (mut z, mut raw) = (z_dst.chunks_mut(80), raw_dst.chunks_mut(6));
+        let (rows, last) = src.split_at(64 * crate::vpr::SMALL_WIDTH);
+        for row in rows.chunks_exact(crate::vpr::SMALL_WIDTH) {
+            z_codes(&row[..80], z.next().unwrap_or_default());
+            raw_codes(&row[80..], raw.next().unwrap_or_default());
+        }
+        let rest = raw_dst.get_mut(64 * 6..).unwrap_or_default();
+        raw_codes(last, rest);
     }
 }
 
@@ -565,6 +618,58 @@ mod tests {
         let mut v = good.clone();
         v[24..32].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(err(&v).starts_with("refs.fsdb: offset 24: unsupported descriptor count"));
+    }
+
+    #[test]
+    fn fast_rounding_matches_round_on_every_kind_of_value() {
+        let mut s = 7u32;
+        let specials = [
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            0.49999997,
+            -0.49999997,
+            8388607.5,
+            8388608.0,
+            1e9,
+            -1e9,
+            3e38,
+            -3e38,
+            0.0,
+            -0.0,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+        ];
+        let randoms = (0..200_000).map(|_| {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            f32::from_bits(s)
+        });
+        let q = Quantizer::default();
+        let mut values = Vec::new();
+        for x in specials.into_iter().chain(randoms) {
+            let (got, want) = (round_half_away(x), x.round());
+            if x.is_nan() {
+                assert!(got.is_nan());
+            } else if x.abs() < 1_073_741_824.0 {
+                assert_eq!(got.to_bits(), want.to_bits(), "{x:e}");
+            }
+            // The codes agree everywhere, including huge values and infinities.
+            let old = (q.offset + (q.scale * x).round()).clamp(0.0, 255.0) as u8;
+            assert_eq!(q.quantize(x), old, "{x:e}");
+            values.push(x);
+        }
+        // The vector path gives the scalar codes (a length that leaves a tail of 3).
+        values.truncate(values.len() / 8 * 8 + 3);
+        let mut codes = vec![0u8; values.len()];
+        q.quantize_into(&values, &mut codes);
+        for (x, c) in values.iter().zip(codes) {
+            assert_eq!(c, q.quantize(*x), "{x:e}");
+        }
     }
 
     #[test]
