@@ -16,10 +16,12 @@ use std::hint::black_box;
 
 #[path = "common/stream.rs"]
 mod stream;
-use stream::{simd, sum_u64};
+#[cfg(target_arch = "x86_64")]
+use stream::simd;
+use stream::sum_u64;
 
 /// A zero-filled, 2 MiB-aligned anonymous mapping advised to use transparent huge pages.
-#[cfg(target_os = "linux")]
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
 struct HugeBuf {
     base: *mut libc::c_void,
     map_len: usize,
@@ -27,7 +29,7 @@ struct HugeBuf {
     words: usize,
 }
 
-#[cfg(target_os = "linux")]
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
 impl HugeBuf {
     fn new(bytes: usize) -> Option<Self> {
         const HUGE: usize = 2 << 20;
@@ -75,7 +77,7 @@ impl HugeBuf {
     }
 }
 
-#[cfg(target_os = "linux")]
+#[cfg(all(target_os = "linux", target_arch = "x86_64"))]
 impl Drop for HugeBuf {
     fn drop(&mut self) {
         // SAFETY: unmaps exactly the mapping created in `new`.

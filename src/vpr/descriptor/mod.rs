@@ -223,6 +223,7 @@ fn check_plane(plane: &'static str, p: &[u8]) -> Result<(), DescriptorError> {
 
 /// True when `kernel` is AVX2 or AVX-512 and the running CPU has AVX2 (the histogram has only
 /// an AVX2 version).
+#[cfg(target_arch = "x86_64")]
 fn uses_avx2(kernel: Kernel) -> bool {
     matches!(kernel, Kernel::Avx2 | Kernel::Avx512) && Kernel::Avx2.is_native()
 }
