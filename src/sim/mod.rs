@@ -23,6 +23,7 @@
 //! sequence of bias writes give a bit-identical event stream.
 
 pub mod camera;
+pub mod lanes;
 pub mod noise;
 pub mod order;
 pub mod physics;
@@ -41,11 +42,12 @@ use crate::events::{Event, PIXELS};
 use crate::source::EventSource;
 
 use camera::CameraGeometry;
+use lanes::PassKernel;
 use noise::{NoiseCounts, NoiseProcesses};
 use physics::{PHOTO_POLE_HZ_PER_A, PixelPhysics, TRANSIENT_SETTLE_US};
 use pixel::{IntegratorCounts, PixelState, StepParams};
 use rng::Rng;
-use scene::{SceneSampler, TexelCache};
+use scene::{CachedScene, SceneSampler, TexelCache};
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
@@ -240,6 +242,7 @@ pub struct Simulator {
     lighting: Lighting,
     biases: BiasSet,
     phys: PixelPhysics,
+    kernel: PassKernel,
     kick: f32,
     cutoff_stale: bool,
     now_us: u64,
@@ -336,6 +339,7 @@ impl Simulator {
             lighting,
             biases,
             phys,
+            kernel: PassKernel::detect(),
             kick: 0.0,
             cutoff_stale: true,
             now_us: 0,
@@ -351,6 +355,17 @@ impl Simulator {
         };
         sim.install_physics(phys, false);
         Ok(sim)
+    }
+
+    /// The kernel running the per-step pixel pass ([`PassKernel::detect`] unless set).
+    pub fn kernel(&self) -> PassKernel {
+        self.kernel
+    }
+
+    /// Chooses the kernel of the per-step pixel pass. Every kernel gives the same event stream,
+    /// bit for bit; this is for testing and benchmarking them.
+    pub fn set_kernel(&mut self, kernel: PassKernel) {
+        self.kernel = kernel;
     }
 
     /// The configuration this traversal was built from (its `biases` are the initial ones).
@@ -555,10 +570,16 @@ impl Simulator {
         };
         self.cutoff_stale = false;
         self.step_events.clear();
-        let (sampler, texels) = (&self.sampler, &mut self.texels);
+        let mut input = CachedScene {
+            sampler: &self.sampler,
+            cache: &mut self.texels,
+            pos,
+            offset,
+        };
         self.pixels.step(
             &params,
-            |o, lanes| sampler.sample_group_cached(texels, o, &pos, offset, lanes),
+            self.kernel,
+            &mut input,
             &mut self.step_events,
             &mut self.integrator,
         );

@@ -17,6 +17,9 @@
 
 use wide::f32x8;
 
+#[cfg(target_arch = "x86_64")]
+use super::lanes::Avx2F32x8;
+use super::lanes::{ALL_LANES, Lanes, PassKernel, load, store};
 use super::physics::reset_residual;
 use super::rng::{hash3, normal_from_bits};
 use crate::events::{Event, PIXELS, Polarity, WIDTH};
@@ -184,6 +187,23 @@ pub struct StepParams {
     pub cutoff_refresh_all: bool,
 }
 
+/// Where the pixel pass gets the new input of each group of 8 slots.
+pub trait GroupInput {
+    /// Log photocurrent ln(I / 1 fA) at the step end of the 8 slots from `o` (a multiple of 8).
+    fn group<V: Lanes>(&mut self, o: usize) -> V;
+}
+
+/// Input read from a slice in slot order (length [`PIXELS`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SliceInput<'a>(pub &'a [f32]);
+
+impl GroupInput for SliceInput<'_> {
+    #[inline(always)]
+    fn group<V: Lanes>(&mut self, o: usize) -> V {
+        load(self.0, o)
+    }
+}
+
 /// Counters of the integrator.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct IntegratorCounts {
@@ -321,32 +341,70 @@ impl PixelState {
     }
 
     /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
-    /// `self.input` to the new input that `sample(o, &mut lanes)` writes for the 8 pixels from
-    /// `o`; signal events are appended to `out` (unsorted).
-    pub fn step(
+    /// `self.input` to the new input `input` gives for each group of 8 slots; signal events are
+    /// appended to `out` (unsorted). `kernel` picks the vector pass (all kernels give the same
+    /// bits; see [`super::lanes`]).
+    pub fn step<S: GroupInput>(
         &mut self,
         p: &StepParams,
-        mut sample: impl FnMut(usize, &mut [f32; LANES]),
+        kernel: PassKernel,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        self.cutoff_table.prepare(p);
+        match kernel {
+            #[cfg(target_arch = "x86_64")]
+            PassKernel::Avx2 if kernel.is_native() => {
+                // SAFETY: `is_native` checked that the CPU has AVX2.
+                unsafe { self.pass_avx2(p, input, out, counts) }
+            }
+            _ => self.pass::<f32x8, S>(p, input, out, counts),
+        }
+        self.run_deferred(p, out, counts);
+    }
+
+    /// [`PixelState::pass`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn pass_avx2<S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        self.pass::<Avx2F32x8, S>(p, input, out, counts);
+    }
+
+    /// The vector pass over all groups: new input, cutoff refresh, closed-form update and
+    /// comparators; lanes that need the scalar path are deferred (sub-stepped groups run theirs
+    /// at once).
+    #[inline(always)]
+    fn pass<V: Lanes, S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        input: &mut S,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
         let groups = PIXELS / LANES;
-        let mut next = [0f32; LANES];
-        self.cutoff_table.prepare(p);
         let period = p.cutoff_refresh_period.max(1);
         let mut phase = 0u32;
-        let sub_limit = f32x8::splat(SUBSTEP_LOG_CHANGE);
+        let sub_limit = V::splat(SUBSTEP_LOG_CHANGE);
         for g in 0..groups {
             let o = g * LANES;
-            sample(o, &mut next);
-            let l0 = load(&self.input, o);
-            let l1 = f32x8::new(next);
+            let l1: V = input.group(o);
+            let l0: V = load(&self.input, o);
             let dl = l1 - l0;
             store(&mut self.input, o, l1);
             let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
             phase = if phase + 1 == period { 0 } else { phase + 1 };
-            if dl.abs().simd_gt(sub_limit).any() {
-                self.substeps(o, p, l0, dl, out, counts);
+            if dl.abs().gt(sub_limit) != 0 {
+                self.substeps(o, p, l0.to_array(), dl.to_array(), out, counts);
                 continue;
             }
             let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
@@ -359,7 +417,6 @@ impl PixelState {
             };
             self.group_step(o, p, l0, l1, beta, alpha, true, out, counts);
         }
-        self.run_deferred(p, out, counts);
     }
 
     /// The scalar path of every lane the vector pass deferred, in slot order, prefetching the
@@ -391,13 +448,13 @@ impl PixelState {
     /// [`CUTOFF_LOG_TOLERANCE`] from the intensity its cached cutoff was computed at (which it
     /// then records). Skipping the rest saves two exponentials and a division per group.
     #[inline(always)]
-    fn cutoff_moved(&mut self, o: usize, p: &StepParams, l0: f32x8, l1: f32x8) -> bool {
-        let lm = (l0 + l1) * f32x8::splat(0.5);
+    fn cutoff_moved<V: Lanes>(&mut self, o: usize, p: &StepParams, l0: V, l1: V) -> bool {
+        let lm = (l0 + l1) * V::splat(0.5);
         let moved = p.cutoff_refresh_all
-            || (lm - load(&self.cutoff_log, o))
+            || (lm - load::<V>(&self.cutoff_log, o))
                 .abs()
-                .simd_gt(f32x8::splat(CUTOFF_LOG_TOLERANCE))
-                .any();
+                .gt(V::splat(CUTOFF_LOG_TOLERANCE))
+                != 0;
         if moved {
             store(&mut self.cutoff_log, o, lm);
         }
@@ -411,11 +468,12 @@ impl PixelState {
         &mut self,
         o: usize,
         p: &StepParams,
-        l0: f32x8,
-        dl: f32x8,
+        l0: [f32; LANES],
+        dl: [f32; LANES],
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
+        let (l0, dl) = (f32x8::new(l0), f32x8::new(dl));
         let max_change = dl.abs().to_array().into_iter().fold(0.0f32, f32::max);
         counts.substepped_groups += 1;
         let n = ((max_change / SUBSTEP_LOG_CHANGE).ceil() as usize).clamp(1, MAX_SUBSTEPS);
@@ -443,64 +501,53 @@ impl PixelState {
     /// cannot: the next sub-step needs its result).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn group_step(
+    fn group_step<V: Lanes>(
         &mut self,
         o: usize,
         p: &StepParams,
-        l0: f32x8,
-        l1: f32x8,
-        beta: f32x8,
-        alpha: f32x8,
+        l0: V,
+        l1: V,
+        beta: V,
+        alpha: V,
         defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let lp0 = load(&self.lp, o);
+        let lp0: V = load(&self.lp, o);
         let bdl = beta * (l1 - l0);
         let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
         store(&mut self.lp, o, lp1);
-        let on_level = load(&self.on_level, o);
-        let off_level = load(&self.off_level, o);
-        let cross = if p.kick0 != 0.0 {
+        let on_level: V = load(&self.on_level, o);
+        let off_level: V = load(&self.off_level, o);
+        let mut bits = if p.kick0 != 0.0 {
             // A decaying kick is largest at the step start: test both ends.
-            let c = load(&self.coupling, o);
-            let y0 = lp0 + c * f32x8::splat(p.kick0);
-            let y1 = lp1 + c * f32x8::splat(p.kick0 * p.kick_decay);
-            y0.simd_ge(on_level)
-                | y0.simd_le(off_level)
-                | y1.simd_ge(on_level)
-                | y1.simd_le(off_level)
+            let c: V = load(&self.coupling, o);
+            let y0 = lp0 + c * V::splat(p.kick0);
+            let y1 = lp1 + c * V::splat(p.kick0 * p.kick_decay);
+            y0.ge(on_level) | y0.le(off_level) | y1.ge(on_level) | y1.le(off_level)
         } else {
-            lp1.simd_ge(on_level) | lp1.simd_le(off_level)
+            lp1.ge(on_level) | lp1.le(off_level)
         };
         let g = o / LANES;
         let refractory = self.refractory_lanes[g];
-        let mut bits = cross.to_bitmask();
         if refractory != 0 {
             // Refractory lanes ignore their comparators; those whose period ends in this step
             // take the scalar path (release, then possibly new crossings).
-            let rem = load(&self.refr_rem_us, o);
-            let rem1 = rem - f32x8::splat(p.h_us as f32);
-            store(&mut self.refr_rem_us, o, rem1.max(f32x8::ZERO));
-            let release = rem1.simd_le(f32x8::ZERO).to_bitmask() & refractory as u32;
+            let rem: V = load(&self.refr_rem_us, o);
+            let rem1 = rem - V::splat(p.h_us as f32);
+            let zero = V::splat(0.0);
+            store(&mut self.refr_rem_us, o, rem1.max(zero));
+            let release = rem1.le(zero) & refractory as u32;
             let still = refractory as u32 & !release;
             bits = (bits & !(refractory as u32)) | release;
             self.refractory_lanes[g] = still as u8;
             if bits != 0 {
-                self.lanes_events(
-                    o,
-                    p,
-                    bits,
-                    [lp0, l0, l1, beta, alpha],
-                    rem,
-                    defer,
-                    out,
-                    counts,
-                );
+                let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+                self.lanes_events(o, p, bits, v, rem.to_array(), defer, out, counts);
             }
         } else if bits != 0 {
-            let v = [lp0, l0, l1, beta, alpha];
-            self.lanes_events(o, p, bits, v, f32x8::ZERO, defer, out, counts);
+            let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+            self.lanes_events(o, p, bits, v, [0.0; LANES], defer, out, counts);
         }
     }
 
@@ -513,14 +560,13 @@ impl PixelState {
         o: usize,
         p: &StepParams,
         bits: u32,
-        v: [f32x8; 5],
-        rem: f32x8,
+        v: [[f32; LANES]; 5],
+        rem: [f32; LANES],
         defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let [lp0, l0, l1, beta, alpha] = v.map(|x| x.to_array());
-        let rem = rem.to_array();
+        let [lp0, l0, l1, beta, alpha] = v;
         for lane in 0..LANES {
             if bits & (1 << lane) == 0 {
                 continue;
@@ -797,24 +843,25 @@ impl CutoffTable {
     /// τ/h and e^(−h/τ) of 8 pixels whose input goes from `l0` to `l1` (computed directly where a
     /// lane falls outside the table).
     #[inline(always)]
-    fn cutoff(&self, p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
-        let lm = (l0 + l1) * f32x8::splat(0.5);
-        let x = (lm - f32x8::splat(Self::LOG_MIN)) * f32x8::splat(Self::PER_LN);
+    fn cutoff<V: Lanes>(&self, p: &StepParams, l0: V, l1: V) -> (V, V) {
+        let lm = (l0 + l1) * V::splat(0.5);
+        let x = (lm - V::splat(Self::LOG_MIN)) * V::splat(Self::PER_LN);
         let last = self.nodes.len().saturating_sub(1) as f32;
-        let inside = x.simd_ge(f32x8::ZERO) & x.simd_lt(f32x8::splat(last));
-        if !inside.all() {
-            return cutoff(p, l0, l1);
+        let inside = x.ge(V::splat(0.0)) & x.lt(V::splat(last));
+        if inside != ALL_LANES {
+            let (b, a) = cutoff(p, f32x8::new(l0.to_array()), f32x8::new(l1.to_array()));
+            return (V::load(&b.to_array()), V::load(&a.to_array()));
         }
         let i = x.trunc_int();
-        let f = x - i.round_float();
+        let f = x - V::int_to_float(i);
         let (mut b, mut db, mut a, mut da) =
             ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
-        for (lane, &k) in i.to_array().iter().enumerate() {
+        for (lane, &k) in V::int_to_array(i).iter().enumerate() {
             let [nb, ndb, na, nda] = self.nodes.get(k as usize).copied().unwrap_or_default();
             (b[lane], db[lane], a[lane], da[lane]) = (nb, ndb, na, nda);
         }
-        let beta = f32x8::new(db).mul_add(f, f32x8::new(b));
-        let alpha = f32x8::new(da).mul_add(f, f32x8::new(a));
+        let beta = V::load(&db).mul_add(f, V::load(&b));
+        let alpha = V::load(&da).mul_add(f, V::load(&a));
         (beta, alpha)
     }
 }
@@ -840,18 +887,6 @@ pub fn fast_exp(x: f32x8) -> f32x8 {
     p * wide::bytemuck::cast::<wide::i32x8, f32x8>(bits)
 }
 
-#[inline]
-fn load(v: &[f32], o: usize) -> f32x8 {
-    let mut a = [0.0f32; LANES];
-    a.copy_from_slice(&v[o..o + LANES]);
-    f32x8::new(a)
-}
-
-#[inline]
-fn store(v: &mut [f32], o: usize, x: f32x8) {
-    v[o..o + LANES].copy_from_slice(&x.to_array());
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -871,8 +906,36 @@ mod tests {
         s
     }
 
-    fn feed(v: &[f32]) -> impl FnMut(usize, &mut [f32; LANES]) + '_ {
-        |o, lanes| lanes.copy_from_slice(&v[o..o + LANES])
+    /// One step of `s` with input `next`, by the portable kernel and (where the CPU has it) the
+    /// AVX2 kernel on a copy, which must agree bit for bit.
+    fn step_both(
+        s: &mut PixelState,
+        p: &StepParams,
+        next: &[f32],
+        out: &mut Vec<Event>,
+        c: &mut IntegratorCounts,
+    ) {
+        let mut twin = (PassKernel::Avx2.is_native()).then(|| (s.clone(), out.clone(), *c));
+        s.step(p, PassKernel::Portable, &mut SliceInput(next), out, c);
+        if let Some((mut t, mut t_out, mut t_c)) = twin.take() {
+            t.step(
+                p,
+                PassKernel::Avx2,
+                &mut SliceInput(next),
+                &mut t_out,
+                &mut t_c,
+            );
+            assert_eq!(&t_out, out, "events of the two kernels");
+            assert_eq!(t_c, *c);
+            for (a, b) in [
+                (&t.lp, &s.lp),
+                (&t.on_level, &s.on_level),
+                (&t.beta, &s.beta),
+            ] {
+                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+            assert_eq!(t.cells, s.cells);
+        }
     }
 
     #[test]
@@ -912,7 +975,7 @@ mod tests {
             let mut p = params(1000.0, f_bias);
             p.t0_us = k as f64 * 1000.0;
             next[0] += (rate * 1e-3) as f32;
-            s.step(&p, feed(&next), &mut out, &mut c);
+            step_both(s, &p, &next, &mut out, &mut c);
         }
         out.retain(|e| e.x == 0 && e.y == 0);
         out
@@ -972,7 +1035,7 @@ mod tests {
             let mut p = params(h.min(tau_us - t), f);
             p.t0_us = t;
             p.beta_bias = (1.0 / (core::f64::consts::TAU * p.h_us * 1e-6 * f)) as f32;
-            s.step(&p, feed(&next), &mut out, &mut c);
+            step_both(&mut s, &p, &next, &mut out, &mut c);
             t += p.h_us;
         }
         // The jump happened within the first 100 µs, so compare with 1 − e^(−(τ − 50 µs)/τ).
@@ -1011,7 +1074,7 @@ mod tests {
         p.kick_decay = (-1000.0f64 / 3000.0).exp() as f32;
         let mut out = Vec::new();
         let mut c = IntegratorCounts::default();
-        s.step(&p, feed(&next), &mut out, &mut c);
+        step_both(&mut s, &p, &next, &mut out, &mut c);
         assert_eq!(out.len(), PIXELS / 2);
         assert!(out.iter().all(|e| e.t_us < 5));
     }
@@ -1045,7 +1108,7 @@ mod tests {
             for (q, v) in next.iter_mut().enumerate() {
                 *v += ((q % 7) as f32 - 3.0) * 0.02;
             }
-            s.step(&p, feed(&next), &mut out, &mut c);
+            step_both(&mut s, &p, &next, &mut out, &mut c);
             assert_consistent(&s);
             if k == 20 {
                 s.set_thresholds(0.15, 0.25);
@@ -1063,7 +1126,7 @@ mod tests {
         let mut p = params(1000.0, 200.0);
         p.beta_photo = 40.0;
         let mut next = s.input.clone();
-        s.step(&p, feed(&next), &mut out, &mut c);
+        step_both(&mut s, &p, &next, &mut out, &mut c);
         let p0 = p;
         let table = s.cutoff_table.clone();
         let direct = |l0: f32, l1: f32| {
@@ -1079,7 +1142,7 @@ mod tests {
         next[8] += 4.0 * CUTOFF_LOG_TOLERANCE;
         next[9] += 0.5 * CUTOFF_LOG_TOLERANCE;
         let (l1_0, l1_8, l1_9) = (next[0], next[8], next[9]);
-        s.step(&p, feed(&next), &mut out, &mut c);
+        step_both(&mut s, &p, &next, &mut out, &mut c);
         assert_eq!((s.beta[0], s.alpha[0]), direct(5.0, 5.0), "kept");
         assert_ne!((s.beta[0], s.alpha[0]), direct(5.0, l1_0));
         assert_eq!((s.beta[8], s.alpha[8]), direct(5.0, l1_8), "recomputed");

@@ -8,6 +8,8 @@
 //! sampling there causes no temporal artefacts).
 
 use super::camera::CameraGeometry;
+use super::lanes::{self, Lanes};
+use super::pixel::GroupInput;
 use super::world::{MIP_LEVELS, World};
 use wide::f32x8;
 
@@ -144,29 +146,25 @@ impl SceneSampler {
     /// the cache was filled. A slot keeps reading the same texel pair for many steps (the camera
     /// moves a fraction of a texel per step), so this turns one random texture access per pixel
     /// and step into three sequential streams.
-    #[inline]
-    pub fn sample_group_cached(
+    #[inline(always)]
+    pub fn sample_group_cached<V: Lanes>(
         &self,
         cache: &mut TexelCache,
         o: usize,
         pos: &Position,
         offset: f32,
-        out: &mut [f32; 8],
-    ) {
-        let inv = load(&self.inv_texel, o);
-        let ahead = load(&self.ahead_texels, o);
-        let u = f32x8::splat(*pos).mul_add(inv, ahead);
+    ) -> V {
+        let inv: V = lanes::load(&self.inv_texel, o);
+        let ahead: V = lanes::load(&self.ahead_texels, o);
+        let u = V::splat(*pos).mul_add(inv, ahead);
         let i0 = u.trunc_int();
-        let f = u - i0.round_float();
-        if !i0
-            .simd_eq(wide::i32x8::new(load_i32(&cache.along, o)))
-            .all()
-        {
-            cache.fill(self, o, &i0.to_array());
+        let f = u - V::int_to_float(i0);
+        if !V::int_all_eq(i0, V::load_int(lanes::lanes_of(&cache.along, o))) {
+            cache.fill(self, o, &V::int_to_array(i0));
         }
-        let a = load(&cache.first, o);
-        let d = load(&cache.slope, o);
-        *out = (d.mul_add(f, a) + f32x8::splat(offset)).to_array();
+        let a: V = lanes::load(&cache.first, o);
+        let d: V = lanes::load(&cache.slope, o);
+        d.mul_add(f, a) + V::splat(offset)
     }
 
     /// Texel at `k` of the log texture (0 outside: unreachable by construction).
@@ -193,6 +191,28 @@ impl SceneSampler {
     /// Smallest and largest log photocurrent of the texture, ln(I / 1 fA).
     pub fn log_range(&self) -> (f32, f32) {
         (self.min_log, self.max_log)
+    }
+}
+
+/// The scene as the pixel pass's input: the cached lookup at one camera position and lighting
+/// offset (see [`SceneSampler::sample_group_cached`]).
+#[derive(Debug)]
+pub struct CachedScene<'a> {
+    /// The traversal's lookup.
+    pub sampler: &'a SceneSampler,
+    /// Its texel cache.
+    pub cache: &'a mut TexelCache,
+    /// Camera position.
+    pub pos: Position,
+    /// Common lighting offset, ln units.
+    pub offset: f32,
+}
+
+impl GroupInput for CachedScene<'_> {
+    #[inline(always)]
+    fn group<V: Lanes>(&mut self, o: usize) -> V {
+        self.sampler
+            .sample_group_cached(self.cache, o, &self.pos, self.offset)
     }
 }
 
@@ -249,13 +269,6 @@ fn load(v: &[f32], o: usize) -> f32x8 {
 }
 
 #[inline]
-fn load_i32(v: &[i32], o: usize) -> [i32; 8] {
-    let mut a = [0i32; 8];
-    a.copy_from_slice(&v[o..o + 8]);
-    a
-}
-
-#[inline]
 fn load_i(v: &[u32], o: usize) -> [i32; 8] {
     let mut a = [0i32; 8];
     for (x, &y) in a.iter_mut().zip(&v[o..o + 8]) {
@@ -301,7 +314,7 @@ mod tests {
         let geo = CameraGeometry::new(0.03);
         let s = SceneSampler::new(&world, &geo, 1.0);
         let mut cache = TexelCache::new(PIXELS);
-        let (mut direct, mut cached) = ([0f32; 8], [0f32; 8]);
+        let mut direct = [0f32; 8];
         // Small steps forward (the cache is reused), a jump ahead, a jump back, a stop.
         let mut positions: Vec<f32> = (0..40).map(|k| 5.0 + k as f32 * 0.002).collect();
         positions.extend([9.0, 9.0005, 2.5, 2.5, 2.5011]);
@@ -310,7 +323,9 @@ mod tests {
             let before = cache.along.clone();
             for o in (0..PIXELS).step_by(8) {
                 s.sample_group(o, &pos, 0.01, &mut direct);
-                s.sample_group_cached(&mut cache, o, &pos, 0.01, &mut cached);
+                let cached = s
+                    .sample_group_cached::<f32x8>(&mut cache, o, &pos, 0.01)
+                    .to_array();
                 assert_eq!(
                     direct.map(f32::to_bits),
                     cached.map(f32::to_bits),

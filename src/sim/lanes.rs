@@ -1,0 +1,471 @@
+//! Eight f32 lanes for the simulator's per-step pixel pass, with two implementations chosen at
+//! run time: the portable `wide::f32x8` (two SSE2 halves in a default x86-64 build, NEON on
+//! aarch64) and, on x86-64 CPUs that have it, 256-bit AVX2 (`#[target_feature]`, so a default
+//! build carries it).
+//!
+//! The AVX2 lanes perform exactly the IEEE operations the portable ones do — separate multiply
+//! and add where `wide` does (a fused multiply-add only in builds where `wide` fuses too), the
+//! same truncation and NaN conventions — so both kernels give a **bit-identical** event stream;
+//! `tests/` and the unit tests here check that. The pass is written once, generic over
+//! [`Lanes`], and compiled for each kernel.
+
+use core::ops::{Add, Mul, Sub};
+
+use wide::{f32x8, i32x8};
+
+/// Which implementation runs the simulator's per-step pixel pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PassKernel {
+    /// `wide::f32x8` (SSE2 in a default x86-64 build, NEON on aarch64): always available.
+    Portable,
+    /// 256-bit AVX2 lanes (x86-64 CPUs with AVX2; elsewhere this runs the portable pass).
+    Avx2,
+}
+
+impl PassKernel {
+    /// The fastest kernel the running CPU supports.
+    pub fn detect() -> Self {
+        if avx2_available() {
+            Self::Avx2
+        } else {
+            Self::Portable
+        }
+    }
+
+    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2,
+    /// which then runs the portable pass).
+    pub fn is_native(self) -> bool {
+        match self {
+            Self::Portable => true,
+            Self::Avx2 => avx2_available(),
+        }
+    }
+
+    /// Short name for reports: `portable` or `avx2` (`avx2-fallback` where it is not native).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Portable => "portable",
+            Self::Avx2 if avx2_available() => "avx2",
+            Self::Avx2 => "avx2-fallback",
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn avx2_available() -> bool {
+    std::arch::is_x86_feature_detected!("avx2")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn avx2_available() -> bool {
+    false
+}
+
+/// Eight f32 lanes: what the pixel pass needs of a SIMD type. Comparisons return the lane
+/// bitmask (bit `i` = lane `i`); comparisons with a NaN are false, as in `wide`.
+pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
+    /// Eight i32 lanes.
+    type Int: Copy;
+    /// All lanes `x`.
+    fn splat(x: f32) -> Self;
+    /// Lanes from memory.
+    fn load(v: &[f32; 8]) -> Self;
+    /// Lanes to memory.
+    fn store(self, v: &mut [f32; 8]);
+    /// Lanes as an array.
+    fn to_array(self) -> [f32; 8];
+    /// `self · m + a`, fused exactly where `wide::f32x8::mul_add` is in this build.
+    fn mul_add(self, m: Self, a: Self) -> Self;
+    /// |x|.
+    fn abs(self) -> Self;
+    /// max(self, rhs) with `wide`'s NaN convention (a NaN `rhs` gives `self`).
+    fn max(self, rhs: Self) -> Self;
+    /// Bitmask of `self > rhs`.
+    fn gt(self, rhs: Self) -> u32;
+    /// Bitmask of `self ≥ rhs`.
+    fn ge(self, rhs: Self) -> u32;
+    /// Bitmask of `self < rhs`.
+    fn lt(self, rhs: Self) -> u32;
+    /// Bitmask of `self ≤ rhs`.
+    fn le(self, rhs: Self) -> u32;
+    /// Truncation toward zero as `wide::f32x8::trunc_int` does it (NaN → 0, ≥ 2³¹ → i32::MAX,
+    /// below −2³¹ → i32::MIN).
+    fn trunc_int(self) -> Self::Int;
+    /// i32 lanes converted to f32 (round to nearest).
+    fn int_to_float(i: Self::Int) -> Self;
+    /// i32 lanes from memory.
+    fn load_int(v: &[i32; 8]) -> Self::Int;
+    /// i32 lanes as an array.
+    fn int_to_array(i: Self::Int) -> [i32; 8];
+    /// i32 lanes `a + b` (wrapping).
+    fn int_add(a: Self::Int, b: Self::Int) -> Self::Int;
+    /// Whether every lane of `a` equals the lane of `b`.
+    fn int_all_eq(a: Self::Int, b: Self::Int) -> bool;
+}
+
+/// Bitmask of all eight lanes.
+pub const ALL_LANES: u32 = 0xFF;
+
+impl Lanes for f32x8 {
+    type Int = i32x8;
+    #[inline(always)]
+    fn splat(x: f32) -> Self {
+        f32x8::splat(x)
+    }
+    #[inline(always)]
+    fn load(v: &[f32; 8]) -> Self {
+        f32x8::new(*v)
+    }
+    #[inline(always)]
+    fn store(self, v: &mut [f32; 8]) {
+        *v = f32x8::to_array(self);
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f32; 8] {
+        f32x8::to_array(self)
+    }
+    #[inline(always)]
+    fn mul_add(self, m: Self, a: Self) -> Self {
+        f32x8::mul_add(self, m, a)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f32x8::abs(self)
+    }
+    #[inline(always)]
+    fn max(self, rhs: Self) -> Self {
+        f32x8::max(self, rhs)
+    }
+    #[inline(always)]
+    fn gt(self, rhs: Self) -> u32 {
+        self.simd_gt(rhs).to_bitmask()
+    }
+    #[inline(always)]
+    fn ge(self, rhs: Self) -> u32 {
+        self.simd_ge(rhs).to_bitmask()
+    }
+    #[inline(always)]
+    fn lt(self, rhs: Self) -> u32 {
+        self.simd_lt(rhs).to_bitmask()
+    }
+    #[inline(always)]
+    fn le(self, rhs: Self) -> u32 {
+        self.simd_le(rhs).to_bitmask()
+    }
+    #[inline(always)]
+    fn trunc_int(self) -> i32x8 {
+        f32x8::trunc_int(self)
+    }
+    #[inline(always)]
+    fn int_to_float(i: i32x8) -> Self {
+        i.round_float()
+    }
+    #[inline(always)]
+    fn load_int(v: &[i32; 8]) -> i32x8 {
+        i32x8::new(*v)
+    }
+    #[inline(always)]
+    fn int_to_array(i: i32x8) -> [i32; 8] {
+        i.to_array()
+    }
+    #[inline(always)]
+    fn int_add(a: i32x8, b: i32x8) -> i32x8 {
+        a + b
+    }
+    #[inline(always)]
+    fn int_all_eq(a: i32x8, b: i32x8) -> bool {
+        a.simd_eq(b).all()
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub use avx2::Avx2F32x8;
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    //! The AVX2 lanes. Every method is `#[inline(always)]` and only ever runs inlined into a
+    //! function compiled with `#[target_feature(enable = "avx2")]` that the dispatcher calls
+    //! after `is_x86_feature_detected!("avx2")`; that is the safety argument of every `unsafe`
+    //! block here (the intrinsics need AVX/AVX2 and touch no memory except through references).
+
+    use super::Lanes;
+    use core::arch::x86_64::*;
+    use core::ops::{Add, Mul, Sub};
+
+    /// Eight f32 lanes in one AVX register. Construct only inside AVX2 code (see the module
+    /// doc).
+    #[derive(Clone, Copy, Debug)]
+    pub struct Avx2F32x8(__m256);
+
+    impl Add for Avx2F32x8 {
+        type Output = Self;
+        #[inline(always)]
+        fn add(self, rhs: Self) -> Self {
+            // SAFETY: AVX code only (module doc).
+            Self(unsafe { _mm256_add_ps(self.0, rhs.0) })
+        }
+    }
+
+    impl Sub for Avx2F32x8 {
+        type Output = Self;
+        #[inline(always)]
+        fn sub(self, rhs: Self) -> Self {
+            // SAFETY: AVX code only (module doc).
+            Self(unsafe { _mm256_sub_ps(self.0, rhs.0) })
+        }
+    }
+
+    impl Mul for Avx2F32x8 {
+        type Output = Self;
+        #[inline(always)]
+        fn mul(self, rhs: Self) -> Self {
+            // SAFETY: AVX code only (module doc).
+            Self(unsafe { _mm256_mul_ps(self.0, rhs.0) })
+        }
+    }
+
+    /// Bitmask of a comparison result.
+    #[inline(always)]
+    fn mask(v: __m256) -> u32 {
+        // SAFETY: AVX code only (module doc).
+        unsafe { _mm256_movemask_ps(v) as u32 }
+    }
+
+    impl Lanes for Avx2F32x8 {
+        type Int = __m256i;
+        #[inline(always)]
+        fn splat(x: f32) -> Self {
+            // SAFETY: AVX code only (module doc).
+            Self(unsafe { _mm256_set1_ps(x) })
+        }
+        #[inline(always)]
+        fn load(v: &[f32; 8]) -> Self {
+            // SAFETY: AVX code only; `v` is 8 readable f32 (unaligned load).
+            Self(unsafe { _mm256_loadu_ps(v.as_ptr()) })
+        }
+        #[inline(always)]
+        fn store(self, v: &mut [f32; 8]) {
+            // SAFETY: AVX code only; `v` is 8 writable f32 (unaligned store).
+            unsafe { _mm256_storeu_ps(v.as_mut_ptr(), self.0) }
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f32; 8] {
+            let mut a = [0f32; 8];
+            self.store(&mut a);
+            a
+        }
+        #[inline(always)]
+        fn mul_add(self, m: Self, a: Self) -> Self {
+            // `wide` fuses only when the build enables FMA; do exactly what it does.
+            #[cfg(target_feature = "fma")]
+            {
+                // SAFETY: AVX code only; FMA is enabled for the whole build here.
+                Self(unsafe { _mm256_fmadd_ps(self.0, m.0, a.0) })
+            }
+            #[cfg(not(target_feature = "fma"))]
+            {
+                self * m + a
+            }
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            // SAFETY: AVX code only (module doc).
+            Self(unsafe { _mm256_and_ps(self.0, _mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX))) })
+        }
+        #[inline(always)]
+        fn max(self, rhs: Self) -> Self {
+            // SAFETY: AVX code only (module doc).
+            unsafe {
+                // `maxps` returns its second operand when either is NaN; `wide` returns `self`
+                // when `rhs` is NaN.
+                let m = _mm256_max_ps(self.0, rhs.0);
+                let rhs_nan = _mm256_cmp_ps::<_CMP_UNORD_Q>(rhs.0, rhs.0);
+                Self(_mm256_blendv_ps(m, self.0, rhs_nan))
+            }
+        }
+        #[inline(always)]
+        fn gt(self, rhs: Self) -> u32 {
+            // SAFETY: AVX code only (module doc).
+            mask(unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self.0, rhs.0) })
+        }
+        #[inline(always)]
+        fn ge(self, rhs: Self) -> u32 {
+            // SAFETY: AVX code only (module doc).
+            mask(unsafe { _mm256_cmp_ps::<_CMP_GE_OQ>(self.0, rhs.0) })
+        }
+        #[inline(always)]
+        fn lt(self, rhs: Self) -> u32 {
+            // SAFETY: AVX code only (module doc).
+            mask(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, rhs.0) })
+        }
+        #[inline(always)]
+        fn le(self, rhs: Self) -> u32 {
+            // SAFETY: AVX code only (module doc).
+            mask(unsafe { _mm256_cmp_ps::<_CMP_LE_OQ>(self.0, rhs.0) })
+        }
+        #[inline(always)]
+        fn trunc_int(self) -> __m256i {
+            // SAFETY: AVX/AVX2 code only (module doc).
+            unsafe {
+                // wide's sequence: NaN lanes become 0, lanes ≥ 2³¹ flip the "integer
+                // indefinite" 0x8000_0000 to i32::MAX.
+                let not_nan = _mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0);
+                let clean = _mm256_and_ps(self.0, not_nan);
+                let big = _mm256_cmp_ps::<_CMP_GE_OQ>(self.0, _mm256_set1_ps(2147483648.0));
+                _mm256_xor_si256(_mm256_castps_si256(big), _mm256_cvttps_epi32(clean))
+            }
+        }
+        #[inline(always)]
+        fn int_to_float(i: __m256i) -> Self {
+            // SAFETY: AVX code only (module doc).
+            Self(unsafe { _mm256_cvtepi32_ps(i) })
+        }
+        #[inline(always)]
+        fn load_int(v: &[i32; 8]) -> __m256i {
+            // SAFETY: AVX code only; `v` is 8 readable i32 (unaligned load).
+            unsafe { _mm256_loadu_si256(v.as_ptr().cast()) }
+        }
+        #[inline(always)]
+        fn int_to_array(i: __m256i) -> [i32; 8] {
+            let mut a = [0i32; 8];
+            // SAFETY: AVX code only; `a` is 8 writable i32 (unaligned store).
+            unsafe { _mm256_storeu_si256(a.as_mut_ptr().cast(), i) };
+            a
+        }
+        #[inline(always)]
+        fn int_add(a: __m256i, b: __m256i) -> __m256i {
+            // SAFETY: AVX2 code only (module doc).
+            unsafe { _mm256_add_epi32(a, b) }
+        }
+        #[inline(always)]
+        fn int_all_eq(a: __m256i, b: __m256i) -> bool {
+            // SAFETY: AVX2 code only (module doc).
+            unsafe { _mm256_movemask_epi8(_mm256_cmpeq_epi32(a, b)) == -1 }
+        }
+    }
+}
+
+/// Eight lanes of `v` from `o` (callers keep `o + 8 ≤ v.len()`: slot groups of the array).
+#[inline(always)]
+pub fn load<V: Lanes>(v: &[f32], o: usize) -> V {
+    V::load(lanes_of(v, o))
+}
+
+/// Stores `x` into the eight lanes of `v` from `o`.
+#[inline(always)]
+pub fn store<V: Lanes>(v: &mut [f32], o: usize, x: V) {
+    let chunk: &mut [f32; 8] = (&mut v[o..o + 8])
+        .try_into()
+        .expect("a slice of 8 is an array of 8");
+    x.store(chunk);
+}
+
+/// The eight elements of `v` from `o`.
+#[inline(always)]
+pub fn lanes_of<T>(v: &[T], o: usize) -> &[T; 8] {
+    (&v[o..o + 8])
+        .try_into()
+        .expect("a slice of 8 is an array of 8")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values that exercise rounding, signs, NaN, infinities and the i32 range.
+    fn probes() -> Vec<[f32; 8]> {
+        let special = [
+            0.0,
+            -0.0,
+            1.5,
+            -2.5,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            3.0e9,
+            -3.0e9,
+            2147483648.0,
+            -2147483648.0,
+            1e-40,
+            0.49999997,
+            7.25,
+        ];
+        let mut v = Vec::new();
+        let mut x = 0x1234_5678u32;
+        for k in 0..400 {
+            let mut a = [0f32; 8];
+            for (i, l) in a.iter_mut().enumerate() {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                *l = if (k + i) % 5 == 0 {
+                    special[(x >> 8) as usize % special.len()]
+                } else {
+                    ((x >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * 64.0
+                };
+            }
+            v.push(a);
+        }
+        v
+    }
+
+    /// Every operation of `V` on `a` and `b`, as bits.
+    fn ops<V: Lanes>(a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
+        let (x, y) = (V::load(&a), V::load(&b));
+        let mut r = Vec::new();
+        for v in [
+            x + y,
+            x - y,
+            x * y,
+            x.mul_add(y, x),
+            x.abs(),
+            x.max(y),
+            V::int_to_float(x.trunc_int()),
+        ] {
+            r.extend(v.to_array().map(f32::to_bits));
+        }
+        r.extend([x.gt(y), x.ge(y), x.lt(y), x.le(y), V::splat(a[0]).ge(x)]);
+        let i = x.trunc_int();
+        r.extend(V::int_to_array(i).map(|v| v as u32));
+        r.extend(
+            V::int_to_array(V::int_add(i, V::load_int(&[7, -3, 0, 1, 2, 3, 4, 5])))
+                .map(|v| v as u32),
+        );
+        r.push(V::int_all_eq(i, i) as u32);
+        r.push(V::int_all_eq(i, V::load_int(&[0; 8])) as u32);
+        r
+    }
+
+    #[test]
+    fn portable_lanes_match_scalar_definitions() {
+        for a in probes() {
+            let x = f32x8::new(a);
+            let sum = (x + x).to_array();
+            for i in 0..8 {
+                assert_eq!(sum[i].to_bits(), (a[i] + a[i]).to_bits());
+            }
+            let m = x.gt(f32x8::splat(0.0));
+            for (i, &v) in a.iter().enumerate() {
+                assert_eq!(m >> i & 1 == 1, v > 0.0, "{v}");
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_lanes_are_bit_identical_to_portable_lanes() {
+        if !PassKernel::Avx2.is_native() {
+            eprintln!("no AVX2 on this CPU: only the portable lanes run");
+            return;
+        }
+        #[target_feature(enable = "avx2")]
+        fn avx2_ops(a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
+            ops::<Avx2F32x8>(a, b)
+        }
+        let p = probes();
+        for (a, b) in p.iter().zip(p.iter().skip(1)) {
+            let want = ops::<f32x8>(*a, *b);
+            // SAFETY: AVX2 checked above.
+            let got = unsafe { avx2_ops(*a, *b) };
+            assert_eq!(got, want, "{a:?} {b:?}");
+        }
+    }
+}
