@@ -101,6 +101,15 @@ pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = S
     fn int_add(a: Self::Int, b: Self::Int) -> Self::Int;
     /// Whether every lane of `a` equals the lane of `b`.
     fn int_all_eq(a: Self::Int, b: Self::Int) -> bool;
+    /// All i32 lanes `x`.
+    fn int_splat(x: i32) -> Self::Int;
+    /// u32 lanes from memory, reinterpreted as i32 (`as i32`).
+    fn load_uint_bits(v: &[u32; 8]) -> Self::Int;
+    /// Whether [`Lanes::gather`] is one instruction (then a direct table lookup beats a cache
+    /// of it).
+    const HAS_GATHER: bool;
+    /// `table[idx]` per lane; a lane whose index is outside `table` reads 0.
+    fn gather(table: &[f32], idx: Self::Int) -> Self;
 }
 
 /// Bitmask of all eight lanes.
@@ -175,6 +184,26 @@ impl Lanes for f32x8 {
     #[inline(always)]
     fn int_all_eq(a: i32x8, b: i32x8) -> bool {
         a.simd_eq(b).all()
+    }
+    #[inline(always)]
+    fn int_splat(x: i32) -> i32x8 {
+        i32x8::splat(x)
+    }
+    #[inline(always)]
+    fn load_uint_bits(v: &[u32; 8]) -> i32x8 {
+        i32x8::new(v.map(|x| x as i32))
+    }
+    const HAS_GATHER: bool = false;
+    #[inline(always)]
+    fn gather(table: &[f32], idx: i32x8) -> Self {
+        let idx = idx.to_array();
+        f32x8::new(core::array::from_fn(|i| {
+            usize::try_from(idx[i])
+                .ok()
+                .and_then(|k| table.get(k))
+                .copied()
+                .unwrap_or(0.0)
+        }))
     }
 }
 
@@ -342,6 +371,35 @@ mod avx2 {
             // SAFETY: AVX2 code only (module doc).
             unsafe { _mm256_movemask_epi8(_mm256_cmpeq_epi32(a, b)) == -1 }
         }
+        #[inline(always)]
+        fn int_splat(x: i32) -> __m256i {
+            // SAFETY: AVX code only (module doc).
+            unsafe { _mm256_set1_epi32(x) }
+        }
+        #[inline(always)]
+        fn load_uint_bits(v: &[u32; 8]) -> __m256i {
+            // SAFETY: AVX code only; `v` is 8 readable u32 (unaligned load).
+            unsafe { _mm256_loadu_si256(v.as_ptr().cast()) }
+        }
+        const HAS_GATHER: bool = true;
+        #[inline(always)]
+        fn gather(table: &[f32], idx: __m256i) -> Self {
+            let len = i32::try_from(table.len()).unwrap_or(i32::MAX);
+            // SAFETY: AVX2 code only. Only lanes with 0 ≤ idx < len (≤ table.len()) are
+            // loaded (the others are masked off and read 0), so every load is inside `table`.
+            unsafe {
+                let inside = _mm256_andnot_si256(
+                    _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
+                    _mm256_cmpgt_epi32(_mm256_set1_epi32(len), idx),
+                );
+                Self(_mm256_mask_i32gather_ps::<4>(
+                    _mm256_setzero_ps(),
+                    table.as_ptr(),
+                    idx,
+                    _mm256_castsi256_ps(inside),
+                ))
+            }
+        }
     }
 }
 
@@ -431,6 +489,22 @@ mod tests {
         );
         r.push(V::int_all_eq(i, i) as u32);
         r.push(V::int_all_eq(i, V::load_int(&[0; 8])) as u32);
+        r.extend(V::int_to_array(V::int_splat(-9)).map(|v| v as u32));
+        let bits = [0, 1, u32::MAX, 1 << 31, 77, 5, 6, 7];
+        r.extend(V::int_to_array(V::load_uint_bits(&bits)).map(|v| v as u32));
+        // Gathers inside, at both ends of and outside a table.
+        let table: Vec<f32> = (0..40).map(|k| k as f32 * 0.5 - 3.0).collect();
+        for idx in [
+            [0, 1, 39, 40, -1, i32::MIN, i32::MAX, 17],
+            V::int_to_array(i),
+        ] {
+            r.extend(
+                V::gather(&table, V::load_int(&idx))
+                    .to_array()
+                    .map(f32::to_bits),
+            );
+        }
+        r.extend(V::gather(&[], V::int_splat(0)).to_array().map(f32::to_bits));
         r
     }
 

@@ -47,7 +47,7 @@ use noise::{NoiseCounts, NoiseProcesses};
 use physics::{PHOTO_POLE_HZ_PER_A, PixelPhysics, TRANSIENT_SETTLE_US};
 use pixel::{IntegratorCounts, PixelState, StepParams};
 use rng::Rng;
-use scene::{CachedScene, SceneSampler, TexelCache};
+use scene::{SceneInput, SceneSampler, TexelCache};
 use traversal::{Lighting, SpeedProfile, Trajectory};
 use world::{WallImage, World};
 
@@ -570,7 +570,7 @@ impl Simulator {
         };
         self.cutoff_stale = false;
         self.step_events.clear();
-        let mut input = CachedScene {
+        let mut input = SceneInput {
             sampler: &self.sampler,
             cache: &mut self.texels,
             pos,
@@ -642,5 +642,52 @@ impl EventSource for Simulator {
 
     fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
         self.schedule_bias(t_us, bias, word);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The event stream of 0.4 s from 3 m along a 12 m route with `kernel`, a bias write at
+    /// 0.2 s (new ON thresholds, a transient kick and a cutoff refresh of every pixel).
+    fn stream(kernel: PassKernel, world: &Arc<World>) -> (Vec<Event>, SimStats) {
+        let config = SimConfig {
+            route_length_m: 12.0,
+            start_m: 3.0,
+            ..SimConfig::default()
+        };
+        let mut sim = Simulator::with_world(config, Arc::clone(world)).unwrap();
+        sim.set_kernel(kernel);
+        let on_bn = BiasSet::paper_initial().word(BiasAddress::OnBn);
+        sim.schedule_bias(200_000, BiasAddress::OnBn, on_bn);
+        let mut out = Vec::new();
+        sim.run_until(400_000, &mut out);
+        (out, sim.stats())
+    }
+
+    #[test]
+    fn every_kernel_gives_the_same_stream_bit_for_bit() {
+        let config = SimConfig {
+            route_length_m: 12.0,
+            ..SimConfig::default()
+        };
+        let world = Simulator::build_world(&config).unwrap();
+        let (portable, portable_stats) = stream(PassKernel::Portable, &world);
+        assert!(portable.len() > 10_000, "{} events", portable.len());
+        assert!(
+            portable_stats.bias_writes_applied == 1,
+            "{portable_stats:?}"
+        );
+        if !PassKernel::Avx2.is_native() {
+            eprintln!("no AVX2 on this CPU: only the portable kernel ran");
+            return;
+        }
+        let (avx2, avx2_stats) = stream(PassKernel::Avx2, &world);
+        assert_eq!(avx2_stats, portable_stats);
+        assert!(
+            avx2 == portable,
+            "the AVX2 stream differs from the portable one"
+        );
     }
 }

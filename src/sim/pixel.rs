@@ -100,18 +100,18 @@ struct DeferredLane {
 /// How many deferred lanes ahead the scalar path prefetches their cells.
 const PREFETCH_AHEAD: usize = 8;
 
-/// Asks the cache for `cell` ahead of use (no effect where there is no prefetch instruction).
+/// Asks the cache for `value` ahead of use (no effect where there is no prefetch instruction).
 #[inline(always)]
-fn prefetch(cell: &PixelCell) {
+fn prefetch<T>(value: &T) {
     #[cfg(target_arch = "x86_64")]
     {
         use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         // SAFETY: a prefetch is a hint; it never faults or changes memory, and the address
         // comes from a reference.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>((cell as *const PixelCell).cast::<i8>()) };
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast::<i8>()) };
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = cell;
+    let _ = value;
 }
 
 /// The per-slot values only the scalar paths read, together in one cache line.

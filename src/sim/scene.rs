@@ -167,6 +167,21 @@ impl SceneSampler {
         d.mul_add(f, a) + V::splat(offset)
     }
 
+    /// Like [`SceneSampler::sample_group`], bit for bit, with the texel loads as two gathers
+    /// (one instruction each where [`Lanes::HAS_GATHER`]).
+    #[inline(always)]
+    pub fn sample_group_gather<V: Lanes>(&self, o: usize, pos: &Position, offset: f32) -> V {
+        let inv: V = lanes::load(&self.inv_texel, o);
+        let ahead: V = lanes::load(&self.ahead_texels, o);
+        let u = V::splat(*pos).mul_add(inv, ahead);
+        let i0 = u.trunc_int();
+        let f = u - V::int_to_float(i0);
+        let k = V::int_add(V::load_uint_bits(lanes::lanes_of(&self.base, o)), i0);
+        let a = V::gather(&self.tex, k);
+        let b = V::gather(&self.tex, V::int_add(k, V::int_splat(1)));
+        (b - a).mul_add(f, a) + V::splat(offset)
+    }
+
     /// Texel at `k` of the log texture (0 outside: unreachable by construction).
     #[inline]
     fn texel(&self, k: i64) -> f32 {
@@ -194,10 +209,13 @@ impl SceneSampler {
     }
 }
 
-/// The scene as the pixel pass's input: the cached lookup at one camera position and lighting
-/// offset (see [`SceneSampler::sample_group_cached`]).
+/// The scene as the pixel pass's input at one camera position and lighting offset: the
+/// texture read by gathers where the lanes have a gather instruction
+/// ([`SceneSampler::sample_group_gather`]: it keeps the visible texels hot instead of streaming a
+/// 12-byte cache entry per slot), else through the texel cache
+/// ([`SceneSampler::sample_group_cached`]); the two give the same bits.
 #[derive(Debug)]
-pub struct CachedScene<'a> {
+pub struct SceneInput<'a> {
     /// The traversal's lookup.
     pub sampler: &'a SceneSampler,
     /// Its texel cache.
@@ -208,11 +226,15 @@ pub struct CachedScene<'a> {
     pub offset: f32,
 }
 
-impl GroupInput for CachedScene<'_> {
+impl GroupInput for SceneInput<'_> {
     #[inline(always)]
     fn group<V: Lanes>(&mut self, o: usize) -> V {
-        self.sampler
-            .sample_group_cached(self.cache, o, &self.pos, self.offset)
+        if V::HAS_GATHER {
+            self.sampler.sample_group_gather(o, &self.pos, self.offset)
+        } else {
+            self.sampler
+                .sample_group_cached(self.cache, o, &self.pos, self.offset)
+        }
     }
 }
 
@@ -319,6 +341,14 @@ mod tests {
         let mut positions: Vec<f32> = (0..40).map(|k| 5.0 + k as f32 * 0.002).collect();
         positions.extend([9.0, 9.0005, 2.5, 2.5, 2.5011]);
         let mut reloaded = 0;
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = super::super::lanes::PassKernel::Avx2.is_native();
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn gather_avx2(s: &SceneSampler, o: usize, pos: f32) -> [f32; 8] {
+            s.sample_group_gather::<super::super::lanes::Avx2F32x8>(o, &pos, 0.01)
+                .to_array()
+        }
         for pos in positions {
             let before = cache.along.clone();
             for o in (0..PIXELS).step_by(8) {
@@ -331,6 +361,14 @@ mod tests {
                     cached.map(f32::to_bits),
                     "slot {o} at {pos}"
                 );
+                let gathered = s.sample_group_gather::<f32x8>(o, &pos, 0.01).to_array();
+                assert_eq!(direct.map(f32::to_bits), gathered.map(f32::to_bits));
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: AVX2 checked.
+                    let g = unsafe { gather_avx2(&s, o, pos) };
+                    assert_eq!(direct.map(f32::to_bits), g.map(f32::to_bits), "avx2");
+                }
             }
             reloaded += before
                 .iter()
