@@ -23,6 +23,7 @@
 //! sequence of bias writes give a bit-identical event stream.
 
 pub mod camera;
+pub mod exp;
 pub mod lanes;
 pub mod noise;
 pub mod order;

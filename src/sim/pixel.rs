@@ -17,6 +17,7 @@
 
 use wide::f32x8;
 
+use super::exp::exp;
 #[cfg(target_arch = "x86_64")]
 use super::lanes::Avx2F32x8;
 use super::lanes::{ALL_LANES, Lanes, PassKernel, load, store};
@@ -352,7 +353,19 @@ impl PixelState {
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        self.cutoff_table.prepare(p);
+        // A new table (new biases), or none yet: every cached cutoff is recomputed, so no pixel
+        // keeps a cutoff of other biases even if the caller did not ask for a refresh.
+        let rebuilt = self.cutoff_table.prepare(p);
+        let forced;
+        let p = if rebuilt && !p.cutoff_refresh_all {
+            forced = StepParams {
+                cutoff_refresh_all: true,
+                ..*p
+            };
+            &forced
+        } else {
+            p
+        };
         match kernel {
             #[cfg(target_arch = "x86_64")]
             PassKernel::Avx2 if kernel.is_native() => {
@@ -675,6 +688,8 @@ struct Trajectory {
     l0: f64,
     dl: f64,
     beta: f64,
+    /// 1/β.
+    inv_beta: f64,
     a0: f64,
     kick: f64,
     kick_rate: f64,
@@ -707,6 +722,7 @@ impl Trajectory {
             l0: l0 as f64,
             dl,
             beta: beta as f64,
+            inv_beta: 1.0 / beta as f64,
             a0: (lp0 - l0) as f64 + beta as f64 * dl,
             kick: if p.kick0 != 0.0 {
                 coupling as f64 * p.kick0 as f64
@@ -722,12 +738,12 @@ impl Trajectory {
 
     #[inline]
     fn y(&self, u: f64) -> f64 {
-        let x = u / self.beta;
+        let x = u * self.inv_beta;
         // e^(−x) below 1e-13 changes nothing a threshold can see.
-        let decay = if x > 30.0 { 0.0 } else { (-x).exp() };
+        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
         let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         if self.kick != 0.0 {
-            v += self.kick * (-u * self.kick_rate).exp();
+            v += self.kick * exp(-u * self.kick_rate);
         }
         v
     }
@@ -741,12 +757,12 @@ impl Trajectory {
     /// y(u) and dy/du together (one exponential).
     #[inline]
     fn y_and_slope(&self, u: f64) -> (f64, f64) {
-        let x = u / self.beta;
-        let decay = if x > 30.0 { 0.0 } else { (-x).exp() };
+        let x = u * self.inv_beta;
+        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
         let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
-        let mut d = self.dl - self.a0 / self.beta * decay;
+        let mut d = self.dl - self.a0 * self.inv_beta * decay;
         if self.kick != 0.0 {
-            let k = self.kick * (-u * self.kick_rate).exp();
+            let k = self.kick * exp(-u * self.kick_rate);
             v += k;
             d -= k * self.kick_rate;
         }
@@ -792,7 +808,12 @@ impl Trajectory {
 /// see [`super::physics::cutoff_hz`]).
 #[inline]
 fn cutoff(p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
-    let lm = (l0 + l1) * f32x8::splat(0.5);
+    cutoff_at(p, (l0 + l1) * f32x8::splat(0.5))
+}
+
+/// [`cutoff`] at mean log intensity `lm`.
+#[inline]
+fn cutoff_at(p: &StepParams, lm: f32x8) -> (f32x8, f32x8) {
     let beta =
         f32x8::splat(p.beta_bias) + f32x8::splat(p.beta_photo) * fast_exp(lm * f32x8::splat(-0.5));
     (beta, fast_exp(-(f32x8::ONE / beta)))
@@ -819,11 +840,11 @@ impl CutoffTable {
     /// Highest tabulated log intensity (a lamp at the largest light gain allowed).
     const LOG_MAX: f32 = 20.0;
 
-    /// Makes the table match `p`.
-    fn prepare(&mut self, p: &StepParams) {
+    /// Makes the table match `p`; true if it had to be (re)built.
+    fn prepare(&mut self, p: &StepParams) -> bool {
         let key = (p.beta_bias, p.beta_photo);
         if key == self.key && !self.nodes.is_empty() {
-            return;
+            return false;
         }
         self.key = key;
         let n = ((Self::LOG_MAX - Self::LOG_MIN) * Self::PER_LN) as usize + 2;
@@ -838,22 +859,38 @@ impl CutoffTable {
             self.nodes
                 .push([b0 as f32, (b1 - b0) as f32, a0 as f32, (a1 - a0) as f32]);
         }
+        true
     }
 
     /// τ/h and e^(−h/τ) of 8 pixels whose input goes from `l0` to `l1` (computed directly where a
     /// lane falls outside the table).
     #[inline(always)]
     fn cutoff<V: Lanes>(&self, p: &StepParams, l0: V, l1: V) -> (V, V) {
-        let lm = (l0 + l1) * V::splat(0.5);
+        self.cutoff_at(p, (l0 + l1) * V::splat(0.5))
+    }
+
+    /// [`CutoffTable::cutoff`] at mean log intensity `lm`.
+    #[inline(always)]
+    fn cutoff_at<V: Lanes>(&self, p: &StepParams, lm: V) -> (V, V) {
         let x = (lm - V::splat(Self::LOG_MIN)) * V::splat(Self::PER_LN);
         let last = self.nodes.len().saturating_sub(1) as f32;
         let inside = x.ge(V::splat(0.0)) & x.lt(V::splat(last));
         if inside != ALL_LANES {
-            let (b, a) = cutoff(p, f32x8::new(l0.to_array()), f32x8::new(l1.to_array()));
+            let (b, a) = cutoff_at(p, f32x8::new(lm.to_array()));
             return (V::load(&b.to_array()), V::load(&a.to_array()));
         }
         let i = x.trunc_int();
         let f = x - V::int_to_float(i);
+        if V::HAS_GATHER {
+            // Node k's four values start at 4k of the flattened table.
+            let flat = self.nodes.as_flattened();
+            let k4 = V::int_add(i, i);
+            let k4 = V::int_add(k4, k4);
+            let at = |field: i32| V::gather(flat, V::int_add(k4, V::int_splat(field)));
+            let beta = at(1).mul_add(f, at(0));
+            let alpha = at(3).mul_add(f, at(2));
+            return (beta, alpha);
+        }
         let (mut b, mut db, mut a, mut da) =
             ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
         for (lane, &k) in V::int_to_array(i).iter().enumerate() {
