@@ -1,7 +1,9 @@
 //! Simulator speed: simulated seconds per second for the full 346 × 260 array at high
 //! brightness, 1 m/s, jAER default biases, one thread. Criterion reports the time per 200 ms of
 //! camera time; simulated-s per s = 0.2 / that time. The 2 ms step is the simulator's default
-//! ([`SimConfig::step_us`]); the 1 ms step is kept for comparison.
+//! ([`SimConfig::step_us`]); the 1 ms step is kept for comparison. Each name ends in the pixel
+//! pass's kernel (`avx2` where the CPU has it, see `fastslow::sim::lanes`); the
+//! `_portable` row runs the `wide` pass (SSE2 in a default build) on the same CPU.
 //!
 //! Group `sim` measures wall-clock time; group `sim_cpu` measures the CPU time of the simulating
 //! thread (`CLOCK_THREAD_CPUTIME_ID`), i.e. the cost on one core, which stays meaningful when
@@ -15,6 +17,7 @@ use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use fastslow::sim::lanes::PassKernel;
 use fastslow::sim::traversal::SpeedProfile;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 
@@ -75,17 +78,24 @@ fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     group.measurement_time(Duration::from_secs(20));
     // Elements = simulated µs, so criterion's throughput is simulated µs per second.
     group.throughput(Throughput::Elements(CHUNK_US));
-    for (name, step_us) in [("high_1mps_step2ms", 2000u32), ("high_1mps_step1ms", 1000)] {
+    let best = PassKernel::detect();
+    for (name, step_us, kernel) in [
+        ("high_1mps_step2ms", 2000u32, best),
+        ("high_1mps_step1ms", 1000, best),
+        ("high_1mps_step2ms_portable", 2000, PassKernel::Portable),
+    ] {
         let cfg = SimConfig {
             step_us,
             ..base.clone()
         };
         let mut sim = Simulator::with_world(cfg, Arc::clone(&world)).unwrap();
+        sim.set_kernel(kernel);
+        let name = format!("{name}/{}", kernel.name());
         let mut events = Vec::with_capacity(1 << 20);
         // Warm up past the start so every sample simulates a moving, settled camera.
         sim.run_until(CHUNK_US, &mut events);
         let mut until = CHUNK_US;
-        group.bench_function(name, |b| {
+        group.bench_function(&name, |b| {
             b.iter(|| {
                 events.clear();
                 until += CHUNK_US;

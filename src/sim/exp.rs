@@ -41,8 +41,8 @@ const TWO_POW_J_N: [f64; N] = {
 
 /// ln 2 / N in two parts: the high part has 21 trailing zero bits, so n · high is exact for
 /// the |n| < 2^17 that arguments in [−708, 709] give.
-const LN2_N_HI: f64 = 6.931_471_803_691_238_164_90e-1 / N as f64;
-const LN2_N_LO: f64 = 1.908_214_929_270_587_700_02e-10 / N as f64;
+const LN2_N_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000) / N as f64;
+const LN2_N_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76) / N as f64;
 
 /// e^x, relative error < 1e-15 for x in [−708, 709]; arguments outside are clamped to that
 /// range (the simulator only evaluates decays e^(−x) with 0 ≤ x ≤ 30 and transients).
@@ -77,6 +77,13 @@ mod tests {
                 "{j}: {v} vs {want}"
             );
         }
+    }
+
+    #[test]
+    fn ln2_split_is_exact_enough() {
+        let hi = LN2_N_HI * N as f64;
+        assert_eq!(hi.to_bits().trailing_zeros(), 21);
+        assert!(((hi + LN2_N_LO * N as f64) - core::f64::consts::LN_2).abs() < 1e-17);
     }
 
     #[test]
