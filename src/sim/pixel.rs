@@ -17,6 +17,10 @@
 
 use wide::f32x8;
 
+use super::exp::exp;
+#[cfg(target_arch = "x86_64")]
+use super::lanes::Avx2F32x8;
+use super::lanes::{ALL_LANES, Lanes, PassKernel, load, store};
 use super::physics::reset_residual;
 use super::rng::{hash3, normal_from_bits};
 use crate::events::{Event, PIXELS, Polarity, WIDTH};
@@ -97,18 +101,18 @@ struct DeferredLane {
 /// How many deferred lanes ahead the scalar path prefetches their cells.
 const PREFETCH_AHEAD: usize = 8;
 
-/// Asks the cache for `cell` ahead of use (no effect where there is no prefetch instruction).
+/// Asks the cache for `value` ahead of use (no effect where there is no prefetch instruction).
 #[inline(always)]
-fn prefetch(cell: &PixelCell) {
+fn prefetch<T>(value: &T) {
     #[cfg(target_arch = "x86_64")]
     {
         use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         // SAFETY: a prefetch is a hint; it never faults or changes memory, and the address
         // comes from a reference.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>((cell as *const PixelCell).cast::<i8>()) };
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast::<i8>()) };
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = cell;
+    let _ = value;
 }
 
 /// The per-slot values only the scalar paths read, together in one cache line.
@@ -182,6 +186,23 @@ pub struct StepParams {
     pub cutoff_refresh_phase: u32,
     /// Recompute every group's cutoff this step (after a bias change).
     pub cutoff_refresh_all: bool,
+}
+
+/// Where the pixel pass gets the new input of each group of 8 slots.
+pub trait GroupInput {
+    /// Log photocurrent ln(I / 1 fA) at the step end of the 8 slots from `o` (a multiple of 8).
+    fn group<V: Lanes>(&mut self, o: usize) -> V;
+}
+
+/// Input read from a slice in slot order (length [`PIXELS`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SliceInput<'a>(pub &'a [f32]);
+
+impl GroupInput for SliceInput<'_> {
+    #[inline(always)]
+    fn group<V: Lanes>(&mut self, o: usize) -> V {
+        load(self.0, o)
+    }
 }
 
 /// Counters of the integrator.
@@ -321,32 +342,82 @@ impl PixelState {
     }
 
     /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
-    /// `self.input` to the new input that `sample(o, &mut lanes)` writes for the 8 pixels from
-    /// `o`; signal events are appended to `out` (unsorted).
-    pub fn step(
+    /// `self.input` to the new input `input` gives for each group of 8 slots; signal events are
+    /// appended to `out` (unsorted). `kernel` picks the vector pass (all kernels give the same
+    /// bits; see [`super::lanes`]).
+    pub fn step<S: GroupInput>(
         &mut self,
         p: &StepParams,
-        mut sample: impl FnMut(usize, &mut [f32; LANES]),
+        kernel: PassKernel,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        // A new table (new biases), or none yet: every cached cutoff is recomputed, so no pixel
+        // keeps a cutoff of other biases even if the caller did not ask for a refresh.
+        let rebuilt = self.cutoff_table.prepare(p);
+        let forced;
+        let p = if rebuilt && !p.cutoff_refresh_all {
+            forced = StepParams {
+                cutoff_refresh_all: true,
+                ..*p
+            };
+            &forced
+        } else {
+            p
+        };
+        match kernel {
+            #[cfg(target_arch = "x86_64")]
+            PassKernel::Avx2 if kernel.is_native() => {
+                // SAFETY: `is_native` checked that the CPU has AVX2.
+                unsafe { self.pass_avx2(p, input, out, counts) }
+            }
+            _ => self.pass::<f32x8, S>(p, input, out, counts),
+        }
+        self.run_deferred(p, out, counts);
+    }
+
+    /// [`PixelState::pass`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn pass_avx2<S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        self.pass::<Avx2F32x8, S>(p, input, out, counts);
+    }
+
+    /// The vector pass over all groups: new input, cutoff refresh, closed-form update and
+    /// comparators; lanes that need the scalar path are deferred (sub-stepped groups run theirs
+    /// at once).
+    #[inline(always)]
+    fn pass<V: Lanes, S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        input: &mut S,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
         let groups = PIXELS / LANES;
-        let mut next = [0f32; LANES];
-        self.cutoff_table.prepare(p);
         let period = p.cutoff_refresh_period.max(1);
         let mut phase = 0u32;
-        let sub_limit = f32x8::splat(SUBSTEP_LOG_CHANGE);
+        let sub_limit = V::splat(SUBSTEP_LOG_CHANGE);
         for g in 0..groups {
             let o = g * LANES;
-            sample(o, &mut next);
-            let l0 = load(&self.input, o);
-            let l1 = f32x8::new(next);
+            let l1: V = input.group(o);
+            let l0: V = load(&self.input, o);
             let dl = l1 - l0;
             store(&mut self.input, o, l1);
             let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
             phase = if phase + 1 == period { 0 } else { phase + 1 };
-            if dl.abs().simd_gt(sub_limit).any() {
-                self.substeps(o, p, l0, dl, out, counts);
+            if dl.abs().gt(sub_limit) != 0 {
+                self.substeps(o, p, l0.to_array(), dl.to_array(), out, counts);
                 continue;
             }
             let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
@@ -359,7 +430,6 @@ impl PixelState {
             };
             self.group_step(o, p, l0, l1, beta, alpha, true, out, counts);
         }
-        self.run_deferred(p, out, counts);
     }
 
     /// The scalar path of every lane the vector pass deferred, in slot order, prefetching the
@@ -391,13 +461,13 @@ impl PixelState {
     /// [`CUTOFF_LOG_TOLERANCE`] from the intensity its cached cutoff was computed at (which it
     /// then records). Skipping the rest saves two exponentials and a division per group.
     #[inline(always)]
-    fn cutoff_moved(&mut self, o: usize, p: &StepParams, l0: f32x8, l1: f32x8) -> bool {
-        let lm = (l0 + l1) * f32x8::splat(0.5);
+    fn cutoff_moved<V: Lanes>(&mut self, o: usize, p: &StepParams, l0: V, l1: V) -> bool {
+        let lm = (l0 + l1) * V::splat(0.5);
         let moved = p.cutoff_refresh_all
-            || (lm - load(&self.cutoff_log, o))
+            || (lm - load::<V>(&self.cutoff_log, o))
                 .abs()
-                .simd_gt(f32x8::splat(CUTOFF_LOG_TOLERANCE))
-                .any();
+                .gt(V::splat(CUTOFF_LOG_TOLERANCE))
+                != 0;
         if moved {
             store(&mut self.cutoff_log, o, lm);
         }
@@ -411,11 +481,12 @@ impl PixelState {
         &mut self,
         o: usize,
         p: &StepParams,
-        l0: f32x8,
-        dl: f32x8,
+        l0: [f32; LANES],
+        dl: [f32; LANES],
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
+        let (l0, dl) = (f32x8::new(l0), f32x8::new(dl));
         let max_change = dl.abs().to_array().into_iter().fold(0.0f32, f32::max);
         counts.substepped_groups += 1;
         let n = ((max_change / SUBSTEP_LOG_CHANGE).ceil() as usize).clamp(1, MAX_SUBSTEPS);
@@ -443,64 +514,53 @@ impl PixelState {
     /// cannot: the next sub-step needs its result).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn group_step(
+    fn group_step<V: Lanes>(
         &mut self,
         o: usize,
         p: &StepParams,
-        l0: f32x8,
-        l1: f32x8,
-        beta: f32x8,
-        alpha: f32x8,
+        l0: V,
+        l1: V,
+        beta: V,
+        alpha: V,
         defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let lp0 = load(&self.lp, o);
+        let lp0: V = load(&self.lp, o);
         let bdl = beta * (l1 - l0);
         let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
         store(&mut self.lp, o, lp1);
-        let on_level = load(&self.on_level, o);
-        let off_level = load(&self.off_level, o);
-        let cross = if p.kick0 != 0.0 {
+        let on_level: V = load(&self.on_level, o);
+        let off_level: V = load(&self.off_level, o);
+        let mut bits = if p.kick0 != 0.0 {
             // A decaying kick is largest at the step start: test both ends.
-            let c = load(&self.coupling, o);
-            let y0 = lp0 + c * f32x8::splat(p.kick0);
-            let y1 = lp1 + c * f32x8::splat(p.kick0 * p.kick_decay);
-            y0.simd_ge(on_level)
-                | y0.simd_le(off_level)
-                | y1.simd_ge(on_level)
-                | y1.simd_le(off_level)
+            let c: V = load(&self.coupling, o);
+            let y0 = lp0 + c * V::splat(p.kick0);
+            let y1 = lp1 + c * V::splat(p.kick0 * p.kick_decay);
+            y0.ge(on_level) | y0.le(off_level) | y1.ge(on_level) | y1.le(off_level)
         } else {
-            lp1.simd_ge(on_level) | lp1.simd_le(off_level)
+            lp1.ge(on_level) | lp1.le(off_level)
         };
         let g = o / LANES;
         let refractory = self.refractory_lanes[g];
-        let mut bits = cross.to_bitmask();
         if refractory != 0 {
             // Refractory lanes ignore their comparators; those whose period ends in this step
             // take the scalar path (release, then possibly new crossings).
-            let rem = load(&self.refr_rem_us, o);
-            let rem1 = rem - f32x8::splat(p.h_us as f32);
-            store(&mut self.refr_rem_us, o, rem1.max(f32x8::ZERO));
-            let release = rem1.simd_le(f32x8::ZERO).to_bitmask() & refractory as u32;
+            let rem: V = load(&self.refr_rem_us, o);
+            let rem1 = rem - V::splat(p.h_us as f32);
+            let zero = V::splat(0.0);
+            store(&mut self.refr_rem_us, o, rem1.max(zero));
+            let release = rem1.le(zero) & refractory as u32;
             let still = refractory as u32 & !release;
             bits = (bits & !(refractory as u32)) | release;
             self.refractory_lanes[g] = still as u8;
             if bits != 0 {
-                self.lanes_events(
-                    o,
-                    p,
-                    bits,
-                    [lp0, l0, l1, beta, alpha],
-                    rem,
-                    defer,
-                    out,
-                    counts,
-                );
+                let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+                self.lanes_events(o, p, bits, v, rem.to_array(), defer, out, counts);
             }
         } else if bits != 0 {
-            let v = [lp0, l0, l1, beta, alpha];
-            self.lanes_events(o, p, bits, v, f32x8::ZERO, defer, out, counts);
+            let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+            self.lanes_events(o, p, bits, v, [0.0; LANES], defer, out, counts);
         }
     }
 
@@ -513,14 +573,13 @@ impl PixelState {
         o: usize,
         p: &StepParams,
         bits: u32,
-        v: [f32x8; 5],
-        rem: f32x8,
+        v: [[f32; LANES]; 5],
+        rem: [f32; LANES],
         defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let [lp0, l0, l1, beta, alpha] = v.map(|x| x.to_array());
-        let rem = rem.to_array();
+        let [lp0, l0, l1, beta, alpha] = v;
         for lane in 0..LANES {
             if bits & (1 << lane) == 0 {
                 continue;
@@ -629,6 +688,8 @@ struct Trajectory {
     l0: f64,
     dl: f64,
     beta: f64,
+    /// 1/β.
+    inv_beta: f64,
     a0: f64,
     kick: f64,
     kick_rate: f64,
@@ -661,6 +722,7 @@ impl Trajectory {
             l0: l0 as f64,
             dl,
             beta: beta as f64,
+            inv_beta: 1.0 / beta as f64,
             a0: (lp0 - l0) as f64 + beta as f64 * dl,
             kick: if p.kick0 != 0.0 {
                 coupling as f64 * p.kick0 as f64
@@ -676,12 +738,12 @@ impl Trajectory {
 
     #[inline]
     fn y(&self, u: f64) -> f64 {
-        let x = u / self.beta;
+        let x = u * self.inv_beta;
         // e^(−x) below 1e-13 changes nothing a threshold can see.
-        let decay = if x > 30.0 { 0.0 } else { (-x).exp() };
+        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
         let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         if self.kick != 0.0 {
-            v += self.kick * (-u * self.kick_rate).exp();
+            v += self.kick * exp(-u * self.kick_rate);
         }
         v
     }
@@ -695,12 +757,12 @@ impl Trajectory {
     /// y(u) and dy/du together (one exponential).
     #[inline]
     fn y_and_slope(&self, u: f64) -> (f64, f64) {
-        let x = u / self.beta;
-        let decay = if x > 30.0 { 0.0 } else { (-x).exp() };
+        let x = u * self.inv_beta;
+        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
         let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
-        let mut d = self.dl - self.a0 / self.beta * decay;
+        let mut d = self.dl - self.a0 * self.inv_beta * decay;
         if self.kick != 0.0 {
-            let k = self.kick * (-u * self.kick_rate).exp();
+            let k = self.kick * exp(-u * self.kick_rate);
             v += k;
             d -= k * self.kick_rate;
         }
@@ -746,7 +808,12 @@ impl Trajectory {
 /// see [`super::physics::cutoff_hz`]).
 #[inline]
 fn cutoff(p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
-    let lm = (l0 + l1) * f32x8::splat(0.5);
+    cutoff_at(p, (l0 + l1) * f32x8::splat(0.5))
+}
+
+/// [`cutoff`] at mean log intensity `lm`.
+#[inline]
+fn cutoff_at(p: &StepParams, lm: f32x8) -> (f32x8, f32x8) {
     let beta =
         f32x8::splat(p.beta_bias) + f32x8::splat(p.beta_photo) * fast_exp(lm * f32x8::splat(-0.5));
     (beta, fast_exp(-(f32x8::ONE / beta)))
@@ -773,11 +840,11 @@ impl CutoffTable {
     /// Highest tabulated log intensity (a lamp at the largest light gain allowed).
     const LOG_MAX: f32 = 20.0;
 
-    /// Makes the table match `p`.
-    fn prepare(&mut self, p: &StepParams) {
+    /// Makes the table match `p`; true if it had to be (re)built.
+    fn prepare(&mut self, p: &StepParams) -> bool {
         let key = (p.beta_bias, p.beta_photo);
         if key == self.key && !self.nodes.is_empty() {
-            return;
+            return false;
         }
         self.key = key;
         let n = ((Self::LOG_MAX - Self::LOG_MIN) * Self::PER_LN) as usize + 2;
@@ -792,29 +859,46 @@ impl CutoffTable {
             self.nodes
                 .push([b0 as f32, (b1 - b0) as f32, a0 as f32, (a1 - a0) as f32]);
         }
+        true
     }
 
     /// τ/h and e^(−h/τ) of 8 pixels whose input goes from `l0` to `l1` (computed directly where a
     /// lane falls outside the table).
     #[inline(always)]
-    fn cutoff(&self, p: &StepParams, l0: f32x8, l1: f32x8) -> (f32x8, f32x8) {
-        let lm = (l0 + l1) * f32x8::splat(0.5);
-        let x = (lm - f32x8::splat(Self::LOG_MIN)) * f32x8::splat(Self::PER_LN);
+    fn cutoff<V: Lanes>(&self, p: &StepParams, l0: V, l1: V) -> (V, V) {
+        self.cutoff_at(p, (l0 + l1) * V::splat(0.5))
+    }
+
+    /// [`CutoffTable::cutoff`] at mean log intensity `lm`.
+    #[inline(always)]
+    fn cutoff_at<V: Lanes>(&self, p: &StepParams, lm: V) -> (V, V) {
+        let x = (lm - V::splat(Self::LOG_MIN)) * V::splat(Self::PER_LN);
         let last = self.nodes.len().saturating_sub(1) as f32;
-        let inside = x.simd_ge(f32x8::ZERO) & x.simd_lt(f32x8::splat(last));
-        if !inside.all() {
-            return cutoff(p, l0, l1);
+        let inside = x.ge(V::splat(0.0)) & x.lt(V::splat(last));
+        if inside != ALL_LANES {
+            let (b, a) = cutoff_at(p, f32x8::new(lm.to_array()));
+            return (V::load(&b.to_array()), V::load(&a.to_array()));
         }
         let i = x.trunc_int();
-        let f = x - i.round_float();
+        let f = x - V::int_to_float(i);
+        if V::HAS_GATHER {
+            // Node k's four values start at 4k of the flattened table.
+            let flat = self.nodes.as_flattened();
+            let k4 = V::int_add(i, i);
+            let k4 = V::int_add(k4, k4);
+            let at = |field: i32| V::gather(flat, V::int_add(k4, V::int_splat(field)));
+            let beta = at(1).mul_add(f, at(0));
+            let alpha = at(3).mul_add(f, at(2));
+            return (beta, alpha);
+        }
         let (mut b, mut db, mut a, mut da) =
             ([0f32; LANES], [0f32; LANES], [0f32; LANES], [0f32; LANES]);
-        for (lane, &k) in i.to_array().iter().enumerate() {
+        for (lane, &k) in V::int_to_array(i).iter().enumerate() {
             let [nb, ndb, na, nda] = self.nodes.get(k as usize).copied().unwrap_or_default();
             (b[lane], db[lane], a[lane], da[lane]) = (nb, ndb, na, nda);
         }
-        let beta = f32x8::new(db).mul_add(f, f32x8::new(b));
-        let alpha = f32x8::new(da).mul_add(f, f32x8::new(a));
+        let beta = V::load(&db).mul_add(f, V::load(&b));
+        let alpha = V::load(&da).mul_add(f, V::load(&a));
         (beta, alpha)
     }
 }
@@ -840,18 +924,6 @@ pub fn fast_exp(x: f32x8) -> f32x8 {
     p * wide::bytemuck::cast::<wide::i32x8, f32x8>(bits)
 }
 
-#[inline]
-fn load(v: &[f32], o: usize) -> f32x8 {
-    let mut a = [0.0f32; LANES];
-    a.copy_from_slice(&v[o..o + LANES]);
-    f32x8::new(a)
-}
-
-#[inline]
-fn store(v: &mut [f32], o: usize, x: f32x8) {
-    v[o..o + LANES].copy_from_slice(&x.to_array());
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -871,8 +943,36 @@ mod tests {
         s
     }
 
-    fn feed(v: &[f32]) -> impl FnMut(usize, &mut [f32; LANES]) + '_ {
-        |o, lanes| lanes.copy_from_slice(&v[o..o + LANES])
+    /// One step of `s` with input `next`, by the portable kernel and (where the CPU has it) the
+    /// AVX2 kernel on a copy, which must agree bit for bit.
+    fn step_both(
+        s: &mut PixelState,
+        p: &StepParams,
+        next: &[f32],
+        out: &mut Vec<Event>,
+        c: &mut IntegratorCounts,
+    ) {
+        let mut twin = (PassKernel::Avx2.is_native()).then(|| (s.clone(), out.clone(), *c));
+        s.step(p, PassKernel::Portable, &mut SliceInput(next), out, c);
+        if let Some((mut t, mut t_out, mut t_c)) = twin.take() {
+            t.step(
+                p,
+                PassKernel::Avx2,
+                &mut SliceInput(next),
+                &mut t_out,
+                &mut t_c,
+            );
+            assert_eq!(&t_out, out, "events of the two kernels");
+            assert_eq!(t_c, *c);
+            for (a, b) in [
+                (&t.lp, &s.lp),
+                (&t.on_level, &s.on_level),
+                (&t.beta, &s.beta),
+            ] {
+                assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
+            }
+            assert_eq!(t.cells, s.cells);
+        }
     }
 
     #[test]
@@ -912,7 +1012,7 @@ mod tests {
             let mut p = params(1000.0, f_bias);
             p.t0_us = k as f64 * 1000.0;
             next[0] += (rate * 1e-3) as f32;
-            s.step(&p, feed(&next), &mut out, &mut c);
+            step_both(s, &p, &next, &mut out, &mut c);
         }
         out.retain(|e| e.x == 0 && e.y == 0);
         out
@@ -972,7 +1072,7 @@ mod tests {
             let mut p = params(h.min(tau_us - t), f);
             p.t0_us = t;
             p.beta_bias = (1.0 / (core::f64::consts::TAU * p.h_us * 1e-6 * f)) as f32;
-            s.step(&p, feed(&next), &mut out, &mut c);
+            step_both(&mut s, &p, &next, &mut out, &mut c);
             t += p.h_us;
         }
         // The jump happened within the first 100 µs, so compare with 1 − e^(−(τ − 50 µs)/τ).
@@ -1011,7 +1111,7 @@ mod tests {
         p.kick_decay = (-1000.0f64 / 3000.0).exp() as f32;
         let mut out = Vec::new();
         let mut c = IntegratorCounts::default();
-        s.step(&p, feed(&next), &mut out, &mut c);
+        step_both(&mut s, &p, &next, &mut out, &mut c);
         assert_eq!(out.len(), PIXELS / 2);
         assert!(out.iter().all(|e| e.t_us < 5));
     }
@@ -1045,7 +1145,7 @@ mod tests {
             for (q, v) in next.iter_mut().enumerate() {
                 *v += ((q % 7) as f32 - 3.0) * 0.02;
             }
-            s.step(&p, feed(&next), &mut out, &mut c);
+            step_both(&mut s, &p, &next, &mut out, &mut c);
             assert_consistent(&s);
             if k == 20 {
                 s.set_thresholds(0.15, 0.25);
@@ -1063,7 +1163,7 @@ mod tests {
         let mut p = params(1000.0, 200.0);
         p.beta_photo = 40.0;
         let mut next = s.input.clone();
-        s.step(&p, feed(&next), &mut out, &mut c);
+        step_both(&mut s, &p, &next, &mut out, &mut c);
         let p0 = p;
         let table = s.cutoff_table.clone();
         let direct = |l0: f32, l1: f32| {
@@ -1079,7 +1179,7 @@ mod tests {
         next[8] += 4.0 * CUTOFF_LOG_TOLERANCE;
         next[9] += 0.5 * CUTOFF_LOG_TOLERANCE;
         let (l1_0, l1_8, l1_9) = (next[0], next[8], next[9]);
-        s.step(&p, feed(&next), &mut out, &mut c);
+        step_both(&mut s, &p, &next, &mut out, &mut c);
         assert_eq!((s.beta[0], s.alpha[0]), direct(5.0, 5.0), "kept");
         assert_ne!((s.beta[0], s.alpha[0]), direct(5.0, l1_0));
         assert_eq!((s.beta[8], s.alpha[8]), direct(5.0, l1_8), "recomputed");
