@@ -466,6 +466,7 @@ mod tests {
     }
 
     /// Every operation of `V` on `a` and `b`, as bits.
+    #[cfg(target_arch = "x86_64")]
     fn ops<V: Lanes>(a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
         let (x, y) = (V::load(&a), V::load(&b));
         let mut r = Vec::new();
