@@ -52,6 +52,23 @@ fn one_csv_line_per_window_and_a_png_plot() {
 }
 
 #[test]
+fn a_run_of_whole_windows_reports_the_last_one() {
+    // 1.2 s is four 300 ms windows: the one ending at the run's end is reported too (1.0 s
+    // above leaves the fourth window open, so three).
+    let o = fastslow(&["control", "--brightness", "high", "--seconds", "1.2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let times: Vec<&str> = out
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split(',').next())
+        .collect();
+    assert_eq!(times, ["0.300", "0.600", "0.900", "1.200"], "{out}");
+    assert!(out.contains("windows=4"), "{out}");
+}
+
+#[test]
 fn an_unknown_controller_is_one_line() {
     let o = fastslow(&["control", "--controller", "nope", "--seconds", "1"]);
     assert!(!o.status.success());

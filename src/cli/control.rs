@@ -72,14 +72,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     writeln!(out, "t_s,rate_hz,{}", header.join(","))?;
     let mut records = Vec::new();
     let mut io_error = None;
-    cl.run_for((args.seconds * 1e6) as u64, |r| {
+    let mut on_record = |r: &LoopRecord| {
         if io_error.is_none()
             && let Err(e) = write_record(&mut out, r)
         {
             io_error = Some(e);
         }
         records.push(*r);
-    });
+    };
+    cl.run_for((args.seconds * 1e6) as u64, &mut on_record);
+    cl.finish(&mut on_record);
     if let Some(e) = io_error {
         return Err(e).context("writing the CSV");
     }

@@ -186,22 +186,51 @@ impl<S: EventSource> ClosedLoop<S> {
         true
     }
 
+    /// Ends a run: emits the record window that ends exactly at the camera time reached, which
+    /// otherwise waits for the next event (so `run_for(1.2 s)` reports four 300 ms windows, not
+    /// three). Sound because the source has produced every event before `now_us`; a window
+    /// that ends later stays open. Call once after the last `run_for`.
+    pub fn finish(&mut self, mut on_record: impl FnMut(&LoopRecord)) {
+        if let Some(r) = self.record_window.close_through(self.now_us, self.now_us) {
+            self.emit_record(&r, &mut on_record);
+        }
+    }
+
+    fn emit_record(&mut self, r: &WindowReport, on_record: &mut impl FnMut(&LoopRecord)) {
+        Self::record(
+            self.controller.band_hz(),
+            self.device,
+            &mut self.summary,
+            r,
+            on_record,
+        );
+    }
+
+    /// Counts one record window in `summary` and hands it to `on_record`.
+    fn record(
+        band: Option<(f64, f64)>,
+        device: BiasSet,
+        summary: &mut LoopSummary,
+        r: &WindowReport,
+        on_record: &mut impl FnMut(&LoopRecord),
+    ) {
+        let in_band = band.is_some_and(|(lo, hi)| r.rate_hz >= lo && r.rate_hz <= hi);
+        summary.windows += 1;
+        summary.in_band += in_band as u64;
+        on_record(&LoopRecord {
+            t_us: r.end_us(),
+            rate_hz: r.rate_hz,
+            biases: device,
+            band_hz: band,
+            in_band,
+        });
+    }
+
     fn feed_records(&mut self, on_record: &mut impl FnMut(&LoopRecord)) {
         let band = self.controller.band_hz();
         let device = self.device;
         let summary = &mut self.summary;
-        let mut emit = |r: &WindowReport| {
-            let in_band = band.is_some_and(|(lo, hi)| r.rate_hz >= lo && r.rate_hz <= hi);
-            summary.windows += 1;
-            summary.in_band += in_band as u64;
-            on_record(&LoopRecord {
-                t_us: r.end_us(),
-                rate_hz: r.rate_hz,
-                biases: device,
-                band_hz: band,
-                in_band,
-            });
-        };
+        let mut emit = |r: &WindowReport| Self::record(band, device, summary, r, on_record);
         self.record_window
             .push_all(&self.buf, self.now_us, &mut emit);
         if let Some(r) = self.record_window.poll_deadline(self.now_us) {

@@ -334,6 +334,16 @@ impl RateWindow {
         report
     }
 
+    /// Closes the open window if camera time `watermark_us` has reached its end. Only for a
+    /// caller that knows every event before `watermark_us` has been pushed (a simulator, or a
+    /// recording read to its end), never for a live camera, whose late events it would
+    /// misfile. The report is the one the next event would have closed ([`WindowClose::Camera`],
+    /// span τ). `None` when no window is open or it ends after the watermark.
+    pub fn close_through(&mut self, watermark_us: u64, host_now_us: u64) -> Option<WindowReport> {
+        let end = self.end_us()?;
+        (watermark_us >= end).then(|| self.close_at(end, end, host_now_us))
+    }
+
     /// Closes the open window if the host clock has passed its deadline; call periodically
     /// (the harness calls it after every produced chunk).
     pub fn poll_deadline(&mut self, host_now_us: u64) -> Option<WindowReport> {
@@ -383,6 +393,29 @@ mod tests {
 
     fn ev(t: u64) -> Event {
         Event::new(t, 1, 2, Polarity::On)
+    }
+
+    #[test]
+    fn close_through_closes_only_a_complete_window() {
+        let mut w = RateWindow::new(300_000);
+        assert_eq!(w.close_through(1_000_000, 0), None, "nothing open");
+        // Closes [0, 300 ms) and leaves [300, 600 ms) open with 300 events.
+        assert_eq!(collect(&mut w, &evenly(0, 600_000, 1000), 0).len(), 1);
+        assert_eq!(
+            w.close_through(599_999, 0),
+            None,
+            "the watermark is short of the end"
+        );
+        let r = w
+            .close_through(600_000, 0)
+            .expect("complete at the watermark");
+        assert_eq!((r.start_us, r.span_us, r.count), (300_000, 300_000, 300));
+        assert_eq!(r.closed_by, WindowClose::Camera);
+        assert_eq!(
+            w.close_through(600_000, 0),
+            None,
+            "the next window has not ended"
+        );
     }
 
     fn evenly(from_us: u64, to_us: u64, step_us: u64) -> Vec<Event> {
