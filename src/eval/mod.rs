@@ -14,6 +14,7 @@
 
 pub mod dataset;
 pub mod figures;
+mod jobs;
 pub mod protocol;
 pub mod report;
 pub mod scoring;

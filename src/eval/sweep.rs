@@ -8,7 +8,6 @@
 //! of workers or on which worker ran what.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -143,7 +142,6 @@ struct State {
     /// Finished place sets of groups not yet scored.
     places: BTreeMap<usize, BTreeMap<Role, Places>>,
     results: EvalResults,
-    error: Option<EvalError>,
 }
 
 /// Runs the evaluation of `config`, reporting progress to `progress` (called from the workers).
@@ -179,30 +177,20 @@ pub fn run_eval(
             workers,
             source: None,
         },
-        error: None,
     });
-    let next = AtomicUsize::new(0);
-    let failed = AtomicBool::new(false);
     let ctx = Ctx {
         config,
         base: &base,
         world: &world,
         groups: &groups,
-        jobs: &jobs,
-        next: &next,
-        failed: &failed,
         state: &state,
         progress,
     };
-    std::thread::scope(|s| {
-        for _ in 0..workers {
-            s.spawn(|| ctx.work());
-        }
-    });
+    super::jobs::run_jobs(jobs.len(), workers, |i| {
+        let (g, role) = jobs[i];
+        ctx.job(g, role)
+    })?;
     let mut state = state.into_inner().unwrap_or_else(|p| p.into_inner());
-    if let Some(e) = state.error.take() {
-        return Err(e);
-    }
     state.results.wall_s = started.elapsed().as_secs_f64();
     Ok(state.results)
 }
@@ -226,27 +214,11 @@ struct Ctx<'a> {
     base: &'a SimConfig,
     world: &'a Arc<World>,
     groups: &'a [Group],
-    jobs: &'a [(usize, Role)],
-    next: &'a AtomicUsize,
-    failed: &'a AtomicBool,
     state: &'a Mutex<State>,
     progress: &'a (dyn Fn(Progress) + Sync),
 }
 
 impl Ctx<'_> {
-    fn work(&self) {
-        while !self.failed.load(Ordering::Relaxed) {
-            let i = self.next.fetch_add(1, Ordering::Relaxed);
-            let Some(&(g, role)) = self.jobs.get(i) else {
-                return;
-            };
-            if let Err(e) = self.job(g, role) {
-                self.failed.store(true, Ordering::Relaxed);
-                self.lock().error.get_or_insert(e);
-            }
-        }
-    }
-
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
         // A worker that panicked cannot leave the maps half-written in a way that matters here.
         self.state.lock().unwrap_or_else(|p| p.into_inner())

@@ -19,7 +19,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::Path;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use thiserror::Error;
@@ -189,27 +188,19 @@ pub fn run_dataset(
             source: None,
         },
         recordings: BTreeMap::new(),
-        error: None,
     });
     let ctx = Ctx {
         config,
         options: &options,
         layout: &layout,
         groups: &groups,
-        next: AtomicUsize::new(0),
-        failed: AtomicBool::new(false),
         state: &state,
         progress,
     };
-    std::thread::scope(|s| {
-        for _ in 0..workers {
-            s.spawn(|| ctx.work());
-        }
-    });
+    // Jobs in layout order: groups complete one after the other, so only a few place sets are
+    // held at once.
+    super::jobs::run_jobs(layout.recordings.len(), workers, |i| ctx.job(i))?;
     let mut state = state.into_inner().unwrap_or_else(|p| p.into_inner());
-    if let Some(e) = state.error.take() {
-        return Err(e);
-    }
     state.results.wall_s = started.elapsed().as_secs_f64();
     state.results.source = Some(describe(root, config, &layout, &state.recordings));
     Ok(DatasetResults {
@@ -340,7 +331,6 @@ struct State {
     places: BTreeMap<usize, BTreeMap<Role, Places>>,
     results: EvalResults,
     recordings: BTreeMap<TraversalKey, RecordingStats>,
-    error: Option<DatasetError>,
 }
 
 struct Ctx<'a> {
@@ -348,28 +338,11 @@ struct Ctx<'a> {
     options: &'a RecordingOptions,
     layout: &'a Layout,
     groups: &'a [Group],
-    next: AtomicUsize,
-    failed: AtomicBool,
     state: &'a Mutex<State>,
     progress: &'a (dyn Fn(Progress) + Sync),
 }
 
 impl Ctx<'_> {
-    fn work(&self) {
-        // Jobs in layout order: groups complete one after the other, so only a few place sets
-        // are held at once.
-        while !self.failed.load(Ordering::Relaxed) {
-            let i = self.next.fetch_add(1, Ordering::Relaxed);
-            if i >= self.layout.recordings.len() {
-                return;
-            }
-            if let Err(e) = self.job(i) {
-                self.failed.store(true, Ordering::Relaxed);
-                self.lock().error.get_or_insert(e);
-            }
-        }
-    }
-
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
