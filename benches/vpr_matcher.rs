@@ -10,32 +10,14 @@
 use criterion::{
     BenchmarkId, Criterion, SamplingMode, Throughput, criterion_group, criterion_main,
 };
-use fastslow::vpr::SEED_DESCRIPTOR_LEN;
-use fastslow::vpr::database::{Database, Quantizer};
+#[path = "common/descriptors.rs"]
+mod descriptors;
+
+use descriptors::{database, descriptor};
+use fastslow::vpr::database::Quantizer;
 use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::{BATCH, Matcher};
 use std::hint::black_box;
-
-fn descriptor(seed: u64) -> Vec<f32> {
-    let mut s = seed | 1;
-    (0..SEED_DESCRIPTOR_LEN)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s % 6000) as f32 / 1000.0 - 3.0
-        })
-        .collect()
-}
-
-fn database(n: usize) -> Database {
-    let mut db = Database::new(SEED_DESCRIPTOR_LEN);
-    db.reserve(n);
-    for i in 0..n {
-        let _ = db.push(&descriptor(i as u64));
-    }
-    db
-}
 
 /// Single and batched queries against a database far larger than the caches.
 fn bench_large(c: &mut Criterion) {

@@ -13,26 +13,18 @@
 #[path = "common/stream.rs"]
 mod stream;
 
+#[path = "common/descriptors.rs"]
+mod descriptors;
+
+use descriptors::{database, descriptor};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
-use fastslow::vpr::database::{Database, Quantizer};
+use fastslow::vpr::database::Quantizer;
 use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::{BATCH, Matcher};
 use std::hint::black_box;
 use std::time::Instant;
 
 const ROUNDS: usize = 7;
-
-fn descriptor(seed: u64) -> Vec<f32> {
-    let mut s = seed | 1;
-    (0..SEED_DESCRIPTOR_LEN)
-        .map(|_| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s % 6000) as f32 / 1000.0 - 3.0
-        })
-        .collect()
-}
 
 /// The best streaming read of `words` this CPU has (AVX-512 with prefetch, else the portable
 /// eight-lane loop).
@@ -75,11 +67,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(100_000);
     let kernel = Kernel::detect();
-    let mut db = Database::new(SEED_DESCRIPTOR_LEN);
-    db.reserve(n);
-    for i in 0..n {
-        let _ = db.push(&descriptor(i as u64));
-    }
+    let db = database(n);
     let qdb = db.quantize(Quantizer::default());
     let queries: Vec<Vec<f32>> = (0..BATCH as u64).map(|i| descriptor(1 << 40 | i)).collect();
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
