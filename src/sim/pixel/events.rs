@@ -1,0 +1,302 @@
+//! The scalar path of a pixel the vector pass flagged: release from refractory, each threshold
+//! crossing located on the exact trajectory, event emission and the refractory period after it.
+
+use crate::events::{Event, Polarity, WIDTH};
+use crate::sim::exp::exp;
+
+use super::{IntegratorCounts, LANES, MAX_EVENTS_PER_PIXEL_STEP, PixelState, StepParams};
+
+/// A lane the vector pass found crossing or leaving its refractory period: what its scalar path
+/// needs, so it can run after the pass (a group's scalar path only touches that group's slots,
+/// and the pass never reads them again in the same step, so deferring changes nothing).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct DeferredLane {
+    q: u32,
+    lp0: f32,
+    l0: f32,
+    l1: f32,
+    beta: f32,
+    alpha: f32,
+    rem_us: f32,
+}
+
+/// How many deferred lanes ahead the scalar path prefetches their cells.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Asks the cache for `value` ahead of use (no effect where there is no prefetch instruction).
+#[inline(always)]
+fn prefetch<T>(value: &T) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        // SAFETY: a prefetch is a hint; it never faults or changes memory, and the address
+        // comes from a reference.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>((value as *const T).cast::<i8>()) };
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = value;
+}
+
+impl PixelState {
+    /// The scalar path of every lane the vector pass deferred, in slot order, prefetching the
+    /// cells [`PREFETCH_AHEAD`] lanes ahead.
+    pub(super) fn run_deferred(
+        &mut self,
+        p: &StepParams,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let deferred = core::mem::take(&mut self.deferred);
+        for (i, d) in deferred.iter().enumerate() {
+            if let Some(cell) = deferred
+                .get(i + PREFETCH_AHEAD)
+                .and_then(|a| self.cells.get(a.q as usize))
+            {
+                prefetch(cell);
+            }
+            let q = d.q as usize;
+            let traj = Trajectory::of_lane(p, d.lp0, d.l0, d.l1, d.beta, d.alpha, self.coupling[q]);
+            self.lane_events(q, p, &traj, d.rem_us as f64, out, counts);
+        }
+        self.deferred = deferred;
+        self.deferred.clear();
+    }
+
+    /// The scalar path of the lanes in `bits` of the group at `o` (queued if `defer`); `v` = the
+    /// group's lp0, l0, l1, β and α, `rem` its refractory times at the step start.
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn lanes_events(
+        &mut self,
+        o: usize,
+        p: &StepParams,
+        bits: u32,
+        v: [[f32; LANES]; 5],
+        rem: [f32; LANES],
+        defer: bool,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let [lp0, l0, l1, beta, alpha] = v;
+        for lane in 0..LANES {
+            if bits & (1 << lane) == 0 {
+                continue;
+            }
+            let d = DeferredLane {
+                q: (o + lane) as u32,
+                lp0: lp0[lane],
+                l0: l0[lane],
+                l1: l1[lane],
+                beta: beta[lane],
+                alpha: alpha[lane],
+                rem_us: rem[lane],
+            };
+            if defer {
+                self.deferred.push(d);
+            } else {
+                let q = o + lane;
+                let traj =
+                    Trajectory::of_lane(p, d.lp0, d.l0, d.l1, d.beta, d.alpha, self.coupling[q]);
+                self.lane_events(q, p, &traj, d.rem_us as f64, out, counts);
+            }
+        }
+    }
+
+    /// The scalar path of one pixel: release from refractory, threshold crossings on the exact
+    /// trajectory, refractory after each event.
+    fn lane_events(
+        &mut self,
+        px: usize,
+        p: &StepParams,
+        traj: &Trajectory,
+        rem_us: f64,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let cell = self.cells[px];
+        let theta_on = cell.theta_on as f64;
+        let theta_off = cell.theta_off as f64;
+        let refractory = cell.refractory_us as f64;
+        // Fraction of the last step left on the differencing capacitor after the reset.
+        let residual = cell.residual as f64;
+        let mut u = 0.0;
+        let mut reference = cell.reference as f64;
+        // y(0) in closed form.
+        let mut y_u = traj.l0 - traj.beta * traj.dl + traj.a0 + traj.kick;
+        if rem_us > 0.0 {
+            // While refractory, `reference` holds the signed residual of the last event.
+            u = (rem_us / p.h_us).min(1.0);
+            y_u = traj.y(u);
+            reference = y_u - reference;
+        }
+        let y_end = traj.y_end();
+        let mut emitted = 0;
+        let mut rem_after = 0.0;
+        let mut last_event_us = cell.last_event_us;
+        let (x, y) = (
+            (cell.pixel % WIDTH as u32) as u16,
+            (cell.pixel / WIDTH as u32) as u16,
+        );
+        loop {
+            // The signal may already be past a threshold at u (a kick, a lowered threshold).
+            let hi = y_end.max(y_u);
+            let lo = y_end.min(y_u);
+            let (level, polarity) = if hi - reference >= theta_on {
+                (reference + theta_on, Polarity::On)
+            } else if reference - lo >= theta_off {
+                (reference - theta_off, Polarity::Off)
+            } else {
+                break;
+            };
+            if emitted == MAX_EVENTS_PER_PIXEL_STEP {
+                counts.capped += 1;
+                reference = y_end;
+                break;
+            }
+            let uc = traj.crossing(u, y_u, y_end, level, polarity == Polarity::On);
+            let t_us = p.t0_us + uc * p.h_us;
+            out.push(Event::new(t_us as u64, x, y, polarity));
+            emitted += 1;
+            counts.events += 1;
+            last_event_us = t_us;
+            let release = uc + refractory / p.h_us;
+            let left = residual
+                * if polarity == Polarity::On {
+                    theta_on
+                } else {
+                    -theta_off
+                };
+            if release >= 1.0 {
+                rem_after = (release - 1.0) * p.h_us;
+                reference = left;
+                break;
+            }
+            u = release;
+            y_u = traj.y(u);
+            reference = y_u - left;
+        }
+        self.cells[px].last_event_us = last_event_us;
+        self.set_reference(px, reference as f32, rem_after as f32);
+    }
+}
+
+/// The exact photoreceptor trajectory of one pixel within one (sub-)step, u ∈ [0, 1] the
+/// fraction of the step: y(u) = L0 + ΔL·u − β·ΔL + a0·e^(−u/β) + kick·e^(−u·h/τ_kick).
+struct Trajectory {
+    l0: f64,
+    dl: f64,
+    beta: f64,
+    /// 1/β.
+    inv_beta: f64,
+    a0: f64,
+    kick: f64,
+    kick_rate: f64,
+    /// e^(−1/β).
+    alpha: f64,
+    /// e^(−h/τ_kick).
+    kick_decay: f64,
+    /// Step length, µs.
+    h_us: f64,
+}
+
+/// A Newton correction (µs) below which a crossing time is final.
+const NEWTON_DONE_US: f64 = 0.1;
+
+impl Trajectory {
+    /// The trajectory of a lane with output `lp0` at the step start, input from `l0` to `l1`,
+    /// cutoff `beta` = τ/h and `alpha` = e^(−1/β), transient coupling `coupling`.
+    #[inline]
+    fn of_lane(
+        p: &StepParams,
+        lp0: f32,
+        l0: f32,
+        l1: f32,
+        beta: f32,
+        alpha: f32,
+        coupling: f32,
+    ) -> Self {
+        let dl = (l1 - l0) as f64;
+        Self {
+            l0: l0 as f64,
+            dl,
+            beta: beta as f64,
+            inv_beta: 1.0 / beta as f64,
+            a0: (lp0 - l0) as f64 + beta as f64 * dl,
+            kick: if p.kick0 != 0.0 {
+                coupling as f64 * p.kick0 as f64
+            } else {
+                0.0
+            },
+            kick_rate: p.h_us / p.kick_tau_us,
+            alpha: alpha as f64,
+            kick_decay: p.kick_decay as f64,
+            h_us: p.h_us,
+        }
+    }
+
+    #[inline]
+    fn y(&self, u: f64) -> f64 {
+        let x = u * self.inv_beta;
+        // e^(−x) below 1e-13 changes nothing a threshold can see.
+        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
+        let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
+        if self.kick != 0.0 {
+            v += self.kick * exp(-u * self.kick_rate);
+        }
+        v
+    }
+
+    /// y(1), from the step's precomputed decays.
+    #[inline]
+    fn y_end(&self) -> f64 {
+        self.l0 + self.dl - self.beta * self.dl + self.a0 * self.alpha + self.kick * self.kick_decay
+    }
+
+    /// y(u) and dy/du together (one exponential).
+    #[inline]
+    fn y_and_slope(&self, u: f64) -> (f64, f64) {
+        let x = u * self.inv_beta;
+        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
+        let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
+        let mut d = self.dl - self.a0 * self.inv_beta * decay;
+        if self.kick != 0.0 {
+            let k = self.kick * exp(-u * self.kick_rate);
+            v += k;
+            d -= k * self.kick_rate;
+        }
+        (v, d)
+    }
+
+    /// First u in [`lo`, 1] where y crosses `level`, given y(lo) = `y_lo` and y(1) = `y_hi` on
+    /// either side of it: the secant as first guess, then Newton steps on the exact trajectory
+    /// until the signal is within 1e-6 ln units of the level (the trajectory is smooth and nearly
+    /// linear over a step, so one step usually does). Returns `lo` when y(lo) is already past the
+    /// level (a threshold that moved onto the signal, e.g. after a bias change).
+    fn crossing(&self, lo: f64, y_lo: f64, y_hi: f64, level: f64, up: bool) -> f64 {
+        let sign = if up { 1.0 } else { -1.0 };
+        let (fa, fb) = (sign * (y_lo - level), sign * (y_hi - level));
+        if fa >= 0.0 {
+            return lo;
+        }
+        let mut u = (lo + (1.0 - lo) * (-fa) / (fb - fa)).clamp(lo, 1.0);
+        for _ in 0..3 {
+            let (v, d) = self.y_and_slope(u);
+            let f = v - level;
+            if f.abs() < 1e-6 || d == 0.0 {
+                break;
+            }
+            let newton = f / d;
+            let next = u - newton;
+            if !next.is_finite() {
+                break;
+            }
+            u = next.clamp(lo, 1.0);
+            // Newton converges quadratically: after a correction of under NEWTON_DONE_US the
+            // error left is orders of magnitude below the 1 µs timestamp resolution.
+            if newton.abs() * self.h_us < NEWTON_DONE_US {
+                break;
+            }
+        }
+        u.clamp(lo, 1.0 - 1e-9)
+    }
+}

@@ -1,0 +1,217 @@
+//! The per-step vector pass: new input, cutoff refresh, the closed-form update of 8 pixels at a
+//! time and their comparators; lanes that cross or leave their refractory period go to the
+//! scalar path (`events.rs`).
+
+use wide::f32x8;
+
+use crate::events::{Event, PIXELS};
+#[cfg(target_arch = "x86_64")]
+use crate::sim::lanes::Avx2F32x8;
+use crate::sim::lanes::{Lanes, PassKernel, load, store};
+
+use super::cutoff::cutoff;
+use super::{
+    CUTOFF_LOG_TOLERANCE, GroupInput, IntegratorCounts, LANES, MAX_SUBSTEPS, PixelState,
+    SUBSTEP_LOG_CHANGE, StepParams,
+};
+
+impl PixelState {
+    /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
+    /// `self.input` to the new input `input` gives for each group of 8 slots; signal events are
+    /// appended to `out` (unsorted). `kernel` picks the vector pass (all kernels give the same
+    /// bits; see [`crate::sim::lanes`]).
+    pub fn step<S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        kernel: PassKernel,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        // A new table (new biases), or none yet: every cached cutoff is recomputed, so no pixel
+        // keeps a cutoff of other biases even if the caller did not ask for a refresh.
+        let rebuilt = self.cutoff_table.prepare(p);
+        let forced;
+        let p = if rebuilt && !p.cutoff_refresh_all {
+            forced = StepParams {
+                cutoff_refresh_all: true,
+                ..*p
+            };
+            &forced
+        } else {
+            p
+        };
+        match kernel {
+            #[cfg(target_arch = "x86_64")]
+            PassKernel::Avx2 if kernel.is_native() => {
+                // SAFETY: `is_native` checked that the CPU has AVX2.
+                unsafe { self.pass_avx2(p, input, out, counts) }
+            }
+            _ => self.pass::<f32x8, S>(p, input, out, counts),
+        }
+        self.run_deferred(p, out, counts);
+    }
+
+    /// [`PixelState::pass`] compiled for AVX2.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn pass_avx2<S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        self.pass::<Avx2F32x8, S>(p, input, out, counts);
+    }
+
+    /// The vector pass over all groups: new input, cutoff refresh, closed-form update and
+    /// comparators; lanes that need the scalar path are deferred (sub-stepped groups run theirs
+    /// at once).
+    #[inline(always)]
+    fn pass<V: Lanes, S: GroupInput>(
+        &mut self,
+        p: &StepParams,
+        input: &mut S,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let groups = PIXELS / LANES;
+        let period = p.cutoff_refresh_period.max(1);
+        let mut phase = 0u32;
+        let sub_limit = V::splat(SUBSTEP_LOG_CHANGE);
+        for g in 0..groups {
+            let o = g * LANES;
+            let l1: V = input.group(o);
+            let l0: V = load(&self.input, o);
+            let dl = l1 - l0;
+            store(&mut self.input, o, l1);
+            let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
+            phase = if phase + 1 == period { 0 } else { phase + 1 };
+            if dl.abs().gt(sub_limit) != 0 {
+                self.substeps(o, p, l0.to_array(), dl.to_array(), out, counts);
+                continue;
+            }
+            let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
+                let (b, a) = self.cutoff_table.cutoff(p, l0, l1);
+                store(&mut self.beta, o, b);
+                store(&mut self.alpha, o, a);
+                (b, a)
+            } else {
+                (load(&self.beta, o), load(&self.alpha, o))
+            };
+            self.group_step(o, p, l0, l1, beta, alpha, true, out, counts);
+        }
+    }
+
+    /// Whether the group at `o` needs its cutoff recomputed for a step from `l0` to `l1`: after
+    /// a bias change (`p.cutoff_refresh_all`), or when some lane's mean intensity moved more than
+    /// [`CUTOFF_LOG_TOLERANCE`] from the intensity its cached cutoff was computed at (which it
+    /// then records). Skipping the rest saves two exponentials and a division per group.
+    #[inline(always)]
+    fn cutoff_moved<V: Lanes>(&mut self, o: usize, p: &StepParams, l0: V, l1: V) -> bool {
+        let lm = (l0 + l1) * V::splat(0.5);
+        let moved = p.cutoff_refresh_all
+            || (lm - load::<V>(&self.cutoff_log, o))
+                .abs()
+                .gt(V::splat(CUTOFF_LOG_TOLERANCE))
+                != 0;
+        if moved {
+            store(&mut self.cutoff_log, o, lm);
+        }
+        moved
+    }
+
+    /// A group whose input changes by more than [`SUBSTEP_LOG_CHANGE`]: the step cut into
+    /// sub-steps, each with its own cutoff (the cutoff follows the photocurrent).
+    #[inline(never)]
+    fn substeps(
+        &mut self,
+        o: usize,
+        p: &StepParams,
+        l0: [f32; LANES],
+        dl: [f32; LANES],
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let (l0, dl) = (f32x8::new(l0), f32x8::new(dl));
+        let max_change = dl.abs().to_array().into_iter().fold(0.0f32, f32::max);
+        counts.substepped_groups += 1;
+        let n = ((max_change / SUBSTEP_LOG_CHANGE).ceil() as usize).clamp(1, MAX_SUBSTEPS);
+        let h = p.h_us / n as f64;
+        let decay = (-h / p.kick_tau_us).exp() as f32;
+        let mut sub = StepParams {
+            h_us: h,
+            beta_bias: p.beta_bias * n as f32,
+            beta_photo: p.beta_photo * n as f32,
+            kick_decay: decay,
+            ..*p
+        };
+        for k in 0..n {
+            let a = l0 + dl * f32x8::splat(k as f32 / n as f32);
+            let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
+            sub.t0_us = p.t0_us + k as f64 * h;
+            let (beta, alpha) = cutoff(&sub, a, b);
+            self.group_step(o, &sub, a, b, beta, alpha, false, out, counts);
+            sub.kick0 *= decay;
+        }
+    }
+
+    /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`, with cutoff `beta` = τ/h
+    /// and `alpha` = e^(−h/τ); `defer` queues the scalar path for after the pass (sub-steps
+    /// cannot: the next sub-step needs its result).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn group_step<V: Lanes>(
+        &mut self,
+        o: usize,
+        p: &StepParams,
+        l0: V,
+        l1: V,
+        beta: V,
+        alpha: V,
+        defer: bool,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        let lp0: V = load(&self.lp, o);
+        let bdl = beta * (l1 - l0);
+        let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
+        store(&mut self.lp, o, lp1);
+        let on_level: V = load(&self.on_level, o);
+        let off_level: V = load(&self.off_level, o);
+        let mut bits = if p.kick0 != 0.0 {
+            // A decaying kick is largest at the step start: test both ends.
+            let c: V = load(&self.coupling, o);
+            let y0 = lp0 + c * V::splat(p.kick0);
+            let y1 = lp1 + c * V::splat(p.kick0 * p.kick_decay);
+            y0.ge(on_level) | y0.le(off_level) | y1.ge(on_level) | y1.le(off_level)
+        } else {
+            lp1.ge(on_level) | lp1.le(off_level)
+        };
+        let g = o / LANES;
+        let refractory = self.refractory_lanes[g];
+        if refractory != 0 {
+            // Refractory lanes ignore their comparators; those whose period ends in this step
+            // take the scalar path (release, then possibly new crossings).
+            let rem: V = load(&self.refr_rem_us, o);
+            let rem1 = rem - V::splat(p.h_us as f32);
+            let zero = V::splat(0.0);
+            store(&mut self.refr_rem_us, o, rem1.max(zero));
+            let release = rem1.le(zero) & refractory as u32;
+            let still = refractory as u32 & !release;
+            bits = (bits & !(refractory as u32)) | release;
+            self.refractory_lanes[g] = still as u8;
+            if bits != 0 {
+                let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+                self.lanes_events(o, p, bits, v, rem.to_array(), defer, out, counts);
+            }
+        } else if bits != 0 {
+            let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+            self.lanes_events(o, p, bits, v, [0.0; LANES], defer, out, counts);
+        }
+    }
+}
