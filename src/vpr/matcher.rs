@@ -153,28 +153,19 @@ impl Matcher {
                 for c in (0..stride).step_by(CHUNK) {
                     let end = (c + CHUNK).min(stride);
                     let qc: [&[f32]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                    // Rows in pairs (each query vector loaded once per two comparisons); the
-                    // same chunk of the next block is fetched while this one is compared.
-                    let ahead = |i: usize| next.get(i * stride + c..i * stride + end);
-                    let pairs = block.chunks(2 * stride).zip(acc.chunks_mut(2));
-                    for (p, (pair, acc)) in pairs.enumerate() {
-                        let (i, k) = (2 * p, self.kernel);
-                        if let (Some(r1), [a0, a1]) =
-                            (pair.get(stride + c..stride + end), &mut *acc)
-                        {
-                            let nx = [ahead(i).unwrap_or(&[]), ahead(i + 1).unwrap_or(&[])];
-                            let s = kernels::sad_f32_2x8_prefetch(k, [&pair[c..end], r1], qc, nx);
-                            for (a, s) in a0.iter_mut().zip(s[0]).chain(a1.iter_mut().zip(s[1])) {
-                                *a += s;
-                            }
-                        } else {
-                            let nx = ahead(i).unwrap_or(&[]);
-                            let s = kernels::sad_f32_x8_prefetch(k, &pair[c..end], qc, nx);
-                            for (a, s) in acc[0].iter_mut().zip(s) {
-                                *a += s;
-                            }
-                        }
-                    }
+                    let k = self.kernel;
+                    add_chunk_sads(
+                        Rows {
+                            block,
+                            next,
+                            stride,
+                        },
+                        c..end,
+                        qc,
+                        &mut acc,
+                        |r, q, nx| kernels::sad_f32_2x8_prefetch(k, r, q, nx),
+                        |r, q, nx| kernels::sad_f32_x8_prefetch(k, r, q, nx),
+                    );
                 }
                 for (i, acc) in acc.iter().enumerate().take(block.len() / stride) {
                     for (j, &a) in acc.iter().enumerate().take(group.len()) {
@@ -254,29 +245,19 @@ impl Matcher {
                     for c in (lo..hi).step_by(CHUNK_U8) {
                         let end = (c + CHUNK_U8).min(hi);
                         let qc: [&[u8]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                        let ahead =
-                            |i: usize| next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
-                        // Rows in pairs, as in `distances_batch`.
-                        let pairs = block.chunks(2 * stride).zip(acc[seg].chunks_mut(2));
-                        for (p, (pair, acc)) in pairs.enumerate() {
-                            let (i, k) = (2 * p, self.kernel);
-                            if let (Some(r1), [a0, a1]) =
-                                (pair.get(stride + c..stride + end), &mut *acc)
-                            {
-                                let nx = [ahead(i), ahead(i + 1)];
-                                let s =
-                                    kernels::sad_u8_2x8_prefetch(k, [&pair[c..end], r1], qc, nx);
-                                for (a, s) in a0.iter_mut().zip(s[0]).chain(a1.iter_mut().zip(s[1]))
-                                {
-                                    *a += s;
-                                }
-                            } else {
-                                let s = kernels::sad_u8_x8_prefetch(k, &pair[c..end], qc, ahead(i));
-                                for (a, s) in acc[0].iter_mut().zip(s) {
-                                    *a += s;
-                                }
-                            }
-                        }
+                        let k = self.kernel;
+                        add_chunk_sads(
+                            Rows {
+                                block,
+                                next,
+                                stride,
+                            },
+                            c..end,
+                            qc,
+                            &mut acc[seg],
+                            |r, q, nx| kernels::sad_u8_2x8_prefetch(k, r, q, nx),
+                            |r, q, nx| kernels::sad_u8_x8_prefetch(k, r, q, nx),
+                        );
                     }
                 }
                 let [z, raw] = &acc;
@@ -319,6 +300,51 @@ impl Matcher {
 }
 
 /// Where the exact raw segment of a quantised row starts (the stride when there is none).
+/// A block of padded reference rows and the data after it (to prefetch).
+struct Rows<'a, T> {
+    block: &'a [T],
+    next: &'a [T],
+    stride: usize,
+}
+
+/// Adds the SAD of columns `cols` of every row of `rows.block` against the query chunks `qc`
+/// into `acc` (one entry per row). Rows go in pairs through `pair` (each query vector loaded
+/// once per two comparisons); an odd last row goes through `one`. The same columns of the
+/// following rows (`rows.next`) are prefetched meanwhile.
+fn add_chunk_sads<T, S: Copy + std::ops::AddAssign>(
+    rows: Rows<'_, T>,
+    cols: std::ops::Range<usize>,
+    qc: [&[T]; BATCH],
+    acc: &mut [[S; BATCH]],
+    pair: impl Fn([&[T]; 2], [&[T]; BATCH], [&[T]; 2]) -> [[S; BATCH]; 2],
+    one: impl Fn(&[T], [&[T]; BATCH], &[T]) -> [S; BATCH],
+) {
+    let Rows {
+        block,
+        next,
+        stride,
+    } = rows;
+    let (c, end) = (cols.start, cols.end);
+    let ahead = |i: usize| next.get(i * stride + c..i * stride + end).unwrap_or(&[]);
+    let add = |acc: &mut [S; BATCH], s: [S; BATCH]| {
+        for (a, s) in acc.iter_mut().zip(s) {
+            *a += s;
+        }
+    };
+    for (p, (two, acc)) in block.chunks(2 * stride).zip(acc.chunks_mut(2)).enumerate() {
+        let i = 2 * p;
+        match (two.get(stride + c..stride + end), acc) {
+            (Some(r1), [a0, a1]) => {
+                let [s0, s1] = pair([&two[c..end], r1], qc, [ahead(i), ahead(i + 1)]);
+                add(a0, s0);
+                add(a1, s1);
+            }
+            (_, [a0, ..]) => add(a0, one(&two[c..end], qc, ahead(i))),
+            (_, []) => {}
+        }
+    }
+}
+
 fn split_of(db: &QuantizedDatabase) -> usize {
     db.quantizer()
         .raw_segment_start(db.dim())
