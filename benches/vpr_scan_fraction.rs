@@ -7,6 +7,15 @@
 //! the caches), with the kernel `Kernel::detect()` picks, and the batched (8-query) rates on
 //! the same databases.
 //!
+//! For the batched passes each round also measures their compute ceiling, the same pass over
+//! databases small enough to stay in L2 (32 and 64 f32, 128 and 256 u8 references; the time
+//! per reference is the difference of the two over the difference in size, so the per-call
+//! staging and quantising of the queries drops out), and reports two bounds
+//! that follow from it and from the streaming read: "overlapped", the rate if reading and
+//! computing overlapped perfectly (the slower of the two), and "serial", the rate if they did
+//! not overlap at all (the times add). Where the measured rate sits between them shows how much
+//! of the memory time the pass hides.
+//!
 //! `cargo bench --bench vpr_scan_fraction` (a bench binary, not criterion: the pairing of each
 //! scan with its own bandwidth reading is the point). `FASTSLOW_SCAN_REFS=N` changes the size.
 
@@ -25,6 +34,10 @@ use std::hint::black_box;
 use std::time::Instant;
 
 const ROUNDS: usize = 7;
+/// References of the larger in-cache database for the batched passes' compute ceiling: 1.4 MB
+/// (f32 and u8), inside this machine's 2 MB L2; the smaller one has half as many.
+const CACHED_REFS_F32: usize = 64;
+const CACHED_REFS_U8: usize = 256;
 
 /// The best streaming read of `words` this CPU has (AVX-512 with prefetch, else the portable
 /// eight-lane loop).
@@ -73,6 +86,9 @@ fn main() {
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
     let mut m = Matcher::new(kernel);
     let mut out = vec![0.0f32; n * BATCH];
+    let cached_f32 = [database(CACHED_REFS_F32 / 2), database(CACHED_REFS_F32)];
+    let cached_u8 =
+        [CACHED_REFS_U8 / 2, CACHED_REFS_U8].map(|n| database(n).quantize(Quantizer::default()));
     let (f32_bytes, u8_bytes) = (db.scan_bytes() as f64, qdb.scan_bytes() as f64);
     println!(
         "{n} references × {SEED_DESCRIPTOR_LEN} values; kernel {}; {ROUNDS} rounds, best of 3 per reading",
@@ -80,6 +96,8 @@ fn main() {
     );
     let (mut fr, mut ur, mut fb, mut ub) = (vec![], vec![], vec![], vec![]);
     let (mut f_bw, mut u_bw) = (vec![], vec![]);
+    // Per round: [measured, in-cache ceiling, overlapped bound, serial bound], M comparisons/s.
+    let (mut f_bounds, mut u_bounds) = (vec![], vec![]);
     for round in 1..=ROUNDS {
         let s_f = best_of_three(|| {
             black_box(stream_read(black_box(words_of(db.as_slice()))));
@@ -99,6 +117,21 @@ fn main() {
             m.distances_batch_quantized(&qdb, &qs, &mut out)
                 .expect("sizes match")
         });
+        let [c_f0, c_f1] = cached_f32.each_ref().map(|db| {
+            best_of_three(|| {
+                m.distances_batch(db, &qs, &mut out[..db.len() * BATCH])
+                    .expect("sizes match")
+            })
+        });
+        let [c_u0, c_u1] = cached_u8.each_ref().map(|db| {
+            best_of_three(|| {
+                m.distances_batch_quantized(db, &qs, &mut out[..db.len() * BATCH])
+                    .expect("sizes match")
+            })
+        });
+        let per_ref = |t0: f64, t1: f64, refs: usize| (t1 - t0) / (refs / 2) as f64;
+        f_bounds.push(bounds(n, b_f, per_ref(c_f0, c_f1, CACHED_REFS_F32), s_f));
+        u_bounds.push(bounds(n, b_u, per_ref(c_u0, c_u1, CACHED_REFS_U8), s_u));
         println!(
             "round {round}: f32 stream {:.2} GB/s, scan {:.2} GB/s ({:.0} %); u8 stream {:.2} GB/s, \
              scan {:.2} GB/s ({:.0} %); batch8 f32 {:.2} M, u8 {:.2} M comparisons/s",
@@ -133,4 +166,29 @@ fn main() {
     line("stream read of the u8 buffer", u_bw, 1.0, " GB/s");
     line("batch8 f32", fb, 1.0, " M comparisons/s");
     line("batch8 u8", ub, 1.0, " M comparisons/s");
+    for (name, b) in [("batch8 f32", f_bounds), ("batch8 u8", u_bounds)] {
+        let col = |i: usize| summary(b.iter().map(|r: &[f64; 4]| r[i]).collect()).0;
+        println!(
+            "{name}: in-cache ceiling {:.2} M, bounds overlapped {:.2} M / serial {:.2} M, \
+             measured {:.2} M comparisons/s (medians)",
+            col(1),
+            col(2),
+            col(3),
+            col(0)
+        );
+    }
+}
+
+/// [measured, in-cache ceiling, overlapped bound, serial bound] in M comparisons/s of a batched
+/// pass over `n` references that took `batch_s`, from its in-cache time per reference
+/// `cached_s_per_ref` and the streaming read time `stream_s` of the same database.
+fn bounds(n: usize, batch_s: f64, cached_s_per_ref: f64, stream_s: f64) -> [f64; 4] {
+    let rate = |seconds: f64| (n * BATCH) as f64 / seconds / 1e6;
+    let compute_s = cached_s_per_ref * n as f64;
+    [
+        rate(batch_s),
+        rate(compute_s),
+        rate(compute_s.max(stream_s)),
+        rate(compute_s + stream_s),
+    ]
 }
