@@ -9,11 +9,11 @@
 //! call that was the largest single cost of an event.
 
 /// Table size: 2^(j/64) for j in 0..64.
-const N: usize = 64;
+pub(crate) const N: usize = 64;
 
 /// 2^(j/N), each to within an ulp or two: the Taylor series of e^(j·ln2/N) summed from its
 /// smallest term (a `const fn`, so the table is fixed at compile time).
-const TWO_POW_J_N: [f64; N] = {
+pub(crate) const TWO_POW_J_N: [f64; N] = {
     let mut t = [0.0; N];
     let mut j = 0;
     while j < N {
@@ -41,17 +41,21 @@ const TWO_POW_J_N: [f64; N] = {
 
 /// ln 2 / N in two parts: the high part has 21 trailing zero bits, so n · high is exact for
 /// the |n| < 2^17 that arguments in [−708, 709] give.
-const LN2_N_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000) / N as f64;
-const LN2_N_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76) / N as f64;
+pub(crate) const LN2_N_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000) / N as f64;
+pub(crate) const LN2_N_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76) / N as f64;
+
+/// 1.5 · 2^52: adding it rounds to an integer held in the low mantissa bits.
+pub(crate) const SHIFT: f64 = 6_755_399_441_055_744.0;
+/// N / ln 2: x times this is x in units of ln2/N.
+pub(crate) const N_OVER_LN2: f64 = N as f64 / core::f64::consts::LN_2;
 
 /// e^x, relative error < 1e-15 for x in [−708, 709]; arguments outside are clamped to that
 /// range (the simulator only evaluates decays e^(−x) with 0 ≤ x ≤ 30 and transients).
+/// [`crate::sim::lanes64`] has the same steps on eight lanes (keep the two in step).
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
-    /// 1.5 · 2^52: adding it rounds to an integer held in the low mantissa bits.
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
     let x = x.clamp(-708.0, 709.0);
-    let t = x * (N as f64 / core::f64::consts::LN_2) + SHIFT;
+    let t = x * N_OVER_LN2 + SHIFT;
     let n_f = t - SHIFT;
     // The mantissa of t holds 2^51 + n.
     let n = (t.to_bits() & ((1 << 52) - 1)) as i64 - (1 << 51);

@@ -20,35 +20,48 @@ pub enum PassKernel {
     Portable,
     /// 256-bit AVX2 lanes (x86-64 CPUs with AVX2; elsewhere this runs the portable pass).
     Avx2,
+    /// The AVX2 pass, and the flagged pixels' event path eight pixels at a time in 512-bit
+    /// AVX-512 f64 lanes ([`crate::sim::lanes64`]; x86-64 CPUs with AVX-512F, elsewhere the
+    /// portable pass and the scalar event path).
+    Avx512,
 }
 
 impl PassKernel {
     /// The fastest kernel the running CPU supports.
     pub fn detect() -> Self {
-        if avx2_available() {
+        if avx512_available() {
+            Self::Avx512
+        } else if avx2_available() {
             Self::Avx2
         } else {
             Self::Portable
         }
     }
 
-    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2,
-    /// which then runs the portable pass).
+    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2 or
+    /// `Avx512` without AVX-512F, which then run the portable code).
     pub fn is_native(self) -> bool {
         match self {
             Self::Portable => true,
             Self::Avx2 => avx2_available(),
+            Self::Avx512 => avx512_available(),
         }
     }
 
-    /// Short name for reports: `portable` or `avx2` (`avx2-fallback` where it is not native).
+    /// Short name for reports: `portable`, `avx2` or `avx512` (`…-fallback` where it is not
+    /// native).
     pub fn name(self) -> &'static str {
-        match self {
-            Self::Portable => "portable",
-            Self::Avx2 if avx2_available() => "avx2",
-            Self::Avx2 => "avx2-fallback",
+        match (self, self.is_native()) {
+            (Self::Portable, _) => "portable",
+            (Self::Avx2, true) => "avx2",
+            (Self::Avx2, false) => "avx2-fallback",
+            (Self::Avx512, true) => "avx512",
+            (Self::Avx512, false) => "avx512-fallback",
         }
     }
+
+    /// Every kernel (for tests and benchmarks that compare them).
+    pub const ALL: [PassKernel; 3] = [Self::Portable, Self::Avx2, Self::Avx512];
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -58,6 +71,18 @@ fn avx2_available() -> bool {
 
 #[cfg(not(target_arch = "x86_64"))]
 fn avx2_available() -> bool {
+    false
+}
+
+/// AVX-512F (which implies AVX2 on every CPU that has it; checked anyway, the AVX-512 kernel
+/// runs the AVX2 pass).
+#[cfg(target_arch = "x86_64")]
+fn avx512_available() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f") && avx2_available()
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn avx512_available() -> bool {
     false
 }
 

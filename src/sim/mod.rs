@@ -25,6 +25,8 @@
 pub mod camera;
 pub mod exp;
 pub mod lanes;
+#[cfg(target_arch = "x86_64")]
+pub mod lanes64;
 pub mod noise;
 pub mod order;
 pub mod physics;
@@ -680,15 +682,18 @@ mod tests {
             portable_stats.bias_writes_applied == 1,
             "{portable_stats:?}"
         );
-        if !PassKernel::Avx2.is_native() {
-            eprintln!("no AVX2 on this CPU: only the portable kernel ran");
-            return;
+        for kernel in PassKernel::ALL[1..].iter().copied() {
+            if !kernel.is_native() {
+                eprintln!("{}: not on this CPU", kernel.name());
+                continue;
+            }
+            let (other, other_stats) = stream(kernel, &world);
+            assert_eq!(other_stats, portable_stats, "{}", kernel.name());
+            assert!(
+                other == portable,
+                "the {} stream differs from the portable one",
+                kernel.name()
+            );
         }
-        let (avx2, avx2_stats) = stream(PassKernel::Avx2, &world);
-        assert_eq!(avx2_stats, portable_stats);
-        assert!(
-            avx2 == portable,
-            "the AVX2 stream differs from the portable one"
-        );
     }
 }

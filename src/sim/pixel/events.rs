@@ -11,21 +11,21 @@ use super::{IntegratorCounts, LANES, MAX_EVENTS_PER_PIXEL_STEP, PixelState, Step
 /// and the pass never reads them again in the same step, so deferring changes nothing).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct DeferredLane {
-    q: u32,
-    lp0: f32,
-    l0: f32,
-    l1: f32,
-    beta: f32,
-    alpha: f32,
-    rem_us: f32,
+    pub(super) q: u32,
+    pub(super) lp0: f32,
+    pub(super) l0: f32,
+    pub(super) l1: f32,
+    pub(super) beta: f32,
+    pub(super) alpha: f32,
+    pub(super) rem_us: f32,
 }
 
 /// How many deferred lanes ahead the scalar path prefetches their cells.
-const PREFETCH_AHEAD: usize = 8;
+pub(super) const PREFETCH_AHEAD: usize = 8;
 
 /// Asks the cache for `value` ahead of use (no effect where there is no prefetch instruction).
 #[inline(always)]
-fn prefetch<T>(value: &T) {
+pub(super) fn prefetch<T>(value: &T) {
     #[cfg(target_arch = "x86_64")]
     {
         use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
@@ -182,31 +182,39 @@ impl PixelState {
 
 /// The exact photoreceptor trajectory of one pixel within one (sub-)step, u ∈ [0, 1] the
 /// fraction of the step: y(u) = L0 + ΔL·u − β·ΔL + a0·e^(−u/β) + kick·e^(−u·h/τ_kick).
-struct Trajectory {
-    l0: f64,
-    dl: f64,
-    beta: f64,
+pub(super) struct Trajectory {
+    pub(super) l0: f64,
+    pub(super) dl: f64,
+    pub(super) beta: f64,
     /// 1/β.
-    inv_beta: f64,
-    a0: f64,
-    kick: f64,
-    kick_rate: f64,
+    pub(super) inv_beta: f64,
+    pub(super) a0: f64,
+    pub(super) kick: f64,
+    pub(super) kick_rate: f64,
     /// e^(−1/β).
-    alpha: f64,
+    pub(super) alpha: f64,
     /// e^(−h/τ_kick).
-    kick_decay: f64,
+    pub(super) kick_decay: f64,
     /// Step length, µs.
-    h_us: f64,
+    pub(super) h_us: f64,
 }
 
 /// A Newton correction (µs) below which a crossing time is final.
-const NEWTON_DONE_US: f64 = 0.1;
+pub(super) const NEWTON_DONE_US: f64 = 0.1;
+/// Distance of the signal from a level (ln units) at which a crossing time is final.
+pub(super) const LEVEL_DONE: f64 = 1e-6;
+/// Most Newton steps of a crossing.
+pub(super) const NEWTON_STEPS: usize = 3;
+/// Decay exponent u/β beyond which e^(−u/β) (< 1e-13) is taken as 0.
+pub(super) const DECAY_NEGLIGIBLE: f64 = 30.0;
+/// Latest crossing time, as a fraction of the step (keeps an event inside its step).
+pub(super) const LAST_CROSSING_U: f64 = 1.0 - 1e-9;
 
 impl Trajectory {
     /// The trajectory of a lane with output `lp0` at the step start, input from `l0` to `l1`,
     /// cutoff `beta` = τ/h and `alpha` = e^(−1/β), transient coupling `coupling`.
     #[inline]
-    fn of_lane(
+    pub(super) fn of_lane(
         p: &StepParams,
         lp0: f32,
         l0: f32,
@@ -238,7 +246,7 @@ impl Trajectory {
     fn y(&self, u: f64) -> f64 {
         let x = u * self.inv_beta;
         // e^(−x) below 1e-13 changes nothing a threshold can see.
-        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
+        let decay = if x > DECAY_NEGLIGIBLE { 0.0 } else { exp(-x) };
         let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         if self.kick != 0.0 {
             v += self.kick * exp(-u * self.kick_rate);
@@ -256,7 +264,7 @@ impl Trajectory {
     #[inline]
     fn y_and_slope(&self, u: f64) -> (f64, f64) {
         let x = u * self.inv_beta;
-        let decay = if x > 30.0 { 0.0 } else { exp(-x) };
+        let decay = if x > DECAY_NEGLIGIBLE { 0.0 } else { exp(-x) };
         let mut v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         let mut d = self.dl - self.a0 * self.inv_beta * decay;
         if self.kick != 0.0 {
@@ -279,10 +287,10 @@ impl Trajectory {
             return lo;
         }
         let mut u = (lo + (1.0 - lo) * (-fa) / (fb - fa)).clamp(lo, 1.0);
-        for _ in 0..3 {
+        for _ in 0..NEWTON_STEPS {
             let (v, d) = self.y_and_slope(u);
             let f = v - level;
-            if f.abs() < 1e-6 || d == 0.0 {
+            if f.abs() < LEVEL_DONE || d == 0.0 {
                 break;
             }
             let newton = f / d;
@@ -297,6 +305,6 @@ impl Trajectory {
                 break;
             }
         }
-        u.clamp(lo, 1.0 - 1e-9)
+        u.clamp(lo, LAST_CROSSING_U)
     }
 }

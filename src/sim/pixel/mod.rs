@@ -21,6 +21,8 @@
 
 mod cutoff;
 mod events;
+#[cfg(target_arch = "x86_64")]
+mod events_avx512;
 mod pass;
 #[cfg(test)]
 mod tests;

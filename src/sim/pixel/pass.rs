@@ -43,13 +43,20 @@ impl PixelState {
         };
         match kernel {
             #[cfg(target_arch = "x86_64")]
-            PassKernel::Avx2 if kernel.is_native() => {
-                // SAFETY: `is_native` checked that the CPU has AVX2.
+            PassKernel::Avx2 | PassKernel::Avx512 if kernel.is_native() => {
+                // SAFETY: `is_native` checked that the CPU has AVX2 (AVX-512F implies it).
                 unsafe { self.pass_avx2(p, input, out, counts) }
             }
             _ => self.pass::<f32x8, S>(p, input, out, counts),
         }
-        self.run_deferred(p, out, counts);
+        match kernel {
+            #[cfg(target_arch = "x86_64")]
+            PassKernel::Avx512 if kernel.is_native() => {
+                // SAFETY: `is_native` checked that the CPU has AVX-512F.
+                unsafe { self.run_deferred_avx512(p, out, counts) }
+            }
+            _ => self.run_deferred(p, out, counts),
+        }
     }
 
     /// [`PixelState::pass`] compiled for AVX2.

@@ -21,8 +21,9 @@ fn flat(l: f32, theta: f64) -> PixelState {
     s
 }
 
-/// One step of `s` with input `next`, by the portable kernel and (where the CPU has it) the
-/// AVX2 kernel on a copy, which must agree bit for bit.
+/// One step of `s` with input `next`, by the portable kernel and (where the CPU has them) the
+/// AVX2 and AVX-512 kernels on copies, which must agree bit for bit (the events after the
+/// step's sort: the AVX-512 event path emits a step's events in another order).
 fn step_both(
     s: &mut PixelState,
     p: &StepParams,
@@ -30,27 +31,52 @@ fn step_both(
     out: &mut Vec<Event>,
     c: &mut IntegratorCounts,
 ) {
-    let mut twin = (PassKernel::Avx2.is_native()).then(|| (s.clone(), out.clone(), *c));
+    let twins: Vec<_> = PassKernel::ALL[1..]
+        .iter()
+        .filter(|k| k.is_native())
+        .map(|&k| (k, s.clone(), out.clone(), *c))
+        .collect();
+    let before = out.len();
     s.step(p, PassKernel::Portable, &mut SliceInput(next), out, c);
-    if let Some((mut t, mut t_out, mut t_c)) = twin.take() {
-        t.step(
-            p,
-            PassKernel::Avx2,
-            &mut SliceInput(next),
-            &mut t_out,
-            &mut t_c,
+    let sorted = |v: &[Event]| {
+        let mut v = v.to_vec();
+        v.sort_unstable_by_key(|e| (e.t_us, e.y, e.x, e.polarity as u8));
+        v
+    };
+    for (kernel, mut t, mut t_out, mut t_c) in twins {
+        t.step(p, kernel, &mut SliceInput(next), &mut t_out, &mut t_c);
+        assert_eq!(&t_out[..before], &out[..before]);
+        assert_eq!(
+            sorted(&t_out[before..]),
+            sorted(&out[before..]),
+            "events of {}",
+            kernel.name()
         );
-        assert_eq!(&t_out, out, "events of the two kernels");
-        assert_eq!(t_c, *c);
-        for (a, b) in [
-            (&t.lp, &s.lp),
-            (&t.on_level, &s.on_level),
-            (&t.beta, &s.beta),
-        ] {
-            assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()));
-        }
-        assert_eq!(t.cells, s.cells);
+        assert_eq!(t_c, *c, "{}", kernel.name());
+        assert_same_state(&t, s, kernel);
     }
+}
+
+/// Every field of two states agrees bit for bit.
+fn assert_same_state(a: &PixelState, b: &PixelState, kernel: PassKernel) {
+    for (x, y) in [
+        (&a.lp, &b.lp),
+        (&a.input, &b.input),
+        (&a.on_level, &b.on_level),
+        (&a.off_level, &b.off_level),
+        (&a.refr_rem_us, &b.refr_rem_us),
+        (&a.beta, &b.beta),
+        (&a.alpha, &b.alpha),
+        (&a.cutoff_log, &b.cutoff_log),
+    ] {
+        assert!(
+            x.iter().zip(y).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "{}",
+            kernel.name()
+        );
+    }
+    assert_eq!(a.refractory_lanes, b.refractory_lanes, "{}", kernel.name());
+    assert_eq!(a.cells, b.cells, "{}", kernel.name());
 }
 
 /// Step parameters of a photoreceptor with cutoff `f_bias_hz`, no transient.
@@ -257,4 +283,46 @@ fn cached_cutoff_is_kept_only_while_the_intensity_stays_within_tolerance() {
         "lane of a moved group"
     );
     assert!(s.beta[8] < s.beta[0], "brighter is faster");
+}
+
+#[test]
+fn event_paths_agree_on_releases_kicks_repeats_and_the_cap() {
+    // A mix that exercises every branch of the event path: pixels with tiny thresholds and no
+    // refractory period (hundreds of crossings in a step: the per-step cap), pixels released
+    // from a refractory period inside the step, ramps of both signs, and a decaying kick.
+    let mut s = flat(5.0, 0.2);
+    s.set_refractory(700.0, 50.0);
+    for q in 0..PIXELS {
+        s.coupling[q] = 0.5 + (q % 5) as f32 * 0.25;
+        let r = s.cells[q].reference;
+        match q % 11 {
+            0 if q < 2000 => {
+                let c = &mut s.cells[q];
+                (c.refractory_us, c.theta_on, c.theta_off) = (0.0, 5e-4, 5e-4);
+                s.set_reference(q, r, 0.0);
+            }
+            1 | 2 => s.set_reference(q, 0.05, 300.0 + (q % 13) as f32 * 100.0),
+            3 => s.set_reference(q, r + 0.19, 0.0),
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    let mut c = IntegratorCounts::default();
+    let mut next = s.input.clone();
+    for k in 0..6 {
+        let mut p = params(1000.0, 400.0);
+        p.t0_us = k as f64 * 1000.0;
+        p.beta_photo = 3.0;
+        if k == 2 {
+            p.kick0 = 0.08;
+            p.kick_tau_us = 1500.0;
+            p.kick_decay = (-1000.0f64 / 1500.0).exp() as f32;
+        }
+        for (q, v) in next.iter_mut().enumerate() {
+            *v += ((q % 9) as f32 - 4.0) * 0.05;
+        }
+        step_both(&mut s, &p, &next, &mut out, &mut c);
+    }
+    assert!(c.capped > 0, "{c:?}");
+    assert!(out.len() > PIXELS, "{} events", out.len());
 }

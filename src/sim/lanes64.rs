@@ -1,0 +1,360 @@
+//! Eight f64 lanes in one AVX-512 register, for the event path's crossing-time solver
+//! (`pixel/events_avx512.rs`), which runs eight flagged pixels at once instead of one after
+//! the other: the solver is a chain of dependent divisions and exponentials, so eight
+//! independent chains side by side cost little more than one.
+//!
+//! Every operation is the IEEE operation the scalar path performs (no fused multiply-add, the
+//! same order of operations, Rust's `min`/`max`/`clamp` conventions), and [`exp`] is
+//! [`crate::sim::exp::exp`] step for step, so results are bit-identical to the scalar path;
+//! the unit tests here and in `pixel/tests.rs` check that.
+//!
+//! Every method is `#[inline(always)]` and only ever runs inlined into a function compiled with
+//! `#[target_feature(enable = "avx512f")]` that its caller reaches after
+//! `is_x86_feature_detected!("avx512f")` ([`crate::sim::lanes::PassKernel::is_native`]); that
+//! is the safety argument of every `unsafe` block here.
+
+use core::arch::x86_64::*;
+use core::ops::{Add, Div, Mul, Neg, Sub};
+
+use super::exp::{LN2_N_HI, LN2_N_LO, N, N_OVER_LN2, SHIFT, TWO_POW_J_N};
+
+/// A set of lanes: bit `i` = lane `i`.
+pub type Mask = u8;
+
+/// Eight f64 lanes. Construct only inside AVX-512 code (see the module doc).
+#[derive(Clone, Copy, Debug)]
+pub struct F64x8(__m512d);
+
+impl Add for F64x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn add(self, rhs: Self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_add_pd(self.0, rhs.0) })
+    }
+}
+
+impl Sub for F64x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn sub(self, rhs: Self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_sub_pd(self.0, rhs.0) })
+    }
+}
+
+impl Mul for F64x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn mul(self, rhs: Self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_mul_pd(self.0, rhs.0) })
+    }
+}
+
+impl Div for F64x8 {
+    type Output = Self;
+    #[inline(always)]
+    fn div(self, rhs: Self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_div_pd(self.0, rhs.0) })
+    }
+}
+
+impl Neg for F64x8 {
+    type Output = Self;
+    /// Flips the sign bit, as scalar negation does (`0 − x` would differ at ±0).
+    #[inline(always)]
+    fn neg(self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe {
+            _mm512_castsi512_pd(_mm512_xor_si512(
+                _mm512_castpd_si512(self.0),
+                _mm512_set1_epi64(i64::MIN),
+            ))
+        })
+    }
+}
+
+impl F64x8 {
+    /// All lanes `x`.
+    #[inline(always)]
+    pub fn splat(x: f64) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_set1_pd(x) })
+    }
+
+    /// Lanes from an array.
+    #[inline(always)]
+    pub fn new(v: [f64; 8]) -> Self {
+        // SAFETY: AVX-512 code only; `v` is 8 readable f64 (unaligned load).
+        Self(unsafe { _mm512_loadu_pd(v.as_ptr()) })
+    }
+
+    /// Lanes as an array.
+    #[inline(always)]
+    pub fn to_array(self) -> [f64; 8] {
+        let mut a = [0f64; 8];
+        // SAFETY: AVX-512 code only; `a` is 8 writable f64 (unaligned store).
+        unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
+        a
+    }
+
+    /// Lanes where `self < rhs` (false where either is NaN, as for scalars).
+    #[inline(always)]
+    pub fn lt(self, rhs: Self) -> Mask {
+        // SAFETY: AVX-512 code only (module doc).
+        unsafe { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, rhs.0) }
+    }
+
+    /// Lanes where `self > rhs`.
+    #[inline(always)]
+    pub fn gt(self, rhs: Self) -> Mask {
+        // SAFETY: AVX-512 code only (module doc).
+        unsafe { _mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, rhs.0) }
+    }
+
+    /// Lanes where `self ≥ rhs`.
+    #[inline(always)]
+    pub fn ge(self, rhs: Self) -> Mask {
+        // SAFETY: AVX-512 code only (module doc).
+        unsafe { _mm512_cmp_pd_mask::<_CMP_GE_OQ>(self.0, rhs.0) }
+    }
+
+    /// Lanes where `self ≤ rhs`.
+    #[inline(always)]
+    pub fn le(self, rhs: Self) -> Mask {
+        // SAFETY: AVX-512 code only (module doc).
+        unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, rhs.0) }
+    }
+
+    /// Lanes where `self == rhs`.
+    #[inline(always)]
+    pub fn eq(self, rhs: Self) -> Mask {
+        // SAFETY: AVX-512 code only (module doc).
+        unsafe { _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(self.0, rhs.0) }
+    }
+
+    /// Lanes that are NaN.
+    #[inline(always)]
+    pub fn is_nan(self) -> Mask {
+        // SAFETY: AVX-512 code only (module doc).
+        unsafe { _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(self.0, self.0) }
+    }
+
+    /// Lanes that are finite (`f64::is_finite`).
+    #[inline(always)]
+    pub fn is_finite(self) -> Mask {
+        self.abs().lt(Self::splat(f64::INFINITY))
+    }
+
+    /// `a` in the lanes of `m`, `b` elsewhere.
+    #[inline(always)]
+    pub fn select(m: Mask, a: Self, b: Self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_mask_blend_pd(m, b.0, a.0) })
+    }
+
+    /// |x| (clears the sign bit, as `f64::abs`).
+    #[inline(always)]
+    pub fn abs(self) -> Self {
+        // SAFETY: AVX-512 code only (module doc).
+        Self(unsafe { _mm512_abs_pd(self.0) })
+    }
+
+    /// `f64::min` per lane: a NaN lane of either side gives the other side; between equal
+    /// values (±0) `self`, as the x86-64 lowering of `f64::min` does (a unit test checks it).
+    #[inline(always)]
+    pub fn min(self, rhs: Self) -> Self {
+        let m = Self::select(rhs.lt(self), rhs, self);
+        Self::select(self.is_nan(), rhs, m)
+    }
+
+    /// `f64::max` per lane, with the conventions of [`F64x8::min`].
+    #[inline(always)]
+    pub fn max(self, rhs: Self) -> Self {
+        let m = Self::select(rhs.gt(self), rhs, self);
+        Self::select(self.is_nan(), rhs, m)
+    }
+
+    /// `f64::clamp` per lane for `lo ≤ hi` (NaN stays NaN); the caller checks `lo ≤ hi`,
+    /// which the scalar `clamp` asserts.
+    #[inline(always)]
+    pub fn clamp(self, lo: Self, hi: Self) -> Self {
+        let x = Self::select(self.lt(lo), lo, self);
+        Self::select(x.gt(hi), hi, x)
+    }
+}
+
+/// [`crate::sim::exp::exp`] on eight lanes, bit for bit: the same reduction, polynomial and
+/// table in the same order.
+#[inline(always)]
+pub fn exp(x: F64x8) -> F64x8 {
+    let s = F64x8::splat;
+    let x = x.clamp(s(-708.0), s(709.0));
+    let t = x * s(N_OVER_LN2) + s(SHIFT);
+    let n_f = t - s(SHIFT);
+    let r = (x - n_f * s(LN2_N_HI)) - n_f * s(LN2_N_LO);
+    let r2 = r * r;
+    let p = ((s(1.0) + r) + r2 * (s(0.5) + r * s(1.0 / 6.0)))
+        + (r2 * r2) * (s(1.0 / 24.0) + r * s(1.0 / 120.0));
+    // SAFETY: AVX-512 code only (module doc); the gather reads TWO_POW_J_N[j] with
+    // j = n & (N − 1) < N, inside the table.
+    unsafe {
+        // The mantissa of t holds 2^51 + n.
+        let n = _mm512_sub_epi64(
+            _mm512_and_si512(_mm512_castpd_si512(t.0), _mm512_set1_epi64((1 << 52) - 1)),
+            _mm512_set1_epi64(1 << 51),
+        );
+        let j = _mm512_and_si512(n, _mm512_set1_epi64(N as i64 - 1));
+        let k = _mm512_srai_epi64::<6>(n);
+        let scale = F64x8(_mm512_castsi512_pd(_mm512_slli_epi64::<52>(
+            _mm512_add_epi64(k, _mm512_set1_epi64(1023)),
+        )));
+        let table = F64x8(_mm512_i64gather_pd::<8>(j, TWO_POW_J_N.as_ptr()));
+        table * p * scale
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::hint::black_box;
+
+    fn avx512() -> bool {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn lanes_ops(a: [f64; 8], b: [f64; 8]) -> Vec<u64> {
+        let (x, y) = (F64x8::new(a), F64x8::new(b));
+        let mut r = Vec::new();
+        for v in [
+            x + y,
+            x - y,
+            x * y,
+            x / y,
+            -x,
+            x.abs(),
+            x.min(y),
+            x.max(y),
+            x.clamp(F64x8::splat(-1.0), F64x8::splat(2.0)),
+            exp(x),
+            exp(-x.abs() * F64x8::splat(9.0)),
+        ] {
+            r.extend(v.to_array().map(f64::to_bits));
+        }
+        r.extend(
+            [
+                x.lt(y),
+                x.gt(y),
+                x.ge(y),
+                x.le(y),
+                x.eq(y),
+                x.is_nan(),
+                x.is_finite(),
+            ]
+            .map(u64::from),
+        );
+        r.extend(
+            F64x8::select(0b1010_0110, x, y)
+                .to_array()
+                .map(f64::to_bits),
+        );
+        r
+    }
+
+    /// The same operations as [`lanes_ops`], one lane at a time with scalar f64.
+    fn scalar_ops(a: [f64; 8], b: [f64; 8]) -> Vec<u64> {
+        let e = crate::sim::exp::exp;
+        let lanes = |f: &dyn Fn(f64, f64) -> f64| -> [u64; 8] {
+            core::array::from_fn(|i| f(black_box(a[i]), black_box(b[i])).to_bits())
+        };
+        let mask = |f: &dyn Fn(f64, f64) -> bool| -> u64 {
+            (0..8).map(|i| (f(a[i], b[i]) as u64) << i).sum()
+        };
+        let mut r = Vec::new();
+        for v in [
+            lanes(&|x, y| x + y),
+            lanes(&|x, y| x - y),
+            lanes(&|x, y| x * y),
+            lanes(&|x, y| x / y),
+            lanes(&|x, _| -x),
+            lanes(&|x, _| x.abs()),
+            lanes(&|x, y| x.min(y)),
+            lanes(&|x, y| x.max(y)),
+            lanes(&|x, _| x.clamp(-1.0, 2.0)),
+            lanes(&|x, _| e(x)),
+            lanes(&|x, _| e(-x.abs() * 9.0)),
+        ] {
+            r.extend(v);
+        }
+        r.extend([
+            mask(&|x, y| x < y),
+            mask(&|x, y| x > y),
+            mask(&|x, y| x >= y),
+            mask(&|x, y| x <= y),
+            mask(&|x, y| x == y),
+            mask(&|x, _| x.is_nan()),
+            mask(&|x, _| x.is_finite()),
+        ]);
+        r.extend((0..8).map(|i| {
+            if 0b1010_0110 >> i & 1 == 1 {
+                a[i]
+            } else {
+                b[i]
+            }
+            .to_bits()
+        }));
+        r
+    }
+
+    #[test]
+    fn avx512_lanes_are_bit_identical_to_scalar_f64() {
+        if !avx512() {
+            eprintln!("no AVX-512 on this CPU: nothing to compare");
+            return;
+        }
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            1e-310,
+            -707.5,
+            708.7,
+            -1e4,
+            1e4,
+            30.0,
+            2.0,
+        ];
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut draw = |k: usize| -> [f64; 8] {
+            core::array::from_fn(|i| {
+                x = x
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                if (k + i).is_multiple_of(4) {
+                    special[(x >> 33) as usize % special.len()]
+                } else {
+                    ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 80.0
+                }
+            })
+        };
+        for k in 0..2000 {
+            let (a, b) = (draw(k), draw(k + 1));
+            // SAFETY: AVX-512 checked above.
+            let got = unsafe { lanes_ops(a, b) };
+            assert_eq!(got, scalar_ops(a, b), "{a:?} {b:?}");
+        }
+        // ±0 in both orders, NaN on either side.
+        for (p, q) in [(0.0, -0.0), (-0.0, 0.0), (f64::NAN, 1.0), (1.0, f64::NAN)] {
+            let (a, b) = ([p; 8], [q; 8]);
+            // SAFETY: AVX-512 checked above.
+            assert_eq!(unsafe { lanes_ops(a, b) }, scalar_ops(a, b), "{p} {q}");
+        }
+    }
+}
