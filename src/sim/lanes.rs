@@ -135,6 +135,15 @@ pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = S
     const HAS_GATHER: bool;
     /// `table[idx]` per lane; a lane whose index is outside `table` reads 0.
     fn gather(table: &[f32], idx: Self::Int) -> Self;
+    /// `(table[idx], table[idx + 1])` per lane, as two [`Lanes::gather`]s give them (0 outside
+    /// `table`).
+    #[inline(always)]
+    fn gather_pair(table: &[f32], idx: Self::Int) -> (Self, Self) {
+        (
+            Self::gather(table, idx),
+            Self::gather(table, Self::int_add(idx, Self::int_splat(1))),
+        )
+    }
 }
 
 /// Bitmask of all eight lanes.
@@ -425,6 +434,45 @@ mod avx2 {
                 ))
             }
         }
+        /// Where every lane's pair lies in the 16 elements from lane 0's index (the common case
+        /// of the scene lookup: neighbouring slots read neighbouring texels), two loads and
+        /// four in-register permutes instead of two gathers, each of which costs eight loads;
+        /// otherwise the gathers.
+        #[inline(always)]
+        fn gather_pair(table: &[f32], idx: __m256i) -> (Self, Self) {
+            // SAFETY: AVX2 code only. The two loads read table[first..first + 16], inside
+            // `table` by the check before them.
+            unsafe {
+                let first = _mm256_cvtsi256_si32(idx);
+                let d = _mm256_sub_epi32(idx, _mm256_set1_epi32(first));
+                // Every lane at offset 0..=14 from lane 0, so it and its neighbour are in the
+                // window.
+                let outside = _mm256_or_si256(
+                    _mm256_cmpgt_epi32(d, _mm256_set1_epi32(14)),
+                    _mm256_cmpgt_epi32(_mm256_setzero_si256(), d),
+                );
+                let fits = usize::try_from(first)
+                    .is_ok_and(|f| f.checked_add(16).is_some_and(|end| end <= table.len()));
+                if !fits || _mm256_testz_si256(outside, outside) == 0 {
+                    return (
+                        Self::gather(table, idx),
+                        Self::gather(table, _mm256_add_epi32(idx, _mm256_set1_epi32(1))),
+                    );
+                }
+                let lo = _mm256_loadu_ps(table.as_ptr().add(first as usize));
+                let hi = _mm256_loadu_ps(table.as_ptr().add(first as usize + 8));
+                // A permute uses the low 3 bits of each offset; offsets 8..=15 take `hi`.
+                let pick = |d: __m256i| {
+                    let from_hi = _mm256_castsi256_ps(_mm256_cmpgt_epi32(d, _mm256_set1_epi32(7)));
+                    Self(_mm256_blendv_ps(
+                        _mm256_permutevar8x32_ps(lo, d),
+                        _mm256_permutevar8x32_ps(hi, d),
+                        from_hi,
+                    ))
+                };
+                (pick(d), pick(_mm256_add_epi32(d, _mm256_set1_epi32(1))))
+            }
+        }
     }
 }
 
@@ -531,6 +579,31 @@ mod tests {
             );
         }
         r.extend(V::gather(&[], V::int_splat(0)).to_array().map(f32::to_bits));
+        // Pairs: inside one window (in and out of order), spread wider, at the table's ends,
+        // outside it.
+        for idx in [
+            [3, 4, 4, 5, 9, 12, 16, 17],
+            [10, 8, 11, 24, 9, 10, 23, 12],
+            [0, 14, 1, 2, 3, 13, 7, 0],
+            [0, 15, 1, 2, 3, 13, 7, 0],
+            [24, 25, 26, 30, 31, 32, 38, 38],
+            [25, 26, 27, 30, 31, 32, 38, 39],
+            [30, 31, 32, 36, 37, 38, 39, 40],
+            [-1, 0, 1, 2, 3, 4, 5, 6],
+            [0, 1, 39, 40, -1, i32::MIN, i32::MAX, 17],
+            V::int_to_array(i),
+        ] {
+            let (a, b) = V::gather_pair(&table, V::load_int(&idx));
+            r.extend(a.to_array().map(f32::to_bits));
+            r.extend(b.to_array().map(f32::to_bits));
+        }
+        let (a, b) = V::gather_pair(&table[..12], V::int_splat(2));
+        r.extend(
+            a.to_array()
+                .into_iter()
+                .chain(b.to_array())
+                .map(f32::to_bits),
+        );
         r
     }
 

@@ -177,8 +177,7 @@ impl SceneSampler {
         let i0 = u.trunc_int();
         let f = u - V::int_to_float(i0);
         let k = V::int_add(V::load_uint_bits(lanes::lanes_of(&self.base, o)), i0);
-        let a = V::gather(&self.tex, k);
-        let b = V::gather(&self.tex, V::int_add(k, V::int_splat(1)));
+        let (a, b) = V::gather_pair(&self.tex, k);
         (b - a).mul_add(f, a) + V::splat(offset)
     }
 
