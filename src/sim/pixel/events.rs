@@ -78,10 +78,11 @@ impl PixelState {
         counts: &mut IntegratorCounts,
     ) {
         let [lp0, l0, l1, beta, alpha] = v;
-        for lane in 0..LANES {
-            if bits & (1 << lane) == 0 {
-                continue;
-            }
+        // Set bits only: a test per lane would be a branch the predictor cannot learn.
+        let mut rest = bits & ((1 << LANES) - 1);
+        while rest != 0 {
+            let lane = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
             let d = DeferredLane {
                 q: (o + lane) as u32,
                 lp0: lp0[lane],

@@ -283,13 +283,10 @@ impl PixelState {
         self.on_level[q] = reference + c.theta_on;
         self.off_level[q] = reference - c.theta_off;
         self.refr_rem_us[q] = refr_rem_us;
-        let bit = 1u8 << (q % LANES);
+        // Branch-free: whether a pixel ends its step refractory is not predictable.
+        let lane = q % LANES;
         let flags = &mut self.refractory_lanes[q / LANES];
-        if refr_rem_us > 0.0 {
-            *flags |= bit;
-        } else {
-            *flags &= !bit;
-        }
+        *flags = (*flags & !(1u8 << lane)) | (u8::from(refr_rem_us > 0.0) << lane);
     }
 
     /// Applies nominal thresholds (ln units) plus each pixel's mismatch.
