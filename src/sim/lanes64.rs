@@ -1,7 +1,8 @@
-//! Eight f64 lanes in one AVX-512 register, for the event path's crossing-time solver
-//! (`pixel/events_avx512.rs`), which runs eight flagged pixels at once instead of one after
-//! the other: the solver is a chain of dependent divisions and exponentials, so eight
-//! independent chains side by side cost little more than one.
+//! f64 lanes in AVX-512 registers for the event path's crossing-time solver
+//! (`pixel/events_avx512.rs`), which runs many flagged pixels at once instead of one after the
+//! other: the solver is a chain of dependent divisions and exponentials, so independent chains
+//! side by side cost little more than one. [`F64x8`] is one register; [`F64x16`] two, whose
+//! independent halves keep the core busy while either waits for a division.
 //!
 //! Every operation is the IEEE operation the scalar path performs (no fused multiply-add, the
 //! same order of operations, Rust's `min`/`max`/`clamp` conventions), and [`exp`] is
@@ -19,7 +20,74 @@ use core::ops::{Add, Div, Mul, Neg, Sub};
 use super::exp::{LN2_N_HI, LN2_N_LO, N, N_OVER_LN2, SHIFT, TWO_POW_J_N};
 
 /// A set of lanes: bit `i` = lane `i`.
-pub type Mask = u8;
+pub type Mask = u32;
+
+/// f64 lanes: what the vector event path needs. Comparisons give the [`Mask`] of lanes where
+/// they hold (false where either side is NaN, as for scalars).
+pub trait F64Lanes:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// Number of lanes (≤ 32).
+    const LANES: usize;
+    /// All lanes `x`.
+    fn splat(x: f64) -> Self;
+    /// Lanes from the first [`F64Lanes::LANES`] values of `v`.
+    fn from_slice(v: &[f64]) -> Self;
+    /// Lanes into the first [`F64Lanes::LANES`] values of `v`.
+    fn write_to(self, v: &mut [f64]);
+    /// `self < rhs`.
+    fn lt(self, rhs: Self) -> Mask;
+    /// `self > rhs`.
+    fn gt(self, rhs: Self) -> Mask;
+    /// `self ≥ rhs`.
+    fn ge(self, rhs: Self) -> Mask;
+    /// `self ≤ rhs`.
+    fn le(self, rhs: Self) -> Mask;
+    /// `self == rhs`.
+    fn eq(self, rhs: Self) -> Mask;
+    /// Lanes that are NaN.
+    fn is_nan(self) -> Mask;
+    /// `a` in the lanes of `m`, `b` elsewhere.
+    fn select(m: Mask, a: Self, b: Self) -> Self;
+    /// |x| (clears the sign bit, as `f64::abs`).
+    fn abs(self) -> Self;
+    /// [`crate::sim::exp::exp`] per lane, bit for bit.
+    fn exp(self) -> Self;
+
+    /// Lanes that are finite (`f64::is_finite`).
+    #[inline(always)]
+    fn is_finite(self) -> Mask {
+        self.abs().lt(Self::splat(f64::INFINITY))
+    }
+
+    /// `f64::min` per lane: a NaN lane of either side gives the other side; between equal
+    /// values (±0) `self`, as the x86-64 lowering of `f64::min` does (a unit test checks it).
+    #[inline(always)]
+    fn min(self, rhs: Self) -> Self {
+        let m = Self::select(rhs.lt(self), rhs, self);
+        Self::select(self.is_nan(), rhs, m)
+    }
+
+    /// `f64::max` per lane, with the conventions of [`F64Lanes::min`].
+    #[inline(always)]
+    fn max(self, rhs: Self) -> Self {
+        let m = Self::select(rhs.gt(self), rhs, self);
+        Self::select(self.is_nan(), rhs, m)
+    }
+
+    /// `f64::clamp` per lane for `lo ≤ hi` (NaN stays NaN); the caller checks `lo ≤ hi`,
+    /// which the scalar `clamp` asserts.
+    #[inline(always)]
+    fn clamp(self, lo: Self, hi: Self) -> Self {
+        let x = Self::select(self.lt(lo), lo, self);
+        Self::select(x.gt(hi), hi, x)
+    }
+}
 
 /// Eight f64 lanes. Construct only inside AVX-512 code (see the module doc).
 #[derive(Clone, Copy, Debug)]
@@ -76,120 +144,163 @@ impl Neg for F64x8 {
     }
 }
 
-impl F64x8 {
-    /// All lanes `x`.
+impl F64Lanes for F64x8 {
+    const LANES: usize = 8;
     #[inline(always)]
-    pub fn splat(x: f64) -> Self {
+    fn splat(x: f64) -> Self {
         // SAFETY: AVX-512 code only (module doc).
         Self(unsafe { _mm512_set1_pd(x) })
     }
-
-    /// Lanes from an array.
     #[inline(always)]
-    pub fn new(v: [f64; 8]) -> Self {
+    fn from_slice(v: &[f64]) -> Self {
+        let v = &v[..8];
         // SAFETY: AVX-512 code only; `v` is 8 readable f64 (unaligned load).
         Self(unsafe { _mm512_loadu_pd(v.as_ptr()) })
     }
-
-    /// Lanes as an array.
     #[inline(always)]
-    pub fn to_array(self) -> [f64; 8] {
-        let mut a = [0f64; 8];
-        // SAFETY: AVX-512 code only; `a` is 8 writable f64 (unaligned store).
-        unsafe { _mm512_storeu_pd(a.as_mut_ptr(), self.0) };
-        a
+    fn write_to(self, v: &mut [f64]) {
+        let v = &mut v[..8];
+        // SAFETY: AVX-512 code only; `v` is 8 writable f64 (unaligned store).
+        unsafe { _mm512_storeu_pd(v.as_mut_ptr(), self.0) }
     }
-
-    /// Lanes where `self < rhs` (false where either is NaN, as for scalars).
     #[inline(always)]
-    pub fn lt(self, rhs: Self) -> Mask {
+    fn lt(self, rhs: Self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, rhs.0) }
+        unsafe { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, rhs.0) }.into()
     }
-
-    /// Lanes where `self > rhs`.
     #[inline(always)]
-    pub fn gt(self, rhs: Self) -> Mask {
+    fn gt(self, rhs: Self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, rhs.0) }
+        unsafe { _mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, rhs.0) }.into()
     }
-
-    /// Lanes where `self ≥ rhs`.
     #[inline(always)]
-    pub fn ge(self, rhs: Self) -> Mask {
+    fn ge(self, rhs: Self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_GE_OQ>(self.0, rhs.0) }
+        unsafe { _mm512_cmp_pd_mask::<_CMP_GE_OQ>(self.0, rhs.0) }.into()
     }
-
-    /// Lanes where `self ≤ rhs`.
     #[inline(always)]
-    pub fn le(self, rhs: Self) -> Mask {
+    fn le(self, rhs: Self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, rhs.0) }
+        unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, rhs.0) }.into()
     }
-
-    /// Lanes where `self == rhs`.
     #[inline(always)]
-    pub fn eq(self, rhs: Self) -> Mask {
+    fn eq(self, rhs: Self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(self.0, rhs.0) }
+        unsafe { _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(self.0, rhs.0) }.into()
     }
-
-    /// Lanes that are NaN.
     #[inline(always)]
-    pub fn is_nan(self) -> Mask {
+    fn is_nan(self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(self.0, self.0) }
+        unsafe { _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(self.0, self.0) }.into()
     }
-
-    /// Lanes that are finite (`f64::is_finite`).
     #[inline(always)]
-    pub fn is_finite(self) -> Mask {
-        self.abs().lt(Self::splat(f64::INFINITY))
-    }
-
-    /// `a` in the lanes of `m`, `b` elsewhere.
-    #[inline(always)]
-    pub fn select(m: Mask, a: Self, b: Self) -> Self {
+    fn select(m: Mask, a: Self, b: Self) -> Self {
         // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_mask_blend_pd(m, b.0, a.0) })
+        Self(unsafe { _mm512_mask_blend_pd(m as u8, b.0, a.0) })
     }
-
-    /// |x| (clears the sign bit, as `f64::abs`).
     #[inline(always)]
-    pub fn abs(self) -> Self {
+    fn abs(self) -> Self {
         // SAFETY: AVX-512 code only (module doc).
         Self(unsafe { _mm512_abs_pd(self.0) })
     }
-
-    /// `f64::min` per lane: a NaN lane of either side gives the other side; between equal
-    /// values (±0) `self`, as the x86-64 lowering of `f64::min` does (a unit test checks it).
     #[inline(always)]
-    pub fn min(self, rhs: Self) -> Self {
-        let m = Self::select(rhs.lt(self), rhs, self);
-        Self::select(self.is_nan(), rhs, m)
+    fn exp(self) -> Self {
+        exp8(self)
     }
+}
 
-    /// `f64::max` per lane, with the conventions of [`F64x8::min`].
+/// Sixteen f64 lanes in two AVX-512 registers (lanes 0..8 in the first). Construct only inside
+/// AVX-512 code (see the module doc).
+#[derive(Clone, Copy, Debug)]
+pub struct F64x16(F64x8, F64x8);
+
+macro_rules! pairwise {
+    ($($op:ident $f:ident),*) => {$(
+        impl $op for F64x16 {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, rhs: Self) -> Self {
+                Self(self.0.$f(rhs.0), self.1.$f(rhs.1))
+            }
+        }
+    )*};
+}
+pairwise!(Add add, Sub sub, Mul mul, Div div);
+
+impl Neg for F64x16 {
+    type Output = Self;
     #[inline(always)]
-    pub fn max(self, rhs: Self) -> Self {
-        let m = Self::select(rhs.gt(self), rhs, self);
-        Self::select(self.is_nan(), rhs, m)
+    fn neg(self) -> Self {
+        Self(-self.0, -self.1)
     }
+}
 
-    /// `f64::clamp` per lane for `lo ≤ hi` (NaN stays NaN); the caller checks `lo ≤ hi`,
-    /// which the scalar `clamp` asserts.
+/// The 16-lane mask of two 8-lane masks.
+#[inline(always)]
+fn join(lo: Mask, hi: Mask) -> Mask {
+    lo | hi << 8
+}
+
+impl F64Lanes for F64x16 {
+    const LANES: usize = 16;
     #[inline(always)]
-    pub fn clamp(self, lo: Self, hi: Self) -> Self {
-        let x = Self::select(self.lt(lo), lo, self);
-        Self::select(x.gt(hi), hi, x)
+    fn splat(x: f64) -> Self {
+        Self(F64x8::splat(x), F64x8::splat(x))
+    }
+    #[inline(always)]
+    fn from_slice(v: &[f64]) -> Self {
+        Self(F64x8::from_slice(&v[..8]), F64x8::from_slice(&v[8..16]))
+    }
+    #[inline(always)]
+    fn write_to(self, v: &mut [f64]) {
+        self.0.write_to(&mut v[..8]);
+        self.1.write_to(&mut v[8..16]);
+    }
+    #[inline(always)]
+    fn lt(self, rhs: Self) -> Mask {
+        join(self.0.lt(rhs.0), self.1.lt(rhs.1))
+    }
+    #[inline(always)]
+    fn gt(self, rhs: Self) -> Mask {
+        join(self.0.gt(rhs.0), self.1.gt(rhs.1))
+    }
+    #[inline(always)]
+    fn ge(self, rhs: Self) -> Mask {
+        join(self.0.ge(rhs.0), self.1.ge(rhs.1))
+    }
+    #[inline(always)]
+    fn le(self, rhs: Self) -> Mask {
+        join(self.0.le(rhs.0), self.1.le(rhs.1))
+    }
+    #[inline(always)]
+    fn eq(self, rhs: Self) -> Mask {
+        join(self.0.eq(rhs.0), self.1.eq(rhs.1))
+    }
+    #[inline(always)]
+    fn is_nan(self) -> Mask {
+        join(self.0.is_nan(), self.1.is_nan())
+    }
+    #[inline(always)]
+    fn select(m: Mask, a: Self, b: Self) -> Self {
+        Self(
+            F64x8::select(m & 0xFF, a.0, b.0),
+            F64x8::select(m >> 8 & 0xFF, a.1, b.1),
+        )
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        Self(self.0.abs(), self.1.abs())
+    }
+    #[inline(always)]
+    fn exp(self) -> Self {
+        Self(exp8(self.0), exp8(self.1))
     }
 }
 
 /// [`crate::sim::exp::exp`] on eight lanes, bit for bit: the same reduction, polynomial and
 /// table in the same order.
 #[inline(always)]
-pub fn exp(x: F64x8) -> F64x8 {
+fn exp8(x: F64x8) -> F64x8 {
     let s = F64x8::splat;
     let x = x.clamp(s(-708.0), s(709.0));
     let t = x * s(N_OVER_LN2) + s(SHIFT);
@@ -225,10 +336,13 @@ mod tests {
         std::arch::is_x86_feature_detected!("avx512f")
     }
 
-    #[target_feature(enable = "avx512f")]
-    fn lanes_ops(a: [f64; 8], b: [f64; 8]) -> Vec<u64> {
-        let (x, y) = (F64x8::new(a), F64x8::new(b));
+    /// Every operation of `V` on the first `V::LANES` values of `a` and `b`, as bits.
+    #[inline(always)]
+    fn lanes_ops<V: F64Lanes>(a: &[f64], b: &[f64]) -> Vec<u64> {
+        let n = V::LANES;
+        let (x, y) = (V::from_slice(a), V::from_slice(b));
         let mut r = Vec::new();
+        let mut buf = [0f64; 32];
         for v in [
             x + y,
             x - y,
@@ -238,11 +352,13 @@ mod tests {
             x.abs(),
             x.min(y),
             x.max(y),
-            x.clamp(F64x8::splat(-1.0), F64x8::splat(2.0)),
-            exp(x),
-            exp(-x.abs() * F64x8::splat(9.0)),
+            x.clamp(V::splat(-1.0), V::splat(2.0)),
+            x.exp(),
+            (-x.abs() * V::splat(9.0)).exp(),
+            V::select(0xA5A6_5AA6, x, y),
         ] {
-            r.extend(v.to_array().map(f64::to_bits));
+            v.write_to(&mut buf);
+            r.extend(buf[..n].iter().map(|v| v.to_bits()));
         }
         r.extend(
             [
@@ -256,23 +372,32 @@ mod tests {
             ]
             .map(u64::from),
         );
-        r.extend(
-            F64x8::select(0b1010_0110, x, y)
-                .to_array()
-                .map(f64::to_bits),
-        );
         r
     }
 
+    #[target_feature(enable = "avx512f")]
+    fn ops8(a: &[f64], b: &[f64]) -> Vec<u64> {
+        lanes_ops::<F64x8>(a, b)
+    }
+
+    #[target_feature(enable = "avx512f")]
+    fn ops16(a: &[f64], b: &[f64]) -> Vec<u64> {
+        lanes_ops::<F64x16>(a, b)
+    }
+
     /// The same operations as [`lanes_ops`], one lane at a time with scalar f64.
-    fn scalar_ops(a: [f64; 8], b: [f64; 8]) -> Vec<u64> {
+    fn scalar_ops(a: &[f64], b: &[f64]) -> Vec<u64> {
         let e = crate::sim::exp::exp;
-        let lanes = |f: &dyn Fn(f64, f64) -> f64| -> [u64; 8] {
-            core::array::from_fn(|i| f(black_box(a[i]), black_box(b[i])).to_bits())
+        let n = a.len();
+        let lanes = |f: &dyn Fn(f64, f64) -> f64| -> Vec<u64> {
+            (0..n)
+                .map(|i| f(black_box(a[i]), black_box(b[i])).to_bits())
+                .collect()
         };
         let mask = |f: &dyn Fn(f64, f64) -> bool| -> u64 {
-            (0..8).map(|i| (f(a[i], b[i]) as u64) << i).sum()
+            (0..n).map(|i| (f(a[i], b[i]) as u64) << i).sum()
         };
+        let select = 0xA5A6_5AA6u32;
         let mut r = Vec::new();
         for v in [
             lanes(&|x, y| x + y),
@@ -286,6 +411,9 @@ mod tests {
             lanes(&|x, _| x.clamp(-1.0, 2.0)),
             lanes(&|x, _| e(x)),
             lanes(&|x, _| e(-x.abs() * 9.0)),
+            (0..n)
+                .map(|i| if select >> i & 1 == 1 { a[i] } else { b[i] }.to_bits())
+                .collect(),
         ] {
             r.extend(v);
         }
@@ -298,14 +426,6 @@ mod tests {
             mask(&|x, _| x.is_nan()),
             mask(&|x, _| x.is_finite()),
         ]);
-        r.extend((0..8).map(|i| {
-            if 0b1010_0110 >> i & 1 == 1 {
-                a[i]
-            } else {
-                b[i]
-            }
-            .to_bits()
-        }));
         r
     }
 
@@ -332,7 +452,7 @@ mod tests {
             2.0,
         ];
         let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        let mut draw = |k: usize| -> [f64; 8] {
+        let mut draw = |k: usize| -> [f64; 16] {
             core::array::from_fn(|i| {
                 x = x
                     .wrapping_mul(6_364_136_223_846_793_005)
@@ -344,17 +464,18 @@ mod tests {
                 }
             })
         };
-        for k in 0..2000 {
-            let (a, b) = (draw(k), draw(k + 1));
+        let check = |a: &[f64; 16], b: &[f64; 16]| {
             // SAFETY: AVX-512 checked above.
-            let got = unsafe { lanes_ops(a, b) };
-            assert_eq!(got, scalar_ops(a, b), "{a:?} {b:?}");
+            let (got8, got16) = unsafe { (ops8(a, b), ops16(a, b)) };
+            assert_eq!(got8, scalar_ops(&a[..8], &b[..8]), "{a:?} {b:?}");
+            assert_eq!(got16, scalar_ops(a, b), "{a:?} {b:?}");
+        };
+        for k in 0..2000 {
+            check(&draw(k), &draw(k + 1));
         }
         // ±0 in both orders, NaN on either side.
         for (p, q) in [(0.0, -0.0), (-0.0, 0.0), (f64::NAN, 1.0), (1.0, f64::NAN)] {
-            let (a, b) = ([p; 8], [q; 8]);
-            // SAFETY: AVX-512 checked above.
-            assert_eq!(unsafe { lanes_ops(a, b) }, scalar_ops(a, b), "{p} {q}");
+            check(&[p; 16], &[q; 16]);
         }
     }
 }
