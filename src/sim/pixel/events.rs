@@ -37,6 +37,34 @@ pub(super) fn prefetch<T>(value: &T) {
     let _ = value;
 }
 
+/// Queues the lanes in `bits` of the group at `o` for the scalar path; `v` = the group's lp0,
+/// l0, l1, β and α, `rem` its refractory times at the step start.
+#[inline(never)]
+pub(super) fn defer_lanes(
+    deferred: &mut Vec<DeferredLane>,
+    o: usize,
+    bits: u32,
+    v: [[f32; LANES]; 5],
+    rem: [f32; LANES],
+) {
+    let [lp0, l0, l1, beta, alpha] = v;
+    // Set bits only: a test per lane would be a branch the predictor cannot learn.
+    let mut rest = bits & ((1 << LANES) - 1);
+    while rest != 0 {
+        let lane = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        deferred.push(DeferredLane {
+            q: (o + lane) as u32,
+            lp0: lp0[lane],
+            l0: l0[lane],
+            l1: l1[lane],
+            beta: beta[lane],
+            alpha: alpha[lane],
+            rem_us: rem[lane],
+        });
+    }
+}
+
 impl PixelState {
     /// The scalar path of every lane the vector pass deferred, in slot order, prefetching the
     /// cells [`PREFETCH_AHEAD`] lanes ahead.
@@ -62,8 +90,9 @@ impl PixelState {
         self.deferred.clear();
     }
 
-    /// The scalar path of the lanes in `bits` of the group at `o` (queued if `defer`); `v` = the
-    /// group's lp0, l0, l1, β and α, `rem` its refractory times at the step start.
+    /// The scalar path of the lanes in `bits` of the group at `o`, at once (sub-steps: the next
+    /// sub-step needs the result); `v` = the group's lp0, l0, l1, β and α, `rem` its refractory
+    /// times at the step start.
     #[inline(never)]
     #[allow(clippy::too_many_arguments)]
     pub(super) fn lanes_events(
@@ -73,33 +102,19 @@ impl PixelState {
         bits: u32,
         v: [[f32; LANES]; 5],
         rem: [f32; LANES],
-        defer: bool,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
         let [lp0, l0, l1, beta, alpha] = v;
-        // Set bits only: a test per lane would be a branch the predictor cannot learn.
         let mut rest = bits & ((1 << LANES) - 1);
         while rest != 0 {
             let lane = rest.trailing_zeros() as usize;
             rest &= rest - 1;
-            let d = DeferredLane {
-                q: (o + lane) as u32,
-                lp0: lp0[lane],
-                l0: l0[lane],
-                l1: l1[lane],
-                beta: beta[lane],
-                alpha: alpha[lane],
-                rem_us: rem[lane],
-            };
-            if defer {
-                self.deferred.push(d);
-            } else {
-                let q = o + lane;
-                let traj =
-                    Trajectory::of_lane(p, d.lp0, d.l0, d.l1, d.beta, d.alpha, self.coupling[q]);
-                self.lane_events(q, p, &traj, d.rem_us as f64, out, counts);
-            }
+            let q = o + lane;
+            let (lp0, l0, l1, beta, alpha) =
+                (lp0[lane], l0[lane], l1[lane], beta[lane], alpha[lane]);
+            let traj = Trajectory::of_lane(p, lp0, l0, l1, beta, alpha, self.coupling[q]);
+            self.lane_events(q, p, &traj, rem[lane] as f64, out, counts);
         }
     }
 

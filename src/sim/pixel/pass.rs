@@ -9,7 +9,8 @@ use crate::events::{Event, PIXELS};
 use crate::sim::lanes::Avx2F32x8;
 use crate::sim::lanes::{Lanes, PassKernel, load, store};
 
-use super::cutoff::cutoff;
+use super::cutoff::{CutoffTable, cutoff};
+use super::events::{DeferredLane, defer_lanes};
 use super::{
     CUTOFF_LOG_TOLERANCE, GroupInput, IntegratorCounts, LANES, MAX_SUBSTEPS, PixelState,
     SUBSTEP_LOG_CHANGE, StepParams,
@@ -86,50 +87,31 @@ impl PixelState {
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let groups = PIXELS / LANES;
-        let period = p.cutoff_refresh_period.max(1);
-        let mut phase = 0u32;
-        let sub_limit = V::splat(SUBSTEP_LOG_CHANGE);
-        for g in 0..groups {
-            let o = g * LANES;
-            let l1: V = input.group(o);
-            let l0: V = load(&self.input, o);
-            let dl = l1 - l0;
-            store(&mut self.input, o, l1);
-            let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
-            phase = if phase + 1 == period { 0 } else { phase + 1 };
-            if dl.abs().gt(sub_limit) != 0 {
-                self.substeps(o, p, l0.to_array(), dl.to_array(), out, counts);
-                continue;
-            }
-            let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
-                let (b, a) = self.cutoff_table.cutoff(p, l0, l1);
-                store(&mut self.beta, o, b);
-                store(&mut self.alpha, o, a);
-                (b, a)
-            } else {
-                (load(&self.beta, o), load(&self.alpha, o))
-            };
-            self.group_step(o, p, l0, l1, beta, alpha, true, out, counts);
+        let mut from = 0;
+        while let Some((g, l0, dl)) = self.streams().run::<V, S>(from, p, input) {
+            self.substeps(g * LANES, p, l0, dl, out, counts);
+            from = g + 1;
         }
     }
 
-    /// Whether the group at `o` needs its cutoff recomputed for a step from `l0` to `l1`: after
-    /// a bias change (`p.cutoff_refresh_all`), or when some lane's mean intensity moved more than
-    /// [`CUTOFF_LOG_TOLERANCE`] from the intensity its cached cutoff was computed at (which it
-    /// then records). Skipping the rest saves two exponentials and a division per group.
+    /// The arrays of the vector pass (see [`Streams`]).
     #[inline(always)]
-    fn cutoff_moved<V: Lanes>(&mut self, o: usize, p: &StepParams, l0: V, l1: V) -> bool {
-        let lm = (l0 + l1) * V::splat(0.5);
-        let moved = p.cutoff_refresh_all
-            || (lm - load::<V>(&self.cutoff_log, o))
-                .abs()
-                .gt(V::splat(CUTOFF_LOG_TOLERANCE))
-                != 0;
-        if moved {
-            store(&mut self.cutoff_log, o, lm);
+    fn streams(&mut self) -> Streams<'_> {
+        let (n, groups) = (PIXELS, PIXELS / LANES);
+        Streams {
+            input: &mut self.input[..n],
+            lp: &mut self.lp[..n],
+            on_level: &self.on_level[..n],
+            off_level: &self.off_level[..n],
+            refr_rem_us: &mut self.refr_rem_us[..n],
+            refractory_lanes: &mut self.refractory_lanes[..groups],
+            coupling: &self.coupling[..n],
+            beta: &mut self.beta[..n],
+            alpha: &mut self.alpha[..n],
+            cutoff_log: &mut self.cutoff_log[..n],
+            cutoff_table: &self.cutoff_table,
+            deferred: &mut self.deferred,
         }
-        moved
     }
 
     /// A group whose input changes by more than [`SUBSTEP_LOG_CHANGE`]: the step cut into
@@ -162,16 +144,104 @@ impl PixelState {
             let b = l0 + dl * f32x8::splat((k + 1) as f32 / n as f32);
             sub.t0_us = p.t0_us + k as f64 * h;
             let (beta, alpha) = cutoff(&sub, a, b);
-            self.group_step(o, &sub, a, b, beta, alpha, false, out, counts);
+            // The scalar path at once: the next sub-step needs its result.
+            let (bits, lp0, rem) = self.streams().group_step(o, &sub, a, b, beta, alpha);
+            if bits != 0 {
+                let v = [lp0, a, b, beta, alpha].map(f32x8::to_array);
+                self.lanes_events(o, &sub, bits, v, rem.to_array(), out, counts);
+            }
             sub.kick0 *= decay;
         }
     }
+}
+
+/// The arrays the vector pass reads and writes, borrowed from [`PixelState`] for a run of
+/// groups as slices of exactly [`PIXELS`] (per group for the refractory flags): the loop then
+/// needs no bounds checks and keeps their addresses in registers, where through `&mut self` it
+/// would reload every array's address and length after each call it makes.
+struct Streams<'a> {
+    input: &'a mut [f32],
+    lp: &'a mut [f32],
+    on_level: &'a [f32],
+    off_level: &'a [f32],
+    refr_rem_us: &'a mut [f32],
+    refractory_lanes: &'a mut [u8],
+    coupling: &'a [f32],
+    beta: &'a mut [f32],
+    alpha: &'a mut [f32],
+    cutoff_log: &'a mut [f32],
+    cutoff_table: &'a CutoffTable,
+    deferred: &'a mut Vec<DeferredLane>,
+}
+
+impl Streams<'_> {
+    /// The vector pass over the groups from `from` on, deferring flagged lanes; stops at the
+    /// first group that needs sub-steps and returns it with its l0 and input change (its new
+    /// input already stored), or `None` at the end of the array.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn run<V: Lanes, S: GroupInput>(
+        &mut self,
+        from: usize,
+        p: &StepParams,
+        input: &mut S,
+    ) -> Option<(usize, [f32; LANES], [f32; LANES])> {
+        let groups = PIXELS / LANES;
+        let period = p.cutoff_refresh_period.max(1);
+        // The refresh phase runs through the groups: group g is at g mod period.
+        let mut phase = (from % period as usize) as u32;
+        let sub_limit = V::splat(SUBSTEP_LOG_CHANGE);
+        for g in from..groups {
+            let o = g * LANES;
+            let l1: V = input.group(o);
+            let l0: V = load(self.input, o);
+            let dl = l1 - l0;
+            store(self.input, o, l1);
+            let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
+            phase = if phase + 1 == period { 0 } else { phase + 1 };
+            if dl.abs().gt(sub_limit) != 0 {
+                return Some((g, l0.to_array(), dl.to_array()));
+            }
+            let (beta, alpha) = if refresh && self.cutoff_moved(o, p, l0, l1) {
+                let (b, a) = self.cutoff_table.cutoff(p, l0, l1);
+                store(self.beta, o, b);
+                store(self.alpha, o, a);
+                (b, a)
+            } else {
+                (load(self.beta, o), load(self.alpha, o))
+            };
+            let (bits, lp0, rem) = self.group_step(o, p, l0, l1, beta, alpha);
+            if bits != 0 {
+                let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
+                defer_lanes(self.deferred, o, bits, v, rem.to_array());
+            }
+        }
+        None
+    }
+
+    /// Whether the group at `o` needs its cutoff recomputed for a step from `l0` to `l1`: after
+    /// a bias change (`p.cutoff_refresh_all`), or when some lane's mean intensity moved more than
+    /// [`CUTOFF_LOG_TOLERANCE`] from the intensity its cached cutoff was computed at (which it
+    /// then records). Skipping the rest saves two exponentials and a division per group.
+    #[inline(always)]
+    fn cutoff_moved<V: Lanes>(&mut self, o: usize, p: &StepParams, l0: V, l1: V) -> bool {
+        let lm = (l0 + l1) * V::splat(0.5);
+        let moved = p.cutoff_refresh_all
+            || (lm - load::<V>(self.cutoff_log, o))
+                .abs()
+                .gt(V::splat(CUTOFF_LOG_TOLERANCE))
+                != 0;
+        if moved {
+            store(self.cutoff_log, o, lm);
+        }
+        moved
+    }
 
     /// One (sub-)step of the 8 pixels at `o`, input from `l0` to `l1`, with cutoff `beta` = τ/h
-    /// and `alpha` = e^(−h/τ); `defer` queues the scalar path for after the pass (sub-steps
-    /// cannot: the next sub-step needs its result).
+    /// and `alpha` = e^(−h/τ). Returns the lanes that need the scalar path (crossing, or
+    /// leaving their refractory period), the group's photoreceptor output at the step start and
+    /// its refractory times then (0 where none is refractory).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn group_step<V: Lanes>(
         &mut self,
         o: usize,
@@ -180,19 +250,16 @@ impl PixelState {
         l1: V,
         beta: V,
         alpha: V,
-        defer: bool,
-        out: &mut Vec<Event>,
-        counts: &mut IntegratorCounts,
-    ) {
-        let lp0: V = load(&self.lp, o);
+    ) -> (u32, V, V) {
+        let lp0: V = load(self.lp, o);
         let bdl = beta * (l1 - l0);
         let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
-        store(&mut self.lp, o, lp1);
-        let on_level: V = load(&self.on_level, o);
-        let off_level: V = load(&self.off_level, o);
+        store(self.lp, o, lp1);
+        let on_level: V = load(self.on_level, o);
+        let off_level: V = load(self.off_level, o);
         let mut bits = if p.kick0 != 0.0 {
             // A decaying kick is largest at the step start: test both ends.
-            let c: V = load(&self.coupling, o);
+            let c: V = load(self.coupling, o);
             let y0 = lp0 + c * V::splat(p.kick0);
             let y1 = lp1 + c * V::splat(p.kick0 * p.kick_decay);
             y0.ge(on_level) | y0.le(off_level) | y1.ge(on_level) | y1.le(off_level)
@@ -201,24 +268,19 @@ impl PixelState {
         };
         let g = o / LANES;
         let refractory = self.refractory_lanes[g];
-        if refractory != 0 {
-            // Refractory lanes ignore their comparators; those whose period ends in this step
-            // take the scalar path (release, then possibly new crossings).
-            let rem: V = load(&self.refr_rem_us, o);
-            let rem1 = rem - V::splat(p.h_us as f32);
-            let zero = V::splat(0.0);
-            store(&mut self.refr_rem_us, o, rem1.max(zero));
-            let release = rem1.le(zero) & refractory as u32;
-            let still = refractory as u32 & !release;
-            bits = (bits & !(refractory as u32)) | release;
-            self.refractory_lanes[g] = still as u8;
-            if bits != 0 {
-                let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
-                self.lanes_events(o, p, bits, v, rem.to_array(), defer, out, counts);
-            }
-        } else if bits != 0 {
-            let v = [lp0, l0, l1, beta, alpha].map(V::to_array);
-            self.lanes_events(o, p, bits, v, [0.0; LANES], defer, out, counts);
+        if refractory == 0 {
+            return (bits, lp0, V::splat(0.0));
         }
+        // Refractory lanes ignore their comparators; those whose period ends in this step take
+        // the scalar path (release, then possibly new crossings).
+        let rem: V = load(self.refr_rem_us, o);
+        let rem1 = rem - V::splat(p.h_us as f32);
+        let zero = V::splat(0.0);
+        store(self.refr_rem_us, o, rem1.max(zero));
+        let release = rem1.le(zero) & refractory as u32;
+        let still = refractory as u32 & !release;
+        bits = (bits & !(refractory as u32)) | release;
+        self.refractory_lanes[g] = still as u8;
+        (bits, lp0, rem)
     }
 }
