@@ -209,14 +209,18 @@ impl F64Lanes for F64x8 {
     }
 }
 
+/// Twice the lanes of `T`: `T`'s lanes, then another `T`'s (two independent halves, so
+/// while one waits for a division the other computes).
+#[derive(Clone, Copy, Debug)]
+pub struct Pair<T>(T, T);
+
 /// Sixteen f64 lanes in two AVX-512 registers (lanes 0..8 in the first). Construct only inside
 /// AVX-512 code (see the module doc).
-#[derive(Clone, Copy, Debug)]
-pub struct F64x16(F64x8, F64x8);
+pub type F64x16 = Pair<F64x8>;
 
 macro_rules! pairwise {
     ($($op:ident $f:ident),*) => {$(
-        impl $op for F64x16 {
+        impl<T: F64Lanes> $op for Pair<T> {
             type Output = Self;
             #[inline(always)]
             fn $f(self, rhs: Self) -> Self {
@@ -227,7 +231,7 @@ macro_rules! pairwise {
 }
 pairwise!(Add add, Sub sub, Mul mul, Div div);
 
-impl Neg for F64x16 {
+impl<T: F64Lanes> Neg for Pair<T> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
@@ -235,57 +239,64 @@ impl Neg for F64x16 {
     }
 }
 
-/// The 16-lane mask of two 8-lane masks.
-#[inline(always)]
-fn join(lo: Mask, hi: Mask) -> Mask {
-    lo | hi << 8
+impl<T: F64Lanes> Pair<T> {
+    /// The mask of both halves' masks.
+    #[inline(always)]
+    fn join(lo: Mask, hi: Mask) -> Mask {
+        lo | hi << T::LANES
+    }
+
+    /// The halves of a mask.
+    #[inline(always)]
+    fn split(m: Mask) -> (Mask, Mask) {
+        let low = (1u64 << T::LANES) as Mask;
+        (m & low.wrapping_sub(1), m >> T::LANES)
+    }
 }
 
-impl F64Lanes for F64x16 {
-    const LANES: usize = 16;
+impl<T: F64Lanes> F64Lanes for Pair<T> {
+    const LANES: usize = 2 * T::LANES;
     #[inline(always)]
     fn splat(x: f64) -> Self {
-        Self(F64x8::splat(x), F64x8::splat(x))
+        Self(T::splat(x), T::splat(x))
     }
     #[inline(always)]
     fn from_slice(v: &[f64]) -> Self {
-        Self(F64x8::from_slice(&v[..8]), F64x8::from_slice(&v[8..16]))
+        Self(T::from_slice(&v[..T::LANES]), T::from_slice(&v[T::LANES..]))
     }
     #[inline(always)]
     fn write_to(self, v: &mut [f64]) {
-        self.0.write_to(&mut v[..8]);
-        self.1.write_to(&mut v[8..16]);
+        self.0.write_to(&mut v[..T::LANES]);
+        self.1.write_to(&mut v[T::LANES..]);
     }
     #[inline(always)]
     fn lt(self, rhs: Self) -> Mask {
-        join(self.0.lt(rhs.0), self.1.lt(rhs.1))
+        Self::join(self.0.lt(rhs.0), self.1.lt(rhs.1))
     }
     #[inline(always)]
     fn gt(self, rhs: Self) -> Mask {
-        join(self.0.gt(rhs.0), self.1.gt(rhs.1))
+        Self::join(self.0.gt(rhs.0), self.1.gt(rhs.1))
     }
     #[inline(always)]
     fn ge(self, rhs: Self) -> Mask {
-        join(self.0.ge(rhs.0), self.1.ge(rhs.1))
+        Self::join(self.0.ge(rhs.0), self.1.ge(rhs.1))
     }
     #[inline(always)]
     fn le(self, rhs: Self) -> Mask {
-        join(self.0.le(rhs.0), self.1.le(rhs.1))
+        Self::join(self.0.le(rhs.0), self.1.le(rhs.1))
     }
     #[inline(always)]
     fn eq(self, rhs: Self) -> Mask {
-        join(self.0.eq(rhs.0), self.1.eq(rhs.1))
+        Self::join(self.0.eq(rhs.0), self.1.eq(rhs.1))
     }
     #[inline(always)]
     fn is_nan(self) -> Mask {
-        join(self.0.is_nan(), self.1.is_nan())
+        Self::join(self.0.is_nan(), self.1.is_nan())
     }
     #[inline(always)]
     fn select(m: Mask, a: Self, b: Self) -> Self {
-        Self(
-            F64x8::select(m & 0xFF, a.0, b.0),
-            F64x8::select(m >> 8 & 0xFF, a.1, b.1),
-        )
+        let (lo, hi) = Self::split(m);
+        Self(T::select(lo, a.0, b.0), T::select(hi, a.1, b.1))
     }
     #[inline(always)]
     fn abs(self) -> Self {
@@ -293,7 +304,7 @@ impl F64Lanes for F64x16 {
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        Self(exp8(self.0), exp8(self.1))
+        Self(self.0.exp(), self.1.exp())
     }
 }
 

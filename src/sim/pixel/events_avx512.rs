@@ -23,7 +23,8 @@ use super::events::{
 };
 use super::{IntegratorCounts, MAX_EVENTS_PER_PIXEL_STEP, PixelState, StepParams};
 
-/// Deferred lanes handled together.
+/// Deferred lanes handled together: two registers' worth (four were slower: more lanes wait
+/// for the slowest).
 const WIDTH_LANES: usize = F64x16::LANES;
 
 /// The trajectories of a group of lanes ([`Trajectory`] transposed); the step-wide values
