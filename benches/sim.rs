@@ -2,8 +2,9 @@
 //! brightness, 1 m/s, jAER default biases, one thread. Criterion reports the time per 200 ms of
 //! camera time; simulated-s per s = 0.2 / that time. The 2 ms step is the simulator's default
 //! ([`SimConfig::step_us`]); the 1 ms step is kept for comparison. Each name ends in the pixel
-//! pass's kernel (`avx2` where the CPU has it, see `fastslow::sim::lanes`); the
-//! `_portable` row runs the `wide` pass (SSE2 in a default build) on the same CPU.
+//! pass's kernel (the best the CPU has: `avx512` or `avx2`, see `fastslow::sim::lanes`); the
+//! `_avx2` row runs the AVX2 pass with the scalar event path, the `_portable` row the `wide`
+//! pass (SSE2 in a default build), both on the same CPU.
 //!
 //! Group `sim` measures wall-clock time; group `sim_cpu` measures the CPU time of the simulating
 //! thread (`CLOCK_THREAD_CPUTIME_ID`), i.e. the cost on one core, which stays meaningful when
@@ -82,6 +83,7 @@ fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     for (name, step_us, kernel) in [
         ("high_1mps_step2ms", 2000u32, best),
         ("high_1mps_step1ms", 1000, best),
+        ("high_1mps_step2ms_avx2", 2000, PassKernel::Avx2),
         ("high_1mps_step2ms_portable", 2000, PassKernel::Portable),
     ] {
         let cfg = SimConfig {
