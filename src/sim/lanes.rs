@@ -20,35 +20,48 @@ pub enum PassKernel {
     Portable,
     /// 256-bit AVX2 lanes (x86-64 CPUs with AVX2; elsewhere this runs the portable pass).
     Avx2,
+    /// The AVX2 pass, and the flagged pixels' event path eight pixels at a time in 512-bit
+    /// AVX-512 f64 lanes ([`crate::sim::lanes64`]; x86-64 CPUs with AVX-512F, elsewhere the
+    /// portable pass and the scalar event path).
+    Avx512,
 }
 
 impl PassKernel {
     /// The fastest kernel the running CPU supports.
     pub fn detect() -> Self {
-        if avx2_available() {
+        if avx512_available() {
+            Self::Avx512
+        } else if avx2_available() {
             Self::Avx2
         } else {
             Self::Portable
         }
     }
 
-    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2,
-    /// which then runs the portable pass).
+    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2 or
+    /// `Avx512` without AVX-512F, which then run the portable code).
     pub fn is_native(self) -> bool {
         match self {
             Self::Portable => true,
             Self::Avx2 => avx2_available(),
+            Self::Avx512 => avx512_available(),
         }
     }
 
-    /// Short name for reports: `portable` or `avx2` (`avx2-fallback` where it is not native).
+    /// Short name for reports: `portable`, `avx2` or `avx512` (`…-fallback` where it is not
+    /// native).
     pub fn name(self) -> &'static str {
-        match self {
-            Self::Portable => "portable",
-            Self::Avx2 if avx2_available() => "avx2",
-            Self::Avx2 => "avx2-fallback",
+        match (self, self.is_native()) {
+            (Self::Portable, _) => "portable",
+            (Self::Avx2, true) => "avx2",
+            (Self::Avx2, false) => "avx2-fallback",
+            (Self::Avx512, true) => "avx512",
+            (Self::Avx512, false) => "avx512-fallback",
         }
     }
+
+    /// Every kernel (for tests and benchmarks that compare them).
+    pub const ALL: [PassKernel; 3] = [Self::Portable, Self::Avx2, Self::Avx512];
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -58,6 +71,18 @@ fn avx2_available() -> bool {
 
 #[cfg(not(target_arch = "x86_64"))]
 fn avx2_available() -> bool {
+    false
+}
+
+/// AVX-512F (which implies AVX2 on every CPU that has it; checked anyway, the AVX-512 kernel
+/// runs the AVX2 pass).
+#[cfg(target_arch = "x86_64")]
+fn avx512_available() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f") && avx2_available()
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn avx512_available() -> bool {
     false
 }
 
@@ -110,6 +135,15 @@ pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = S
     const HAS_GATHER: bool;
     /// `table[idx]` per lane; a lane whose index is outside `table` reads 0.
     fn gather(table: &[f32], idx: Self::Int) -> Self;
+    /// `(table[idx], table[idx + 1])` per lane, as two [`Lanes::gather`]s give them (0 outside
+    /// `table`).
+    #[inline(always)]
+    fn gather_pair(table: &[f32], idx: Self::Int) -> (Self, Self) {
+        (
+            Self::gather(table, idx),
+            Self::gather(table, Self::int_add(idx, Self::int_splat(1))),
+        )
+    }
 }
 
 /// Bitmask of all eight lanes.
@@ -211,197 +245,7 @@ impl Lanes for f32x8 {
 pub use avx2::Avx2F32x8;
 
 #[cfg(target_arch = "x86_64")]
-mod avx2 {
-    //! The AVX2 lanes. Every method is `#[inline(always)]` and only ever runs inlined into a
-    //! function compiled with `#[target_feature(enable = "avx2")]` that the dispatcher calls
-    //! after `is_x86_feature_detected!("avx2")`; that is the safety argument of every `unsafe`
-    //! block here (the intrinsics need AVX/AVX2 and touch no memory except through references).
-
-    use super::Lanes;
-    use core::arch::x86_64::*;
-    use core::ops::{Add, Mul, Sub};
-
-    /// Eight f32 lanes in one AVX register. Construct only inside AVX2 code (see the module
-    /// doc).
-    #[derive(Clone, Copy, Debug)]
-    pub struct Avx2F32x8(__m256);
-
-    impl Add for Avx2F32x8 {
-        type Output = Self;
-        #[inline(always)]
-        fn add(self, rhs: Self) -> Self {
-            // SAFETY: AVX code only (module doc).
-            Self(unsafe { _mm256_add_ps(self.0, rhs.0) })
-        }
-    }
-
-    impl Sub for Avx2F32x8 {
-        type Output = Self;
-        #[inline(always)]
-        fn sub(self, rhs: Self) -> Self {
-            // SAFETY: AVX code only (module doc).
-            Self(unsafe { _mm256_sub_ps(self.0, rhs.0) })
-        }
-    }
-
-    impl Mul for Avx2F32x8 {
-        type Output = Self;
-        #[inline(always)]
-        fn mul(self, rhs: Self) -> Self {
-            // SAFETY: AVX code only (module doc).
-            Self(unsafe { _mm256_mul_ps(self.0, rhs.0) })
-        }
-    }
-
-    /// Bitmask of a comparison result.
-    #[inline(always)]
-    fn mask(v: __m256) -> u32 {
-        // SAFETY: AVX code only (module doc).
-        unsafe { _mm256_movemask_ps(v) as u32 }
-    }
-
-    impl Lanes for Avx2F32x8 {
-        type Int = __m256i;
-        #[inline(always)]
-        fn splat(x: f32) -> Self {
-            // SAFETY: AVX code only (module doc).
-            Self(unsafe { _mm256_set1_ps(x) })
-        }
-        #[inline(always)]
-        fn load(v: &[f32; 8]) -> Self {
-            // SAFETY: AVX code only; `v` is 8 readable f32 (unaligned load).
-            Self(unsafe { _mm256_loadu_ps(v.as_ptr()) })
-        }
-        #[inline(always)]
-        fn store(self, v: &mut [f32; 8]) {
-            // SAFETY: AVX code only; `v` is 8 writable f32 (unaligned store).
-            unsafe { _mm256_storeu_ps(v.as_mut_ptr(), self.0) }
-        }
-        #[inline(always)]
-        fn to_array(self) -> [f32; 8] {
-            let mut a = [0f32; 8];
-            self.store(&mut a);
-            a
-        }
-        #[inline(always)]
-        fn mul_add(self, m: Self, a: Self) -> Self {
-            // `wide` fuses only when the build enables FMA; do exactly what it does.
-            #[cfg(target_feature = "fma")]
-            {
-                // SAFETY: AVX code only; FMA is enabled for the whole build here.
-                Self(unsafe { _mm256_fmadd_ps(self.0, m.0, a.0) })
-            }
-            #[cfg(not(target_feature = "fma"))]
-            {
-                self * m + a
-            }
-        }
-        #[inline(always)]
-        fn abs(self) -> Self {
-            // SAFETY: AVX code only (module doc).
-            Self(unsafe { _mm256_and_ps(self.0, _mm256_castsi256_ps(_mm256_set1_epi32(i32::MAX))) })
-        }
-        #[inline(always)]
-        fn max(self, rhs: Self) -> Self {
-            // SAFETY: AVX code only (module doc).
-            unsafe {
-                // `maxps` returns its second operand when either is NaN; `wide` returns `self`
-                // when `rhs` is NaN.
-                let m = _mm256_max_ps(self.0, rhs.0);
-                let rhs_nan = _mm256_cmp_ps::<_CMP_UNORD_Q>(rhs.0, rhs.0);
-                Self(_mm256_blendv_ps(m, self.0, rhs_nan))
-            }
-        }
-        #[inline(always)]
-        fn gt(self, rhs: Self) -> u32 {
-            // SAFETY: AVX code only (module doc).
-            mask(unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self.0, rhs.0) })
-        }
-        #[inline(always)]
-        fn ge(self, rhs: Self) -> u32 {
-            // SAFETY: AVX code only (module doc).
-            mask(unsafe { _mm256_cmp_ps::<_CMP_GE_OQ>(self.0, rhs.0) })
-        }
-        #[inline(always)]
-        fn lt(self, rhs: Self) -> u32 {
-            // SAFETY: AVX code only (module doc).
-            mask(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, rhs.0) })
-        }
-        #[inline(always)]
-        fn le(self, rhs: Self) -> u32 {
-            // SAFETY: AVX code only (module doc).
-            mask(unsafe { _mm256_cmp_ps::<_CMP_LE_OQ>(self.0, rhs.0) })
-        }
-        #[inline(always)]
-        fn trunc_int(self) -> __m256i {
-            // SAFETY: AVX/AVX2 code only (module doc).
-            unsafe {
-                // wide's sequence: NaN lanes become 0, lanes ≥ 2³¹ flip the "integer
-                // indefinite" 0x8000_0000 to i32::MAX.
-                let not_nan = _mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, self.0);
-                let clean = _mm256_and_ps(self.0, not_nan);
-                let big = _mm256_cmp_ps::<_CMP_GE_OQ>(self.0, _mm256_set1_ps(2147483648.0));
-                _mm256_xor_si256(_mm256_castps_si256(big), _mm256_cvttps_epi32(clean))
-            }
-        }
-        #[inline(always)]
-        fn int_to_float(i: __m256i) -> Self {
-            // SAFETY: AVX code only (module doc).
-            Self(unsafe { _mm256_cvtepi32_ps(i) })
-        }
-        #[inline(always)]
-        fn load_int(v: &[i32; 8]) -> __m256i {
-            // SAFETY: AVX code only; `v` is 8 readable i32 (unaligned load).
-            unsafe { _mm256_loadu_si256(v.as_ptr().cast()) }
-        }
-        #[inline(always)]
-        fn int_to_array(i: __m256i) -> [i32; 8] {
-            let mut a = [0i32; 8];
-            // SAFETY: AVX code only; `a` is 8 writable i32 (unaligned store).
-            unsafe { _mm256_storeu_si256(a.as_mut_ptr().cast(), i) };
-            a
-        }
-        #[inline(always)]
-        fn int_add(a: __m256i, b: __m256i) -> __m256i {
-            // SAFETY: AVX2 code only (module doc).
-            unsafe { _mm256_add_epi32(a, b) }
-        }
-        #[inline(always)]
-        fn int_all_eq(a: __m256i, b: __m256i) -> bool {
-            // SAFETY: AVX2 code only (module doc).
-            unsafe { _mm256_movemask_epi8(_mm256_cmpeq_epi32(a, b)) == -1 }
-        }
-        #[inline(always)]
-        fn int_splat(x: i32) -> __m256i {
-            // SAFETY: AVX code only (module doc).
-            unsafe { _mm256_set1_epi32(x) }
-        }
-        #[inline(always)]
-        fn load_uint_bits(v: &[u32; 8]) -> __m256i {
-            // SAFETY: AVX code only; `v` is 8 readable u32 (unaligned load).
-            unsafe { _mm256_loadu_si256(v.as_ptr().cast()) }
-        }
-        const HAS_GATHER: bool = true;
-        #[inline(always)]
-        fn gather(table: &[f32], idx: __m256i) -> Self {
-            let len = i32::try_from(table.len()).unwrap_or(i32::MAX);
-            // SAFETY: AVX2 code only. Only lanes with 0 ≤ idx < len (≤ table.len()) are
-            // loaded (the others are masked off and read 0), so every load is inside `table`.
-            unsafe {
-                let inside = _mm256_andnot_si256(
-                    _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
-                    _mm256_cmpgt_epi32(_mm256_set1_epi32(len), idx),
-                );
-                Self(_mm256_mask_i32gather_ps::<4>(
-                    _mm256_setzero_ps(),
-                    table.as_ptr(),
-                    idx,
-                    _mm256_castsi256_ps(inside),
-                ))
-            }
-        }
-    }
-}
+mod avx2;
 
 /// Eight lanes of `v` from `o` (callers keep `o + 8 ≤ v.len()`: slot groups of the array).
 #[inline(always)]
@@ -506,6 +350,31 @@ mod tests {
             );
         }
         r.extend(V::gather(&[], V::int_splat(0)).to_array().map(f32::to_bits));
+        // Pairs: inside one window (in and out of order), spread wider, at the table's ends,
+        // outside it.
+        for idx in [
+            [3, 4, 4, 5, 9, 12, 16, 17],
+            [10, 8, 11, 24, 9, 10, 23, 12],
+            [0, 14, 1, 2, 3, 13, 7, 0],
+            [0, 15, 1, 2, 3, 13, 7, 0],
+            [24, 25, 26, 30, 31, 32, 38, 38],
+            [25, 26, 27, 30, 31, 32, 38, 39],
+            [30, 31, 32, 36, 37, 38, 39, 40],
+            [-1, 0, 1, 2, 3, 4, 5, 6],
+            [0, 1, 39, 40, -1, i32::MIN, i32::MAX, 17],
+            V::int_to_array(i),
+        ] {
+            let (a, b) = V::gather_pair(&table, V::load_int(&idx));
+            r.extend(a.to_array().map(f32::to_bits));
+            r.extend(b.to_array().map(f32::to_bits));
+        }
+        let (a, b) = V::gather_pair(&table[..12], V::int_splat(2));
+        r.extend(
+            a.to_array()
+                .into_iter()
+                .chain(b.to_array())
+                .map(f32::to_bits),
+        );
         r
     }
 
