@@ -80,8 +80,8 @@ pub trait F64Lanes:
         Self::select(self.is_nan(), rhs, m)
     }
 
-    /// `f64::clamp` per lane for `lo ≤ hi` (NaN stays NaN); the caller checks `lo ≤ hi`,
-    /// which the scalar `clamp` asserts.
+    /// `f64::clamp` per lane for `lo ≤ hi` (NaN stays NaN); callers order the bounds, as the
+    /// scalar `clamp` requires (it panics otherwise).
     #[inline(always)]
     fn clamp(self, lo: Self, hi: Self) -> Self {
         let x = Self::select(self.lt(lo), lo, self);

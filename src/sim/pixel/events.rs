@@ -302,7 +302,10 @@ impl Trajectory {
         if fa >= 0.0 {
             return lo;
         }
-        let mut u = (lo + (1.0 - lo) * (-fa) / (fb - fa)).clamp(lo, 1.0);
+        // `lo` is at most 1 by construction (a release time inside the step); the bounds are
+        // nevertheless ordered explicitly, because `f64::clamp` panics on lo > hi.
+        let lo_1 = lo.min(1.0);
+        let mut u = (lo + (1.0 - lo) * (-fa) / (fb - fa)).clamp(lo_1, 1.0);
         for _ in 0..NEWTON_STEPS {
             let (v, d) = self.y_and_slope(u);
             let f = v - level;
@@ -314,13 +317,54 @@ impl Trajectory {
             if !next.is_finite() {
                 break;
             }
-            u = next.clamp(lo, 1.0);
+            u = next.clamp(lo_1, 1.0);
             // Newton converges quadratically: after a correction of under NEWTON_DONE_US the
             // error left is orders of magnitude below the 1 µs timestamp resolution.
             if newton.abs() * self.h_us < NEWTON_DONE_US {
                 break;
             }
         }
-        u.clamp(lo, LAST_CROSSING_U)
+        // A release within 1e-9 of the step end (or exactly at it) can put `lo` past the last
+        // crossing time; the event then goes at that time, < 1 ps before its release.
+        u.clamp(lo.min(LAST_CROSSING_U), LAST_CROSSING_U)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y(u) = u − 0.001 (no decay term, no kick) over a 2 ms step.
+    fn ramp() -> Trajectory {
+        Trajectory {
+            l0: 0.0,
+            dl: 1.0,
+            beta: 1e-3,
+            inv_beta: 1e3,
+            a0: 0.0,
+            kick: 0.0,
+            kick_rate: 0.0,
+            alpha: 0.0,
+            kick_decay: 0.0,
+            h_us: 2000.0,
+        }
+    }
+
+    #[test]
+    fn crossing_is_found_on_the_exact_trajectory() {
+        let t = ramp();
+        let u = t.crossing(0.0, t.y(0.0), t.y_end(), 0.499, true);
+        assert!((u - 0.5).abs() < 1e-9, "{u}");
+        assert_eq!(t.crossing(0.2, t.y(0.2), t.y_end(), 0.1, true), 0.2);
+    }
+
+    #[test]
+    fn a_release_at_the_step_end_does_not_panic_and_stays_inside_the_step() {
+        let t = ramp();
+        for lo in [1.0 - 1e-10, 1.0] {
+            let level = t.y(lo) + 1e-13;
+            let u = t.crossing(lo, t.y(lo), t.y_end() + 1e-12, level, true);
+            assert_eq!(u, LAST_CROSSING_U, "lo = {lo}");
+        }
     }
 }

@@ -90,9 +90,9 @@ impl<V: F64Lanes> Trajectories<V> {
         let (fa, fb) = (sign * (y_lo - level), sign * (y_hi - level));
         let already = fa.ge(s(0.0));
         let mut act = m & !already;
-        // The scalar `clamp(lo, 1.0)` asserts lo ≤ 1; so does this (with its panic).
-        assert_clamp_bounds(act, lo, 1.0);
-        let mut u = (lo + (s(1.0) - lo) * -fa / (fb - fa)).clamp(lo, s(1.0));
+        // The scalar path's bounds, ordered the same way (`lo` ≤ 1 by construction).
+        let lo_1 = lo.min(s(1.0));
+        let mut u = (lo + (s(1.0) - lo) * -fa / (fb - fa)).clamp(lo_1, s(1.0));
         for _ in 0..NEWTON_STEPS {
             if act == 0 {
                 break;
@@ -103,25 +103,11 @@ impl<V: F64Lanes> Trajectories<V> {
             let newton = f / d;
             let next = u - newton;
             act &= next.is_finite();
-            u = V::select(act, next.clamp(lo, s(1.0)), u);
+            u = V::select(act, next.clamp(lo_1, s(1.0)), u);
             act &= !(newton.abs() * self.h_us).lt(s(NEWTON_DONE_US));
         }
-        assert_clamp_bounds(m & !already, lo, LAST_CROSSING_U);
-        V::select(already, lo, u.clamp(lo, s(LAST_CROSSING_U)))
-    }
-}
-
-/// Panics, as the scalar path's `lo.clamp(·, hi)` would, if some lane of `m` has `lo > hi`
-/// or a NaN `lo` (never seen: lo is a time inside the step).
-#[inline(always)]
-fn assert_clamp_bounds<V: F64Lanes>(m: Mask, lo: V, hi: f64) {
-    let bad = m & !lo.le(V::splat(hi));
-    if bad != 0 {
-        // The scalar call, so the panic (and its message) is the same.
-        let mut v = [0f64; WIDTH_LANES];
-        lo.write_to(&mut v);
-        let lo = v[bad.trailing_zeros() as usize];
-        let _ = lo.clamp(lo, hi);
+        let last = s(LAST_CROSSING_U);
+        V::select(already, lo, u.clamp(lo.min(last), last))
     }
 }
 
