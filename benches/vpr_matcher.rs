@@ -4,7 +4,8 @@
 //! AVX2 and AVX-512 kernels (`query_large`).
 //! Single-query groups report bytes of the database scanned per second (Throughput::Bytes;
 //! references/s = that / row bytes, 22,528 B f32 and 5,632 B u8); batched groups report
-//! query–reference comparisons per second (Throughput::Elements).
+//! query–reference comparisons per second (Throughput::Elements). `quantize` times the u8
+//! code of one query (the batched u8 pass quantises its eight queries on every call).
 //! `cargo bench --bench vpr_matcher`.
 
 use criterion::{
@@ -50,6 +51,19 @@ fn bench_large(c: &mut Criterion) {
             b.iter(|| m.distances_batch_quantized(&qdb, black_box(&qs), &mut out))
         });
     }
+    g.finish();
+}
+
+/// Quantising one seed-mode query into its u8 row (values per second).
+fn bench_quantize(c: &mut Criterion) {
+    let q = descriptor(1_000_000);
+    let quantizer = Quantizer::default();
+    let mut row = vec![0u8; fastslow::vpr::database::padded_len(q.len())];
+    let mut g = c.benchmark_group("quantize");
+    g.throughput(Throughput::Elements(q.len() as u64));
+    g.bench_function("seed_query", |b| {
+        b.iter(|| quantizer.quantize_into(black_box(&q), &mut row))
+    });
     g.finish();
 }
 
@@ -99,6 +113,6 @@ fn bench(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = bench, bench_large
+    targets = bench_quantize, bench, bench_large
 }
 criterion_main!(benches);

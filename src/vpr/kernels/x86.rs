@@ -128,7 +128,13 @@ pub(super) fn sad_u8_x4(r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
         acc[3] = _mm256_add_epi64(acc[3], _mm256_sad_epu8(rv, load_si(d)));
     }
     let tails = [t0, t1, t2, t3];
-    std::array::from_fn(|m| hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, tails[m]))
+    // Loops, not `array::from_fn` closures, which the inliner may leave as calls (see
+    // `x86_512::reduce_ps`).
+    let mut out = [0; 4];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, tails[m]);
+    }
+    out
 }
 
 /// One f32 reference against eight queries: each reference vector is loaded once and reused
@@ -145,7 +151,11 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
             *acc = _mm256_add_ps(*acc, absdiff_ps(rv, load_ps(&qv[j])));
         }
     }
-    std::array::from_fn(|m| hsum_ps(acc[m]) + super::scalar::sad_f32(r_tail, qc[m].1))
+    let mut out = [0.0; 8];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = hsum_ps(acc[m]) + super::scalar::sad_f32(r_tail, qc[m].1);
+    }
+    out
 }
 
 /// One u8 reference against eight queries (reference vector loaded once per eight PSADBW).
@@ -161,7 +171,11 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
             *acc = _mm256_add_epi64(*acc, _mm256_sad_epu8(rv, load_si(&qv[j])));
         }
     }
-    std::array::from_fn(|m| hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, qc[m].1))
+    let mut out = [0; 8];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = hsum_epi64(acc[m]) + super::scalar::sad_u8(r_tail, qc[m].1);
+    }
+    out
 }
 
 /// Integer sum and sum of squares of the 8 × 8 tile at (`tr`, `tc`) and its rows as u64 words.

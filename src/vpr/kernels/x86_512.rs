@@ -67,6 +67,31 @@ fn absdiff_ps(x: __m512, y: __m512) -> __m512 {
     _mm512_abs_ps(_mm512_sub_ps(x, y))
 }
 
+/// The eight horizontal sums of eight f32 accumulators. A plain loop rather than
+/// `array::map` with a closure: the closure is a separate function to the inliner, and a build
+/// where it was not inlined passed every accumulator through memory, sixteen calls per kernel
+/// call, which made the batched passes ~30 % slower.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn reduce_ps(acc: &[__m512; 8]) -> [f32; 8] {
+    let mut out = [0.0; 8];
+    for (o, &a) in out.iter_mut().zip(acc) {
+        *o = _mm512_reduce_add_ps(a);
+    }
+    out
+}
+
+/// The eight horizontal sums of eight u64 accumulators, as [`reduce_ps`].
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn reduce_epi64(acc: &[__m512i; 8]) -> [u64; 8] {
+    let mut out = [0; 8];
+    for (o, &a) in out.iter_mut().zip(acc) {
+        *o = _mm512_reduce_add_epi64(a) as u64;
+    }
+    out
+}
+
 /// Bytes ahead of the current position that the single-query kernels prefetch: the hardware
 /// prefetcher alone leaves a one-core scan of DRAM ~10 % short of what it can stream.
 const PREFETCH_AHEAD: usize = 4096;
@@ -151,7 +176,7 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
             *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
         }
     }
-    acc.map(|a| _mm512_reduce_add_ps(a))
+    reduce_ps(&acc)
 }
 
 /// Two f32 references against eight queries: each query vector is loaded once for two
@@ -189,7 +214,7 @@ pub(super) fn sad_f32_2x8(r: [&[f32]; 2], q: [&[f32]; 8], next: [&[f32]; 2]) -> 
             *a1 = _mm512_add_ps(*a1, absdiff_ps(r1, qv));
         }
     }
-    [acc0, acc1].map(|a| a.map(|v| _mm512_reduce_add_ps(v)))
+    [reduce_ps(&acc0), reduce_ps(&acc1)]
 }
 
 /// u8 SAD with `_mm512_sad_epu8` (VPSADBW): 64 bytes → eight u64 partial sums per instruction.
@@ -251,7 +276,7 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
             *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(rv, qv));
         }
     }
-    acc.map(|a| _mm512_reduce_add_epi64(a) as u64)
+    reduce_epi64(&acc)
 }
 
 /// Two u8 references against eight queries: each 64-byte query vector is loaded once for two
@@ -290,7 +315,7 @@ pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u6
             *a1 = _mm512_add_epi64(*a1, _mm512_sad_epu8(r1, qv));
         }
     }
-    [acc0, acc1].map(|a| a.map(|v| _mm512_reduce_add_epi64(v) as u64))
+    [reduce_epi64(&acc0), reduce_epi64(&acc1)]
 }
 
 /// The 8 × 8 tile at (`tr`, `tc`) as one vector (row r in bytes 8r..8r+8).
