@@ -51,7 +51,7 @@ pub(crate) const N_OVER_LN2: f64 = N as f64 / core::f64::consts::LN_2;
 
 /// e^x, relative error < 1e-15 for x in [−708, 709]; arguments outside are clamped to that
 /// range (the simulator only evaluates decays e^(−x) with 0 ≤ x ≤ 30 and transients).
-/// [`crate::sim::lanes64`] has the same steps on eight lanes (keep the two in step).
+/// The crate-private `sim::lanes64` has the same steps on eight lanes (keep the two in step).
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
     let x = x.clamp(-708.0, 709.0);

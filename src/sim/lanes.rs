@@ -21,7 +21,7 @@ pub enum PassKernel {
     /// 256-bit AVX2 lanes (x86-64 CPUs with AVX2; elsewhere this runs the portable pass).
     Avx2,
     /// The AVX2 pass, and the flagged pixels' event path eight pixels at a time in 512-bit
-    /// AVX-512 f64 lanes ([`crate::sim::lanes64`]; x86-64 CPUs with AVX-512F, elsewhere the
+    /// AVX-512 f64 lanes (`sim::lanes64`, crate-private; x86-64 CPUs with AVX-512F, elsewhere the
     /// portable pass and the scalar event path).
     Avx512,
 }
@@ -242,7 +242,9 @@ impl Lanes for f32x8 {
 }
 
 #[cfg(target_arch = "x86_64")]
-pub use avx2::Avx2F32x8;
+// Crate-private: its safe methods execute AVX2 instructions, so only code that checked the CPU
+// (the pass behind `PassKernel::is_native`) may hold one.
+pub(crate) use avx2::Avx2F32x8;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;

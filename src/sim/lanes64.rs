@@ -46,8 +46,6 @@ pub trait F64Lanes:
     fn gt(self, rhs: Self) -> Mask;
     /// `self ≥ rhs`.
     fn ge(self, rhs: Self) -> Mask;
-    /// `self ≤ rhs`.
-    fn le(self, rhs: Self) -> Mask;
     /// `self == rhs`.
     fn eq(self, rhs: Self) -> Mask;
     /// Lanes that are NaN.
@@ -179,11 +177,6 @@ impl F64Lanes for F64x8 {
         unsafe { _mm512_cmp_pd_mask::<_CMP_GE_OQ>(self.0, rhs.0) }.into()
     }
     #[inline(always)]
-    fn le(self, rhs: Self) -> Mask {
-        // SAFETY: AVX-512 code only (module doc).
-        unsafe { _mm512_cmp_pd_mask::<_CMP_LE_OQ>(self.0, rhs.0) }.into()
-    }
-    #[inline(always)]
     fn eq(self, rhs: Self) -> Mask {
         // SAFETY: AVX-512 code only (module doc).
         unsafe { _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(self.0, rhs.0) }.into()
@@ -282,10 +275,6 @@ impl<T: F64Lanes> F64Lanes for Pair<T> {
         Self::join(self.0.ge(rhs.0), self.1.ge(rhs.1))
     }
     #[inline(always)]
-    fn le(self, rhs: Self) -> Mask {
-        Self::join(self.0.le(rhs.0), self.1.le(rhs.1))
-    }
-    #[inline(always)]
     fn eq(self, rhs: Self) -> Mask {
         Self::join(self.0.eq(rhs.0), self.1.eq(rhs.1))
     }
@@ -376,7 +365,6 @@ mod tests {
                 x.lt(y),
                 x.gt(y),
                 x.ge(y),
-                x.le(y),
                 x.eq(y),
                 x.is_nan(),
                 x.is_finite(),
@@ -432,7 +420,6 @@ mod tests {
             mask(&|x, y| x < y),
             mask(&|x, y| x > y),
             mask(&|x, y| x >= y),
-            mask(&|x, y| x <= y),
             mask(&|x, y| x == y),
             mask(&|x, _| x.is_nan()),
             mask(&|x, _| x.is_finite()),

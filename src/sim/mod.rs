@@ -26,7 +26,8 @@ pub mod camera;
 pub mod exp;
 pub mod lanes;
 #[cfg(target_arch = "x86_64")]
-pub mod lanes64;
+// Crate-private: its safe methods execute AVX-512 instructions (see its module doc).
+pub(crate) mod lanes64;
 pub mod noise;
 pub mod order;
 pub mod physics;

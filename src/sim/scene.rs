@@ -192,7 +192,7 @@ impl SceneSampler {
     }
 
     /// Writes every slot's log photocurrent at camera position `s_m` plus `offset` into `out`
-    /// (length [`PIXELS`], slot order).
+    /// (length [`crate::events::PIXELS`], slot order).
     pub fn sample(&self, s_m: f64, offset: f32, out: &mut [f32]) {
         let pos = self.position(s_m);
         let mut buf = [0f32; 8];

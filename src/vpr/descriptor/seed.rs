@@ -31,8 +31,9 @@ pub fn histogram(src: &[u8]) -> [u32; 256] {
 }
 
 /// OpenCV `equalizeHist` lookup table for a histogram of `n` pixels: identity when every pixel
-/// has the same value; else lut[i0] = 0 and, in f32, lut[k] = round_half_even(cumsum(h[i0+1..=k])
-/// · 255/(n − h[i0])) for k > i0, i0 = the smallest value present.
+/// has the same value; else `lut[i0] = 0` and, in f32,
+/// `lut[k] = round_half_even(cumsum(h[i0+1..=k]) · 255/(n − h[i0]))` for k > i0, i0 = the
+/// smallest value present.
 pub fn equalize_lut(hist: &[u32; 256], n: usize) -> [u8; 256] {
     let identity = std::array::from_fn(|i| i as u8);
     let Some(i0) = hist.iter().position(|&c| c != 0) else {
