@@ -37,6 +37,20 @@ pub(super) fn prefetch<T>(value: &T) {
     let _ = value;
 }
 
+/// The lanes (0..8) whose bits are set in `bits`, lowest first: only the set bits are visited,
+/// since a test per lane would be a branch the predictor cannot learn.
+#[inline(always)]
+fn set_lanes(bits: u32) -> impl Iterator<Item = usize> {
+    let mut rest = bits & ((1 << LANES) - 1);
+    core::iter::from_fn(move || {
+        (rest != 0).then(|| {
+            let lane = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            lane
+        })
+    })
+}
+
 /// Queues the lanes in `bits` of the group at `o` for the scalar path; `v` = the group's lp0,
 /// l0, l1, β and α, `rem` its refractory times at the step start.
 #[inline(never)]
@@ -48,11 +62,7 @@ pub(super) fn defer_lanes(
     rem: [f32; LANES],
 ) {
     let [lp0, l0, l1, beta, alpha] = v;
-    // Set bits only: a test per lane would be a branch the predictor cannot learn.
-    let mut rest = bits & ((1 << LANES) - 1);
-    while rest != 0 {
-        let lane = rest.trailing_zeros() as usize;
-        rest &= rest - 1;
+    for lane in set_lanes(bits) {
         deferred.push(DeferredLane {
             q: (o + lane) as u32,
             lp0: lp0[lane],
@@ -106,10 +116,7 @@ impl PixelState {
         counts: &mut IntegratorCounts,
     ) {
         let [lp0, l0, l1, beta, alpha] = v;
-        let mut rest = bits & ((1 << LANES) - 1);
-        while rest != 0 {
-            let lane = rest.trailing_zeros() as usize;
-            rest &= rest - 1;
+        for lane in set_lanes(bits) {
             let q = o + lane;
             let (lp0, l0, l1, beta, alpha) =
                 (lp0[lane], l0[lane], l1[lane], beta[lane], alpha[lane]);
@@ -348,6 +355,13 @@ mod tests {
             kick_decay: 0.0,
             h_us: 2000.0,
         }
+    }
+
+    #[test]
+    fn set_lanes_visits_the_set_bits_of_a_group_lowest_first() {
+        assert_eq!(set_lanes(0b1010_0101).collect::<Vec<_>>(), [0, 2, 5, 7]);
+        assert_eq!(set_lanes(0).count(), 0);
+        assert_eq!(set_lanes(0x1FF).count(), 8, "bits above the group's 8 lanes are ignored");
     }
 
     #[test]
