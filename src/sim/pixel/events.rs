@@ -361,7 +361,11 @@ mod tests {
     fn set_lanes_visits_the_set_bits_of_a_group_lowest_first() {
         assert_eq!(set_lanes(0b1010_0101).collect::<Vec<_>>(), [0, 2, 5, 7]);
         assert_eq!(set_lanes(0).count(), 0);
-        assert_eq!(set_lanes(0x1FF).count(), 8, "bits above the group's 8 lanes are ignored");
+        assert_eq!(
+            set_lanes(0x1FF).count(),
+            8,
+            "bits above the group's 8 lanes are ignored"
+        );
     }
 
     #[test]
