@@ -111,6 +111,13 @@ pub struct Database {
     stride: usize,
     rows: usize,
     data: AlignedBuf<f32>,
+    /// Σ of each row's values in f64 (the batched matcher's SAD = Σr + Σq − 2 Σmin needs them).
+    sums: Vec<f64>,
+}
+
+/// Σ of `row` in f64, in order.
+fn sum_of(row: &[f32]) -> f64 {
+    row.iter().map(|&v| f64::from(v)).sum()
 }
 
 impl Database {
@@ -121,6 +128,7 @@ impl Database {
             stride: padded_len(dim),
             rows: 0,
             data: AlignedBuf::default(),
+            sums: Vec::new(),
         }
     }
 
@@ -152,6 +160,7 @@ impl Database {
     /// Reserves room for `additional` more rows.
     pub fn reserve(&mut self, additional: usize) {
         self.data.reserve(additional * self.stride);
+        self.sums.reserve(additional);
     }
 
     /// Appends a descriptor; returns its index.
@@ -181,7 +190,9 @@ impl Database {
         }
         let start = self.rows * self.stride;
         self.data.resize(start + self.stride);
-        fill(&mut self.data.as_mut_slice()[start..start + self.dim]);
+        let row = &mut self.data.as_mut_slice()[start..start + self.dim];
+        fill(row);
+        self.sums.push(sum_of(row));
         self.rows += 1;
         Ok(self.rows - 1)
     }
@@ -195,6 +206,11 @@ impl Database {
     /// All padded rows, contiguous (rows × stride values).
     pub fn as_slice(&self) -> &[f32] {
         self.data.as_slice()
+    }
+
+    /// Σ of the values of row `index`, summed in f64 in order, or `None` past the end.
+    pub fn row_sum(&self, index: usize) -> Option<f64> {
+        self.sums.get(index).copied()
     }
 
     /// Writes the database to `path` in the documented format.
@@ -306,6 +322,7 @@ impl Database {
                     });
                 }
             }
+            db.sums.push(sum_of(row));
             db.rows += 1;
             offset += row_bytes;
         }
@@ -560,6 +577,17 @@ mod tests {
         assert_eq!(bytes.len(), HEADER_LEN + 2 * 5 * 4);
         let back = Database::read_from(&bytes[..], "mem").unwrap();
         assert_eq!(back.as_slice(), db.as_slice());
+        // Row sums of the stored (f32-rounded) values, the same after a round trip.
+        assert_eq!(db.row_sum(0), Some(9.75));
+        assert_eq!(
+            db.row_sum(1),
+            Some(0.5 + 0.25 - 0.125 + f64::from(1e-3f32) + 9.0)
+        );
+        assert_eq!(
+            (back.row_sum(0), back.row_sum(1)),
+            (db.row_sum(0), db.row_sum(1))
+        );
+        assert_eq!(db.row_sum(2), None);
         assert_eq!(padded_len(5590), 5632);
         assert!(matches!(
             db.clone().push(&[1.0]),

@@ -130,6 +130,12 @@ impl Matcher {
     /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
     /// 4 KiB chunk against all queries of the batch while it is in L1, prefetching the same
     /// chunk of the next block meanwhile.
+    ///
+    /// The pass computes Σ min(ref, query) rather than Σ |ref − query| (two vector
+    /// instructions per element pair instead of three) and recovers the SAD as
+    /// Σref + Σquery − 2 Σmin, with the row sums in f64 (see
+    /// [`kernels::min_sum_f32_x8_prefetch`]). The result agrees with [`Matcher::distances`] to
+    /// f32 rounding of sums of magnitude Σ|ref| + Σ|query|; it is clamped at zero.
     pub fn distances_batch(
         &mut self,
         db: &Database,
@@ -138,23 +144,27 @@ impl Matcher {
     ) -> Result<(), MatchError> {
         let n = db.len();
         Self::check(db.dim(), queries, out.len(), n * queries.len())?;
-        let (stride, dim) = (db.stride(), db.dim() as f32);
+        let (stride, dim) = (db.stride(), db.dim() as f64);
         for (g, group) in queries.chunks(BATCH).enumerate() {
             self.stage(group, stride);
             let qs = self.queries.as_slice();
             let q = |i: usize| &qs[i * stride..(i + 1) * stride];
+            let mut q_sums = [0.0f64; BATCH];
+            for (s, query) in q_sums.iter_mut().zip(group) {
+                *s = query.iter().map(|&v| f64::from(v)).sum();
+            }
             let base = g * BATCH * n;
             // Unused lanes of a partial batch repeat query 0; their sums are dropped.
             let pick = |j: usize| if j < group.len() { j } else { 0 };
             let all = db.as_slice();
             for (b, block) in all.chunks(REF_BLOCK * stride).enumerate() {
                 let next = all.get((b + 1) * REF_BLOCK * stride..).unwrap_or(&[]);
-                let mut acc = [[0.0f32; BATCH]; REF_BLOCK];
+                let mut mins = [[0.0f32; BATCH]; REF_BLOCK];
                 for c in (0..stride).step_by(CHUNK) {
                     let end = (c + CHUNK).min(stride);
                     let qc: [&[f32]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
                     let k = self.kernel;
-                    add_chunk_sads(
+                    add_chunk_sums(
                         Rows {
                             block,
                             next,
@@ -162,14 +172,18 @@ impl Matcher {
                         },
                         c..end,
                         qc,
-                        &mut acc,
-                        |r, q, nx| kernels::sad_f32_2x8_prefetch(k, r, q, nx),
-                        |r, q, nx| kernels::sad_f32_x8_prefetch(k, r, q, nx),
+                        &mut mins,
+                        |r, q, nx| kernels::min_sum_f32_2x8_prefetch(k, r, q, nx),
+                        |r, q, nx| kernels::min_sum_f32_x8_prefetch(k, r, q, nx),
                     );
                 }
-                for (i, acc) in acc.iter().enumerate().take(block.len() / stride) {
-                    for (j, &a) in acc.iter().enumerate().take(group.len()) {
-                        out[base + j * n + b * REF_BLOCK + i] = a / dim;
+                for (i, mins) in mins.iter().enumerate().take(block.len() / stride) {
+                    let r = b * REF_BLOCK + i;
+                    let r_sum = db.row_sum(r).unwrap_or(0.0);
+                    for (j, (&m, &q_sum)) in mins.iter().zip(&q_sums).enumerate().take(group.len())
+                    {
+                        let sad = r_sum + q_sum - 2.0 * f64::from(m);
+                        out[base + j * n + r] = (sad.max(0.0) / dim) as f32;
                     }
                 }
             }
@@ -177,6 +191,10 @@ impl Matcher {
         Ok(())
     }
 
+    /// Distances from up to any number of queries, [`BATCH`] per pass over the database:
+    /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
+    /// 4 KiB chunk against all queries of the batch while it is in L1, prefetching the same
+    /// chunk of the next block meanwhile.
     /// Quantises queries into zero-padded u8 rows.
     fn stage_u8(&mut self, db: &QuantizedDatabase, queries: &[&[f32]]) {
         let stride = db.stride();
@@ -246,7 +264,7 @@ impl Matcher {
                         let end = (c + CHUNK_U8).min(hi);
                         let qc: [&[u8]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
                         let k = self.kernel;
-                        add_chunk_sads(
+                        add_chunk_sums(
                             Rows {
                                 block,
                                 next,
@@ -299,7 +317,6 @@ impl Matcher {
     }
 }
 
-/// Where the exact raw segment of a quantised row starts (the stride when there is none).
 /// A block of padded reference rows and the data after it (to prefetch).
 struct Rows<'a, T> {
     block: &'a [T],
@@ -307,11 +324,11 @@ struct Rows<'a, T> {
     stride: usize,
 }
 
-/// Adds the SAD of columns `cols` of every row of `rows.block` against the query chunks `qc`
-/// into `acc` (one entry per row). Rows go in pairs through `pair` (each query vector loaded
+/// Adds the per-pair sums (SAD or Σmin) of columns `cols` of every row of `rows.block` against
+/// the query chunks `qc` into `acc` (one entry per row). Rows go in pairs through `pair` (each query vector loaded
 /// once per two comparisons); an odd last row goes through `one`. The same columns of the
 /// following rows (`rows.next`) are prefetched meanwhile.
-fn add_chunk_sads<T, S: Copy + std::ops::AddAssign>(
+fn add_chunk_sums<T, S: Copy + std::ops::AddAssign>(
     rows: Rows<'_, T>,
     cols: std::ops::Range<usize>,
     qc: [&[T]; BATCH],
@@ -345,6 +362,7 @@ fn add_chunk_sads<T, S: Copy + std::ops::AddAssign>(
     }
 }
 
+/// Where the exact raw segment of a quantised row starts (the stride when there is none).
 fn split_of(db: &QuantizedDatabase) -> usize {
     db.quantizer()
         .raw_segment_start(db.dim())

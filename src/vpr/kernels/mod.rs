@@ -20,7 +20,8 @@
 //!   normalisation, selected at run time the same way; on CPUs without AVX-512 it runs the AVX2
 //!   kernels when the CPU has AVX2, else the portable path. Kernels it has no AVX-512 version of
 //!   (four-query SAD) run the AVX2 code; f64 SAD runs the portable
-//!   path, as it does for `Avx2`. The f64 patch normalisation stays bit-identical to the
+//!   path, as it does for `Avx2`. The two-reference u8 kernel also needs AVX-512 VNNI (its
+//!   VPDPWSSD accumulation); without it, it runs as two one-reference calls. The f64 patch normalisation stays bit-identical to the
 //!   definition (certified reciprocal quotients, see `x86_512.rs`); the f32 one is
 //!   bit-identical to the AVX2 kernel.
 //!
@@ -131,6 +132,19 @@ fn avx512_available() -> bool {
     }
 }
 
+/// AVX-512 with VNNI (VPDPWSSD), which the two-reference u8 kernel also needs.
+#[inline]
+fn avx512_vnni_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        avx512_available() && std::arch::is_x86_feature_detected!("avx512vnni")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// True when `kernel` should run AVX2 code: `Avx2` on an AVX2 CPU, or `Avx512` on a CPU with
 /// AVX2 but not AVX-512 (or for kernels without an AVX-512 version).
 #[cfg(target_arch = "x86_64")]
@@ -216,28 +230,19 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
 /// comparisons); compares the common prefix of all nine slices.
 #[inline]
 pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
-    sad_f32_x8_prefetch(kernel, r, q, &[])
-}
-
-/// [`sad_f32_x8`] that also prefetches `next` (the reference data to be compared after this
-/// call) into cache; the AVX-512 kernel spreads those prefetches over its loop.
-#[inline]
-pub fn sad_f32_x8_prefetch(kernel: Kernel, r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     match kernel {
         Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 if avx512_available() => {
             // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::sad_f32_x8(r, q, next) }
+            unsafe { x86_512::sad_f32_x8(r, q, &[]) }
         }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
-            prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x8(r, q) }
         }
         _ => {
-            prefetch(next);
             let lo = portable::sad_f32_x4(r, [q[0], q[1], q[2], q[3]]);
             let hi = portable::sad_f32_x4(r, [q[4], q[5], q[6], q[7]]);
             std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
@@ -245,11 +250,47 @@ pub fn sad_f32_x8_prefetch(kernel: Kernel, r: &[f32], q: [&[f32]; 8], next: &[f3
     }
 }
 
-/// [`sad_f32_x8_prefetch`] for two references at once: `[[SAD(r[i], q[j]); 8]; 2]` over the
-/// common prefix of all ten slices, prefetching both `next` slices. On AVX-512 each query
+/// Σ min(r, q_j) over the common prefix of one reference and eight queries (f32 accumulators,
+/// order differs per kernel), prefetching `next` (the reference data compared after this call).
+///
+/// This is the batched matcher's f32 kernel. Per element |r − q| = r + q − 2 min(r, q), so
+/// SAD(r, q) = Σr + Σq − 2 Σmin(r, q): with the row sums known, one min and one add per element
+/// pair replace a subtract, an absolute value and an add. The identity is exact in real
+/// arithmetic; in f32 its rounding error scales with Σ|r| + Σ|q| rather than with the SAD.
+#[inline]
+pub fn min_sum_f32_x8_prefetch(
+    kernel: Kernel,
+    r: &[f32],
+    q: [&[f32]; 8],
+    next: &[f32],
+) -> [f32; 8] {
+    match kernel {
+        Kernel::Scalar => q.map(|q| scalar::min_sum_f32(r, q)),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::min_sum_f32_x8(r, q, next) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        _ if runs_avx2(kernel) => {
+            prefetch(next);
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { x86::min_sum_f32_x8(r, q) }
+        }
+        _ => {
+            prefetch(next);
+            let lo = portable::min_sum_f32_x4(r, [q[0], q[1], q[2], q[3]]);
+            let hi = portable::min_sum_f32_x4(r, [q[4], q[5], q[6], q[7]]);
+            std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
+        }
+    }
+}
+
+/// [`min_sum_f32_x8_prefetch`] for two references at once: `[[Σmin(r[i], q[j]); 8]; 2]` over
+/// the common prefix of all ten slices, prefetching both `next` slices. On AVX-512 each query
 /// vector is loaded once per two comparisons; other kernels run two eight-query calls.
 #[inline]
-pub fn sad_f32_2x8_prefetch(
+pub fn min_sum_f32_2x8_prefetch(
     kernel: Kernel,
     r: [&[f32]; 2],
     q: [&[f32]; 8],
@@ -258,10 +299,10 @@ pub fn sad_f32_2x8_prefetch(
     #[cfg(target_arch = "x86_64")]
     if kernel == Kernel::Avx512 && avx512_available() {
         // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-        return unsafe { x86_512::sad_f32_2x8(r, q, next) };
+        return unsafe { x86_512::min_sum_f32_2x8(r, q, next) };
     }
     let n = r[0].len().min(r[1].len());
-    [0, 1].map(|i| sad_f32_x8_prefetch(kernel, &r[i][..n], q, next[i]))
+    [0, 1].map(|i| min_sum_f32_x8_prefetch(kernel, &r[i][..n], q, next[i]))
 }
 
 /// Sum of |a − b| over the common prefix in f64 (for the parity path).
@@ -312,7 +353,8 @@ pub fn sad_u8_x8(kernel: Kernel, r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
     sad_u8_x8_prefetch(kernel, r, q, &[])
 }
 
-/// [`sad_u8_x8`] that also prefetches `next` into cache, as [`sad_f32_x8_prefetch`].
+/// [`sad_u8_x8`] that also prefetches `next` (the reference data compared after this call)
+/// into cache; the AVX-512 kernel spreads those prefetches over its loop.
 #[inline]
 pub fn sad_u8_x8_prefetch(kernel: Kernel, r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     match kernel {
@@ -336,8 +378,9 @@ pub fn sad_u8_x8_prefetch(kernel: Kernel, r: &[u8], q: [&[u8]; 8], next: &[u8]) 
 }
 
 /// [`sad_u8_x8_prefetch`] for two references at once: `[[SAD(r[i], q[j]); 8]; 2]` over the
-/// common prefix of all ten slices (exact), prefetching both `next` slices. On AVX-512 each
-/// query vector is loaded once per two comparisons; other kernels run two eight-query calls.
+/// common prefix of all ten slices (exact), prefetching both `next` slices. On AVX-512 with
+/// VNNI, and up to 16 MiB per slice, each query vector is loaded once per two comparisons;
+/// otherwise this runs two eight-query calls.
 #[inline]
 pub fn sad_u8_2x8_prefetch(
     kernel: Kernel,
@@ -345,12 +388,12 @@ pub fn sad_u8_2x8_prefetch(
     q: [&[u8]; 8],
     next: [&[u8]; 2],
 ) -> [[u64; 8]; 2] {
+    let n = r[0].len().min(r[1].len());
     #[cfg(target_arch = "x86_64")]
-    if kernel == Kernel::Avx512 && avx512_available() {
-        // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+    if kernel == Kernel::Avx512 && avx512_vnni_available() && n <= x86_512::SAD_U8_2X8_MAX_LEN {
+        // SAFETY: the CPU supports AVX-512 F/BW/VNNI (checked just above).
         return unsafe { x86_512::sad_u8_2x8(r, q, next) };
     }
-    let n = r[0].len().min(r[1].len());
     [0, 1].map(|i| sad_u8_x8_prefetch(kernel, &r[i][..n], q, next[i]))
 }
 

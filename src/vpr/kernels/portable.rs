@@ -40,6 +40,22 @@ pub(super) fn sad_f32_x4(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
     std::array::from_fn(|i| acc[i].reduce_add() + super::scalar::sad_f32(r_tail, tails[i]))
 }
 
+pub(super) fn min_sum_f32_x4(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let (r8, r_tail) = r[..n].as_chunks::<8>();
+    let [(q0, t0), (q1, t1), (q2, t2), (q3, t3)] = q.map(|q| q[..n].as_chunks::<8>());
+    let mut acc = [f32x8::ZERO; 4];
+    for ((((rv, a), b), c), d) in r8.iter().zip(q0).zip(q1).zip(q2).zip(q3) {
+        let rv = f32x8::new(*rv);
+        acc[0] += rv.min(f32x8::new(*a));
+        acc[1] += rv.min(f32x8::new(*b));
+        acc[2] += rv.min(f32x8::new(*c));
+        acc[3] += rv.min(f32x8::new(*d));
+    }
+    let tails = [t0, t1, t2, t3];
+    std::array::from_fn(|i| acc[i].reduce_add() + super::scalar::min_sum_f32(r_tail, tails[i]))
+}
+
 pub(super) fn sad_f64(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a4, a_tail) = a[..n].as_chunks::<4>();

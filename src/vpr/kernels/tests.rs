@@ -80,7 +80,7 @@ fn sad_x8_every_kernel_matches_single() {
 }
 
 #[test]
-fn sad_2x8_every_kernel_matches_single() {
+fn two_by_eight_kernels_match_the_scalar_definitions() {
     let mut rng = Rng(8);
     for n in LENS {
         let r: Vec<Vec<f32>> = (0..2)
@@ -91,11 +91,13 @@ fn sad_2x8_every_kernel_matches_single() {
             .collect();
         let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
         for k in Kernel::ALL {
-            let got = sad_f32_2x8_prefetch(k, [&r[0], &r[1]], qs, [&r[1], &[]]);
+            let got = min_sum_f32_2x8_prefetch(k, [&r[0], &r[1]], qs, [&r[1], &[]]);
             for (g, r) in got.iter().zip(&r) {
                 for (g, q) in g.iter().zip(qs) {
-                    let want = scalar::sad_f32(r, q);
-                    assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
+                    let want = f64::from(scalar::min_sum_f32(r, q));
+                    let scale = (0..n).map(|i| r[i].abs().min(q[i].abs())).sum::<f32>();
+                    let err = (f64::from(*g) - want).abs();
+                    assert!(err <= 1e-5 * f64::from(scale.max(1.0)), "{k:?} n={n}");
                 }
             }
             let ru: Vec<Vec<u8>> = (0..2)
@@ -130,6 +132,21 @@ fn sad_u8_every_kernel_is_exact() {
     let (a, b) = (vec![255u8; 70_000], vec![0u8; 70_000]);
     for k in Kernel::ALL {
         assert_eq!(sad_u8(k, &a, &b), 255 * 70_000);
+    }
+}
+
+/// The two-reference AVX-512 kernel adds in 32-bit lanes. At its length bound the worst-case
+/// SAD (255 per byte) still fits 32 bits; at the first length whose worst case does not, the
+/// dispatch must take the u64 path (the 32-bit sum would have wrapped). Both are exact.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn sad_u8_2x8_is_exact_at_its_bound_and_where_32_bits_would_wrap() {
+    let bound = x86_512::SAD_U8_2X8_MAX_LEN;
+    let wraps = (u32::MAX as usize / 255 + 1).next_multiple_of(64);
+    let (a, b) = (vec![255u8; wraps], vec![0u8; wraps]);
+    for n in [bound, wraps] {
+        let got = sad_u8_2x8_prefetch(Kernel::Avx512, [&a[..n], &b[..n]], [&b[..n]; 8], [&[]; 2]);
+        assert_eq!(got, [[255 * n as u64; 8], [0; 8]], "n={n}");
     }
 }
 
@@ -300,4 +317,54 @@ fn kernel_names_say_which_path_runs() {
         Kernel::Avx512.name() == "avx512"
     );
     assert!(Kernel::detect().is_native());
+}
+
+#[test]
+fn min_sums_every_kernel_matches_scalar_and_give_the_sad() {
+    let mut rng = Rng(21);
+    for n in LENS {
+        let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
+        let q: Vec<Vec<f32>> = (0..8)
+            .map(|_| (0..n).map(|_| rng.f32()).collect())
+            .collect();
+        let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
+        let sum = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>();
+        for k in Kernel::ALL {
+            let got = min_sum_f32_x8_prefetch(k, &r, qs, &q[0]);
+            for (&g, q) in got.iter().zip(qs) {
+                let want = scalar::min_sum_f32(&r, q);
+                // Values in [−10, 10): sums of up to 5,632 terms of magnitude ≤ 10.
+                assert!(
+                    (g - want).abs() <= 1e-5 * (10.0 * n as f32).max(1.0),
+                    "{k:?} n={n}"
+                );
+                let sad = sum(&r) + sum(q) - 2.0 * f64::from(g);
+                let direct: f64 = r.iter().zip(q).map(|(a, b)| f64::from((a - b).abs())).sum();
+                assert!(
+                    (sad - direct).abs() <= 1e-3 * (n as f64).max(1.0),
+                    "{k:?} n={n}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn min_sum_of_a_row_with_itself_is_its_sum() {
+    let mut rng = Rng(22);
+    let r: Vec<f32> = (0..5590).map(|_| rng.f32()).collect();
+    for k in Kernel::ALL {
+        let got = min_sum_f32_x8_prefetch(k, &r, [&r[..]; 8], &[]);
+        let pair = min_sum_f32_2x8_prefetch(k, [&r, &r], [&r[..]; 8], [&[], &[]]);
+        let sad = sad_f32(k, &r, &r);
+        assert_eq!(sad, 0.0, "{k:?}");
+        for g in got.iter().chain(pair.iter().flatten()) {
+            assert_eq!(
+                *g, got[0],
+                "{k:?}: every lane sums the same values in the same order"
+            );
+        }
+        let want: f32 = r.iter().sum();
+        assert!((got[0] - want).abs() <= 1e-2, "{k:?}: {} vs {want}", got[0]);
+    }
 }

@@ -158,6 +158,27 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
     out
 }
 
+/// Σ min(r, q) of one f32 reference against eight queries, shaped as [`sad_f32_x8`] (one
+/// VMINPS and one VADDPS per pair instead of a subtract, a mask and an add).
+#[target_feature(enable = "avx2")]
+pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let (r8, r_tail) = r[..n].as_chunks::<8>();
+    let qc = q.map(|q| q[..n].as_chunks::<8>());
+    let mut acc = [_mm256_setzero_ps(); 8];
+    for (j, rv) in r8.iter().enumerate() {
+        let rv = load_ps(rv);
+        for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
+            *acc = _mm256_add_ps(*acc, _mm256_min_ps(rv, load_ps(&qv[j])));
+        }
+    }
+    let mut out = [0.0; 8];
+    for (m, o) in out.iter_mut().enumerate() {
+        *o = hsum_ps(acc[m]) + super::scalar::min_sum_f32(r_tail, qc[m].1);
+    }
+    out
+}
+
 /// One u8 reference against eight queries (reference vector loaded once per eight PSADBW).
 #[target_feature(enable = "avx2")]
 pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {

@@ -92,6 +92,18 @@ fn reduce_epi64(acc: &[__m512i; 8]) -> [u64; 8] {
     out
 }
 
+/// The eight horizontal sums of eight 32-bit accumulators, modulo 2^32 (exact for totals below
+/// 2^32), as [`reduce_ps`].
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn reduce_epi32(acc: &[__m512i; 8]) -> [u64; 8] {
+    let mut out = [0; 8];
+    for (o, &a) in out.iter_mut().zip(acc) {
+        *o = _mm512_reduce_add_epi32(a) as u32 as u64;
+    }
+    out
+}
+
 /// Bytes ahead of the current position that the single-query kernels prefetch: the hardware
 /// prefetcher alone leaves a one-core scan of DRAM ~10 % short of what it can stream.
 const PREFETCH_AHEAD: usize = 4096;
@@ -179,11 +191,48 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     reduce_ps(&acc)
 }
 
-/// Two f32 references against eight queries: each query vector is loaded once for two
-/// comparisons (16 accumulators in registers), halving the query loads of [`sad_f32_x8`];
-/// prefetches one line of each `next` slice per reference vector.
+/// Σ min(r, q) of one f32 reference against eight queries, shaped as [`sad_f32_x8`] (one
+/// VMINPS and one VADDPS per pair instead of VSUBPS, VANDPS and VADDPS).
 #[target_feature(enable = "avx512f")]
-pub(super) fn sad_f32_2x8(r: [&[f32]; 2], q: [&[f32]; 8], next: [&[f32]; 2]) -> [[f32; 8]; 2] {
+pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
+    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
+    let pr = r.as_ptr();
+    let pq = q.map(<[f32]>::as_ptr);
+    let mut acc = [_mm512_setzero_ps(); 8];
+    let mut i = 0;
+    while i + 16 <= n {
+        prefetch_line(next, i);
+        // SAFETY: i + 16 ≤ n, and all nine slices hold ≥ n values.
+        let rv = unsafe { load16_full(pr, i) };
+        for (acc, &p) in acc.iter_mut().zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load16_full(p, i) };
+            *acc = _mm512_add_ps(*acc, _mm512_min_ps(rv, qv));
+        }
+        i += 16;
+    }
+    if i < n {
+        // SAFETY: i < n, and all nine slices hold ≥ n values. Masked-off lanes are 0 in both.
+        let rv = unsafe { load16(pr, i, n) };
+        for (acc, &p) in acc.iter_mut().zip(&pq) {
+            // SAFETY: as above.
+            let qv = unsafe { load16(p, i, n) };
+            *acc = _mm512_add_ps(*acc, _mm512_min_ps(rv, qv));
+        }
+    }
+    reduce_ps(&acc)
+}
+
+/// Σ min(r, q) of two f32 references against eight queries: each query vector is loaded once
+/// for two comparisons (16 accumulators in registers), halving the query loads of
+/// [`min_sum_f32_x8`]; prefetches one line of each `next` slice per reference vector.
+///
+/// Why min and not |r − q|: the batched matcher recovers the SAD from Σr + Σq − 2 Σmin, and a
+/// min plus an add is two instructions per pair where subtract, absolute value (a mask) and add
+/// are three, all competing for the same two vector ports: 1.11–1.12 against 1.64–1.66 cycles
+/// per 16-lane pair in a register-only loop on this machine.
+#[target_feature(enable = "avx512f")]
+pub(super) fn min_sum_f32_2x8(r: [&[f32]; 2], q: [&[f32]; 8], next: [&[f32]; 2]) -> [[f32; 8]; 2] {
     let n = q
         .iter()
         .fold(r[0].len().min(r[1].len()), |n, q| n.min(q.len()));
@@ -199,19 +248,19 @@ pub(super) fn sad_f32_2x8(r: [&[f32]; 2], q: [&[f32]; 8], next: [&[f32]; 2]) -> 
         for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
             // SAFETY: as above.
             let qv = unsafe { load16_full(p, i) };
-            *a0 = _mm512_add_ps(*a0, absdiff_ps(r0, qv));
-            *a1 = _mm512_add_ps(*a1, absdiff_ps(r1, qv));
+            *a0 = _mm512_add_ps(*a0, _mm512_min_ps(r0, qv));
+            *a1 = _mm512_add_ps(*a1, _mm512_min_ps(r1, qv));
         }
         i += 16;
     }
     if i < n {
-        // SAFETY: i < n, and all ten slices hold ≥ n values.
+        // SAFETY: i < n, and all ten slices hold ≥ n values. Masked-off lanes are 0 in both.
         let (r0, r1) = unsafe { (load16(pr[0], i, n), load16(pr[1], i, n)) };
         for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
             // SAFETY: as above.
             let qv = unsafe { load16(p, i, n) };
-            *a0 = _mm512_add_ps(*a0, absdiff_ps(r0, qv));
-            *a1 = _mm512_add_ps(*a1, absdiff_ps(r1, qv));
+            *a0 = _mm512_add_ps(*a0, _mm512_min_ps(r0, qv));
+            *a1 = _mm512_add_ps(*a1, _mm512_min_ps(r1, qv));
         }
     }
     [reduce_ps(&acc0), reduce_ps(&acc1)]
@@ -279,17 +328,29 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     reduce_epi64(&acc)
 }
 
+/// Bytes up to which [`sad_u8_2x8`] is exact. Its 32-bit lanes and their reduction wrap modulo
+/// 2^32 (VPDPWSSD does not saturate), so the result, read as u32, is exact while the whole SAD
+/// (≤ 255 per byte) stays below 2^32: 255 · 2^24 < 2^32.
+pub(super) const SAD_U8_2X8_MAX_LEN: usize = 1 << 24;
+
 /// Two u8 references against eight queries: each 64-byte query vector is loaded once for two
 /// VPSADBW (16 accumulators in registers), halving the query loads of [`sad_u8_x8`], which
 /// otherwise compete with the reference stream for the load ports; prefetches one line of each
 /// `next` slice per reference vector.
-#[target_feature(enable = "avx512f,avx512bw")]
+///
+/// The VPSADBW results are accumulated with VPDPWSSD (their u16 sums times one, added into i32
+/// lanes) rather than VPADDQ: VPSADBW runs only on port 5 and VPADDQ on port 0 or 5, so the
+/// adds stole port-5 slots (1.27–1.31 cycles per pair in registers), while VPDPWSSD runs on
+/// port 0 only (1.13–1.16). Exact for up to [`SAD_U8_2X8_MAX_LEN`] bytes; the caller checks.
+#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u64; 8]; 2] {
     let n = q
         .iter()
         .fold(r[0].len().min(r[1].len()), |n, q| n.min(q.len()));
+    debug_assert!(n <= SAD_U8_2X8_MAX_LEN);
     let pr = r.map(<[u8]>::as_ptr);
     let pq = q.map(<[u8]>::as_ptr);
+    let ones = _mm512_set1_epi16(1);
     let (mut acc0, mut acc1) = ([_mm512_setzero_si512(); 8], [_mm512_setzero_si512(); 8]);
     let mut i = 0;
     while i + 64 <= n {
@@ -300,8 +361,8 @@ pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u6
         for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
             // SAFETY: as above.
             let qv = unsafe { load64_full(p, i) };
-            *a0 = _mm512_add_epi64(*a0, _mm512_sad_epu8(r0, qv));
-            *a1 = _mm512_add_epi64(*a1, _mm512_sad_epu8(r1, qv));
+            *a0 = _mm512_dpwssd_epi32(*a0, _mm512_sad_epu8(r0, qv), ones);
+            *a1 = _mm512_dpwssd_epi32(*a1, _mm512_sad_epu8(r1, qv), ones);
         }
         i += 64;
     }
@@ -311,11 +372,11 @@ pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u6
         for ((a0, a1), &p) in acc0.iter_mut().zip(acc1.iter_mut()).zip(&pq) {
             // SAFETY: as above.
             let qv = unsafe { load64(p, i, n) };
-            *a0 = _mm512_add_epi64(*a0, _mm512_sad_epu8(r0, qv));
-            *a1 = _mm512_add_epi64(*a1, _mm512_sad_epu8(r1, qv));
+            *a0 = _mm512_dpwssd_epi32(*a0, _mm512_sad_epu8(r0, qv), ones);
+            *a1 = _mm512_dpwssd_epi32(*a1, _mm512_sad_epu8(r1, qv), ones);
         }
     }
-    [reduce_epi64(&acc0), reduce_epi64(&acc1)]
+    [reduce_epi32(&acc0), reduce_epi32(&acc1)]
 }
 
 /// The 8 × 8 tile at (`tr`, `tc`) as one vector (row r in bytes 8r..8r+8).

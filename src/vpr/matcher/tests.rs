@@ -59,6 +59,49 @@ fn single_and_batched_distances_match_naive_on_every_kernel() {
     }
 }
 
+/// The batched f32 pass takes Σref + Σquery − 2 Σmin, whose rounding scales with the sums, not
+/// the distance: on raw-valued rows (0–255, like the seed descriptor's border) and on a query
+/// equal to a reference it must still agree with the direct distance.
+#[test]
+fn batched_min_sum_distances_stay_accurate_on_large_values_and_exact_matches() {
+    let mut rng = Rng(12);
+    let dim = 5590;
+    let rows: Vec<Vec<f32>> = (0..9)
+        .map(|_| {
+            (0..dim)
+                .map(|_| (rng.f32() * 63.75 + 127.5).round())
+                .collect()
+        })
+        .collect();
+    let mut db = Database::new(dim);
+    for r in &rows {
+        db.push(r).unwrap();
+    }
+    let queries = [
+        rows[4].clone(),
+        rng.vec(dim),
+        rows[0].iter().map(|v| v + 0.5).collect(),
+    ];
+    let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
+    for k in Kernel::ALL {
+        let mut m = Matcher::new(k);
+        let mut batch = vec![0.0; qs.len() * db.len()];
+        m.distances_batch(&db, &qs, &mut batch).unwrap();
+        for (qi, q) in qs.iter().enumerate() {
+            for (r, row) in rows.iter().enumerate() {
+                let (got, want) = (f64::from(batch[qi * db.len() + r]), naive(row, q));
+                assert!(
+                    (got - want).abs() <= 1e-5 * want.max(1.0),
+                    "{k:?} q{qi} r{r}"
+                );
+            }
+        }
+        assert!(batch[4] >= 0.0 && batch[4] < 1e-5, "{k:?}: {}", batch[4]);
+        assert_eq!(top1_of(&batch[..db.len()]).map(|m| m.reference), Some(4));
+        assert!((f64::from(batch[2 * db.len()]) - 0.5).abs() < 1e-5, "{k:?}");
+    }
+}
+
 #[test]
 fn quantized_distances_are_exact_on_grid_values_and_batch_agrees() {
     // Values on the 1/16 grid quantise exactly, so the u8 distance equals the f32 one.
