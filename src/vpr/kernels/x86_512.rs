@@ -67,40 +67,91 @@ fn absdiff_ps(x: __m512, y: __m512) -> __m512 {
     _mm512_abs_ps(_mm512_sub_ps(x, y))
 }
 
-/// The eight horizontal sums of eight f32 accumulators. A plain loop rather than
-/// `array::map` with a closure: the closure is a separate function to the inliner, and a build
-/// where it was not inlined passed every accumulator through memory, sixteen calls per kernel
-/// call, which made the batched passes ~30 % slower.
+/// Per 128-bit lane `[a.q0 + a.q1, b.q0 + b.q1]`: one level of the add trees below.
 #[inline]
 #[target_feature(enable = "avx512f")]
-fn reduce_ps(acc: &[__m512; 8]) -> [f32; 8] {
-    let mut out = [0.0; 8];
-    for (o, &a) in out.iter_mut().zip(acc) {
-        *o = _mm512_reduce_add_ps(a);
-    }
+fn fold_pairs_epi64(a: __m512i, b: __m512i) -> __m512i {
+    _mm512_add_epi64(_mm512_unpacklo_epi64(a, b), _mm512_unpackhi_epi64(a, b))
+}
+
+/// 128-bit lanes `[x.l0 + x.l1, x.l2 + x.l3, y.l0 + y.l1, y.l2 + y.l3]`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn fold_lanes_epi64(x: __m512i, y: __m512i) -> __m512i {
+    _mm512_add_epi64(
+        _mm512_shuffle_i64x2::<0b10_00_10_00>(x, y),
+        _mm512_shuffle_i64x2::<0b11_01_11_01>(x, y),
+    )
+}
+
+/// The eight horizontal sums of eight u64-lane accumulators, by one add tree whose last level
+/// holds all eight: 21 instructions where eight `_mm512_reduce_add_epi64` take about nine each.
+/// The kernels reduce once per call, and a call covers one row segment, so this matters for
+/// short segments (a seed descriptor's raw border is 8 vectors).
+///
+/// Plain calls rather than `array::map` with a closure: the closure is a separate function to
+/// the inliner, and a build where it was not inlined passed every accumulator through memory,
+/// which made the batched passes ~30 % slower.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn reduce8_epi64(acc: &[__m512i; 8]) -> [u64; 8] {
+    let ab = fold_pairs_epi64(acc[0], acc[1]);
+    let cd = fold_pairs_epi64(acc[2], acc[3]);
+    let ef = fold_pairs_epi64(acc[4], acc[5]);
+    let gh = fold_pairs_epi64(acc[6], acc[7]);
+    // Lanes [ab, ab, cd, cd] and [ef, ef, gh, gh] (partials), then [ab, cd, ef, gh] (totals).
+    let all = fold_lanes_epi64(fold_lanes_epi64(ab, cd), fold_lanes_epi64(ef, gh));
+    let mut out = [0u64; 8];
+    // SAFETY: `out` is 64 writable bytes; storeu has no alignment requirement.
+    unsafe { _mm512_storeu_si512(out.as_mut_ptr().cast(), all) };
     out
 }
 
-/// The eight horizontal sums of eight u64 accumulators, as [`reduce_ps`].
+/// Per 128-bit lane `[a0 + a2, b0 + b2, a1 + a3, b1 + b3]`.
 #[inline]
 #[target_feature(enable = "avx512f")]
-fn reduce_epi64(acc: &[__m512i; 8]) -> [u64; 8] {
-    let mut out = [0; 8];
-    for (o, &a) in out.iter_mut().zip(acc) {
-        *o = _mm512_reduce_add_epi64(a) as u64;
-    }
-    out
+fn fold_pairs_ps(a: __m512, b: __m512) -> __m512 {
+    _mm512_add_ps(_mm512_unpacklo_ps(a, b), _mm512_unpackhi_ps(a, b))
 }
 
-/// The eight horizontal sums of eight 32-bit accumulators, modulo 2^32 (exact for totals below
-/// 2^32), as [`reduce_ps`].
+/// Per 128-bit lane `[x0 + x2, x1 + x3, y0 + y2, y1 + y3]` (pairs of f32 moved as f64).
 #[inline]
 #[target_feature(enable = "avx512f")]
-fn reduce_epi32(acc: &[__m512i; 8]) -> [u64; 8] {
-    let mut out = [0; 8];
-    for (o, &a) in out.iter_mut().zip(acc) {
-        *o = _mm512_reduce_add_epi32(a) as u32 as u64;
-    }
+fn fold_quads_ps(x: __m512, y: __m512) -> __m512 {
+    let (x, y) = (_mm512_castps_pd(x), _mm512_castps_pd(y));
+    _mm512_add_ps(
+        _mm512_castpd_ps(_mm512_unpacklo_pd(x, y)),
+        _mm512_castpd_ps(_mm512_unpackhi_pd(x, y)),
+    )
+}
+
+/// 128-bit lanes `[x.l0 + x.l1, x.l2 + x.l3, y.l0 + y.l1, y.l2 + y.l3]`.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn fold_lanes_ps(x: __m512, y: __m512) -> __m512 {
+    _mm512_add_ps(
+        _mm512_shuffle_f32x4::<0b10_00_10_00>(x, y),
+        _mm512_shuffle_f32x4::<0b11_01_11_01>(x, y),
+    )
+}
+
+/// The eight horizontal sums of eight f32 accumulators by one add tree, as
+/// [`reduce8_epi64`] (24 instructions for all eight). Every accumulator's sixteen lanes are
+/// added in the same order, so equal accumulators give bit-equal sums.
+#[inline]
+#[target_feature(enable = "avx512f")]
+fn reduce8_ps(acc: &[__m512; 8]) -> [f32; 8] {
+    let ab = fold_pairs_ps(acc[0], acc[1]);
+    let cd = fold_pairs_ps(acc[2], acc[3]);
+    let ef = fold_pairs_ps(acc[4], acc[5]);
+    let gh = fold_pairs_ps(acc[6], acc[7]);
+    // Per lane [a, b, c, d] and [e, f, g, h] partials; then lanes [abcd, abcd, efgh, efgh];
+    // then [abcd, efgh, abcd, efgh] totals.
+    let halves = fold_lanes_ps(fold_quads_ps(ab, cd), fold_quads_ps(ef, gh));
+    let all = fold_lanes_ps(halves, halves);
+    let mut out = [0.0f32; 8];
+    // SAFETY: `out` is 32 writable bytes; storeu has no alignment requirement.
+    unsafe { _mm256_storeu_ps(out.as_mut_ptr(), _mm512_castps512_ps256(all)) };
     out
 }
 
@@ -188,7 +239,7 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
             *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
         }
     }
-    reduce_ps(&acc)
+    reduce8_ps(&acc)
 }
 
 /// Σ min(r, q) of one f32 reference against eight queries, shaped as [`sad_f32_x8`] (one
@@ -220,7 +271,7 @@ pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8
             *acc = _mm512_add_ps(*acc, _mm512_min_ps(rv, qv));
         }
     }
-    reduce_ps(&acc)
+    reduce8_ps(&acc)
 }
 
 /// Σ min(r, q) of two f32 references against eight queries: each query vector is loaded once
@@ -263,7 +314,7 @@ pub(super) fn min_sum_f32_2x8(r: [&[f32]; 2], q: [&[f32]; 8], next: [&[f32]; 2])
             *a1 = _mm512_add_ps(*a1, _mm512_min_ps(r1, qv));
         }
     }
-    [reduce_ps(&acc0), reduce_ps(&acc1)]
+    [reduce8_ps(&acc0), reduce8_ps(&acc1)]
 }
 
 /// u8 SAD with `_mm512_sad_epu8` (VPSADBW): 64 bytes → eight u64 partial sums per instruction.
@@ -325,12 +376,12 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
             *acc = _mm512_add_epi64(*acc, _mm512_sad_epu8(rv, qv));
         }
     }
-    reduce_epi64(&acc)
+    reduce8_epi64(&acc)
 }
 
-/// Bytes up to which [`sad_u8_2x8`] is exact. Its 32-bit lanes and their reduction wrap modulo
-/// 2^32 (VPDPWSSD does not saturate), so the result, read as u32, is exact while the whole SAD
-/// (≤ 255 per byte) stays below 2^32: 255 · 2^24 < 2^32.
+/// Bytes up to which [`sad_u8_2x8`] is exact: its 32-bit lanes never wrap while the whole SAD
+/// (≤ 255 per byte) stays below 2^32, and 255 · 2^24 < 2^32. (The odd 32-bit lanes stay zero, so
+/// the reduction reads the accumulators as 64-bit lanes.)
 pub(super) const SAD_U8_2X8_MAX_LEN: usize = 1 << 24;
 
 /// Two u8 references against eight queries: each 64-byte query vector is loaded once for two
@@ -376,7 +427,7 @@ pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u6
             *a1 = _mm512_dpwssd_epi32(*a1, _mm512_sad_epu8(r1, qv), ones);
         }
     }
-    [reduce_epi32(&acc0), reduce_epi32(&acc1)]
+    [reduce8_epi64(&acc0), reduce8_epi64(&acc1)]
 }
 
 /// The 8 × 8 tile at (`tr`, `tc`) as one vector (row r in bytes 8r..8r+8).
@@ -566,6 +617,39 @@ fn group_stats(sums: [u32; 8], sqs: [u32; 8]) -> [[f64; 8]; 4] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn add_trees_give_each_accumulators_lane_sum() {
+        if !avx512() {
+            return;
+        }
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let ints: [[u64; 8]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| next() >> 20));
+        let floats: [[f32; 16]; 8] =
+            std::array::from_fn(|_| std::array::from_fn(|_| (next() % 2001) as f32 / 8.0 - 125.0));
+        // SAFETY: only reached when the CPU has AVX-512 (checked above); loads read the arrays.
+        let (got_i, got_f, same) = unsafe {
+            let vi = ints.map(|a| _mm512_loadu_si512(a.as_ptr().cast()));
+            let vf = floats.map(|a| _mm512_loadu_ps(a.as_ptr()));
+            (reduce8_epi64(&vi), reduce8_ps(&vf), reduce8_ps(&[vf[3]; 8]))
+        };
+        for j in 0..8 {
+            assert_eq!(got_i[j], ints[j].iter().sum::<u64>(), "u64 accumulator {j}");
+            // Multiples of 1/8 below 2^13: every partial sum is exact in f32.
+            assert_eq!(
+                got_f[j],
+                floats[j].iter().sum::<f32>(),
+                "f32 accumulator {j}"
+            );
+            assert_eq!(same[j].to_bits(), same[0].to_bits());
+        }
+    }
 
     fn avx512() -> bool {
         super::super::avx512_available()
