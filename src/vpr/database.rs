@@ -20,7 +20,7 @@ use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
 use crate::vpr::aligned::AlignedBuf;
-use wide::f32x8;
+use crate::vpr::kernels::{self, Kernel, round_half_away};
 
 /// The file magic.
 pub const MAGIC: [u8; 8] = *b"FSVPRDB\0";
@@ -410,30 +410,6 @@ impl Default for Quantizer {
 /// Values of the seed layout inside full 8 × 8 patches.
 const SEED_TILED: usize = 64 * 80;
 
-/// Magnitude above which [`round_half_away`] saturates (2^30: inside i32, and every f32 there is
-/// an integer already).
-const ROUND_LIMIT: f32 = (1u32 << 30) as f32;
-
-/// `x` rounded half away from zero, as `f32::round` but branch-free and without its libm call
-/// (baseline x86-64 has no rounding instruction, and quantising one query takes ~5,600 of
-/// these), so the quantising loops vectorise: truncate toward zero, then step by the exactly
-/// computed fraction. Equal to `x.round()` for every x of magnitude below 2^30 and for NaN;
-/// larger magnitudes come out as ±2^30, which clamps to the same code.
-#[inline]
-fn round_half_away(x: f32) -> f32 {
-    let x = x.clamp(-ROUND_LIMIT, ROUND_LIMIT); // NaN stays NaN
-    let t = x as i32 as f32;
-    let f = x - t;
-    let step = f32::from(u8::from(f >= 0.5)) - f32::from(u8::from(f <= -0.5));
-    // NaN: t is 0 and f NaN; x + 0 passes it on.
-    // The sign of x, as `round` keeps it (−0.3 → −0).
-    if x.is_nan() {
-        x
-    } else {
-        (t + step).copysign(x)
-    }
-}
-
 impl Quantizer {
     /// The z-score code of `v`.
     #[inline]
@@ -447,43 +423,21 @@ impl Quantizer {
         (self.raw_border && dim == crate::vpr::SEED_DESCRIPTOR_LEN).then_some(SEED_TILED)
     }
 
-    /// [`Quantizer::quantize`] of each value of `src` into `dst` (the shorter length), eight
-    /// lanes at a time with `wide` (the scalar `quantize` does not vectorise: its saturating
-    /// float-to-int casts are scalar code). The same rounding as [`round_half_away`]; NaN
-    /// gives code 0, as the scalar path.
-    fn quantize_run(&self, src: &[f32], dst: &mut [u8]) {
-        let n = src.len().min(dst.len());
-        let (s8, s_tail) = src[..n].as_chunks::<8>();
-        let (d8, d_tail) = dst[..n].as_chunks_mut::<8>();
-        let (scale, offset) = (f32x8::splat(self.scale), f32x8::splat(self.offset));
-        let limit = f32x8::splat(ROUND_LIMIT);
-        let (half, one) = (f32x8::splat(0.5), f32x8::ONE);
-        for (s, d) in s8.iter().zip(d8) {
-            let x = f32x8::new(*s) * scale;
-            let nan = x.is_nan();
-            let x = x.fast_clamp(-limit, limit);
-            let t = f32x8::from_i32x8(x.fast_trunc_int());
-            let f = x - t;
-            let step = (f.simd_ge(half) & one) - (f.simd_le(-half) & one);
-            let c = (offset + t + step).fast_clamp(f32x8::ZERO, f32x8::splat(255.0));
-            let c = nan.select(f32x8::ZERO, c).fast_trunc_int().to_array();
-            for (d, c) in d.iter_mut().zip(c) {
-                *d = c as u8; // 0..=255 after the clamp
-            }
-        }
-        for (d, &v) in d_tail.iter_mut().zip(s_tail) {
-            *d = self.quantize(v);
-        }
+    /// Quantises a `src` descriptor into the row layout described above (`dst` ≥ src length),
+    /// with the fastest kernel of this CPU.
+    pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
+        self.quantize_into_with(Kernel::detect(), src, dst);
     }
 
-    /// Quantises a `src` descriptor into the row layout described above (`dst` ≥ src length).
-    pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
-        let z_codes = |src: &[f32], dst: &mut [u8]| self.quantize_run(src, dst);
-        let raw_codes = |src: &[f32], dst: &mut [u8]| {
-            for (d, &v) in dst.iter_mut().zip(src) {
-                *d = round_half_away(v).clamp(0.0, 255.0) as u8;
-            }
+    /// [`Quantizer::quantize_into`] on `kernel`: every kernel gives the codes of
+    /// [`Quantizer::quantize`] (see [`kernels::quantize_u8`]).
+    pub fn quantize_into_with(&self, kernel: Kernel, src: &[f32], dst: &mut [u8]) {
+        let z_codes = |src: &[f32], dst: &mut [u8]| {
+            kernels::quantize_u8(kernel, src, dst, self.scale, self.offset);
         };
+        // round(v) clamped to 0..=255 is the z code with scale 1 and offset 0.
+        let raw_codes =
+            |src: &[f32], dst: &mut [u8]| kernels::quantize_u8(kernel, src, dst, 1.0, 0.0);
         if self.raw_segment_start(src.len()).is_none() {
             return z_codes(src, dst);
         }
@@ -691,12 +645,26 @@ mod tests {
             assert_eq!(q.quantize(x), old, "{x:e}");
             values.push(x);
         }
-        // The vector path gives the scalar codes (a length that leaves a tail of 3).
-        values.truncate(values.len() / 8 * 8 + 3);
-        let mut codes = vec![0u8; values.len()];
-        q.quantize_into(&values, &mut codes);
-        for (x, c) in values.iter().zip(codes) {
-            assert_eq!(c, q.quantize(*x), "{x:e}");
+        // Every kernel's vector path gives the scalar codes (a length that leaves a tail of 3
+        // after 8- and 16-lane steps), as z codes and as raw-border codes (scale 1, offset 0).
+        values.truncate(values.len() / 16 * 16 + 3);
+        let raw = Quantizer {
+            offset: 0.0,
+            scale: 1.0,
+            ..q
+        };
+        for k in Kernel::ALL {
+            for (quantizer, what) in [(q, "z"), (raw, "raw")] {
+                let mut codes = vec![0u8; values.len()];
+                quantizer.quantize_into_with(k, &values, &mut codes);
+                for (x, c) in values.iter().zip(codes) {
+                    assert_eq!(c, quantizer.quantize(*x), "{k:?} {what} {x:e}");
+                }
+            }
+        }
+        // The raw-border code is round(v) clamped to 0..=255.
+        for x in [-0.5f32, 0.49999997, 0.5, 104.5, 255.4, 255.5, 1e9, f32::NAN] {
+            assert_eq!(raw.quantize(x), x.round().clamp(0.0, 255.0) as u8, "{x:e}");
         }
     }
 
@@ -714,6 +682,12 @@ mod tests {
         seed[64 * 86] = 105.0; // row 64: border
         let mut row = vec![0u8; 5632];
         q.quantize_into(&seed, &mut row);
+        for k in Kernel::ALL {
+            let mut other = vec![7u8; 5632];
+            other[5590..].fill(0);
+            q.quantize_into_with(k, &seed, &mut other);
+            assert_eq!(other, row, "{k:?}");
+        }
         assert!(row[..SEED_TILED].iter().all(|&c| c == 136));
         // 64 rows × 6 border columns precede row 64; 0.5 rounds away from zero.
         assert_eq!(

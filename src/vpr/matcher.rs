@@ -191,22 +191,18 @@ impl Matcher {
         Ok(())
     }
 
-    /// Distances from up to any number of queries, [`BATCH`] per pass over the database:
-    /// `out[q · db.len() + r]`. Each pass streams blocks of references once and compares every
-    /// 4 KiB chunk against all queries of the batch while it is in L1, prefetching the same
-    /// chunk of the next block meanwhile.
-    /// Quantises queries into zero-padded u8 rows.
+    /// Quantises queries into zero-padded u8 rows with this matcher's kernel.
     fn stage_u8(&mut self, db: &QuantizedDatabase, queries: &[&[f32]]) {
         let stride = db.stride();
         self.qqueries.resize(BATCH * stride);
-        let quantizer = db.quantizer();
+        let (quantizer, kernel) = (db.quantizer(), self.kernel);
         for (dst, q) in self
             .qqueries
             .as_mut_slice()
             .chunks_exact_mut(stride)
             .zip(queries)
         {
-            quantizer.quantize_into(q, dst);
+            quantizer.quantize_into_with(kernel, q, dst);
             dst[q.len()..].fill(0);
         }
     }

@@ -397,6 +397,25 @@ pub fn sad_u8_2x8_prefetch(
     [0, 1].map(|i| sad_u8_x8_prefetch(kernel, &r[i][..n], q, next[i]))
 }
 
+/// The u8 quantiser's codes of `src` into `dst` (the shorter length):
+/// clamp(offset + round_half_away(scale · v), 0, 255), NaN → 0, where round_half_away is
+/// `f32::round` (exactly, below 2^30 in magnitude; larger values saturate to the same codes).
+/// Every kernel gives the same codes; the AVX-512 one takes 16 values per step.
+#[inline]
+pub fn quantize_u8(kernel: Kernel, src: &[f32], dst: &mut [u8], scale: f32, offset: f32) {
+    match kernel {
+        Kernel::Scalar => scalar::quantize_u8(src, dst, scale, offset),
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx512 if avx512_available() => {
+            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
+            unsafe { x86_512::quantize_u8(src, dst, scale, offset) }
+        }
+        _ => portable::quantize_u8(src, dst, scale, offset),
+    }
+}
+
+pub(crate) use scalar::round_half_away;
+
 fn check_shape(
     input: usize,
     output: usize,

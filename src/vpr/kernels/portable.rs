@@ -56,6 +56,32 @@ pub(super) fn min_sum_f32_x4(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
     std::array::from_fn(|i| acc[i].reduce_add() + super::scalar::min_sum_f32(r_tail, tails[i]))
 }
 
+/// [`super::scalar::quantize_u8`] eight lanes at a time (the scalar loop does not vectorise:
+/// its saturating float-to-int casts are scalar code). The same rounding as `round_half_away`;
+/// NaN gives code 0, as the scalar path.
+pub(super) fn quantize_u8(src: &[f32], dst: &mut [u8], scale: f32, offset: f32) {
+    let n = src.len().min(dst.len());
+    let (s8, s_tail) = src[..n].as_chunks::<8>();
+    let (d8, d_tail) = dst[..n].as_chunks_mut::<8>();
+    let (scale_v, offset_v) = (f32x8::splat(scale), f32x8::splat(offset));
+    let limit = f32x8::splat(super::scalar::ROUND_LIMIT);
+    let (half, one) = (f32x8::splat(0.5), f32x8::ONE);
+    for (s, d) in s8.iter().zip(d8) {
+        let x = f32x8::new(*s) * scale_v;
+        let nan = x.is_nan();
+        let x = x.fast_clamp(-limit, limit);
+        let t = f32x8::from_i32x8(x.fast_trunc_int());
+        let f = x - t;
+        let step = (f.simd_ge(half) & one) - (f.simd_le(-half) & one);
+        let c = (offset_v + t + step).fast_clamp(f32x8::ZERO, f32x8::splat(255.0));
+        let c = nan.select(f32x8::ZERO, c).fast_trunc_int().to_array();
+        for (d, c) in d.iter_mut().zip(c) {
+            *d = c as u8; // 0..=255 after the clamp
+        }
+    }
+    super::scalar::quantize_u8(s_tail, d_tail, scale, offset);
+}
+
 pub(super) fn sad_f64(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a4, a_tail) = a[..n].as_chunks::<4>();

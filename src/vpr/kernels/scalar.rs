@@ -8,6 +8,38 @@ pub(super) fn min_sum_f32(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x.min(*y)).sum()
 }
 
+/// Magnitude above which [`round_half_away`] saturates (2^30: inside i32, and every f32 there is
+/// an integer already).
+pub(super) const ROUND_LIMIT: f32 = (1u32 << 30) as f32;
+
+/// `x` rounded half away from zero, as `f32::round` but branch-free and without its libm call
+/// (baseline x86-64 has no rounding instruction, and quantising one query takes ~5,600 of
+/// these), so the quantising loops vectorise: truncate toward zero, then step by the exactly
+/// computed fraction. Equal to `x.round()` for every x of magnitude below 2^30 and for NaN;
+/// larger magnitudes come out as ±2^30, which clamps to the same code.
+#[inline]
+pub(crate) fn round_half_away(x: f32) -> f32 {
+    let x = x.clamp(-ROUND_LIMIT, ROUND_LIMIT); // NaN stays NaN
+    let t = x as i32 as f32;
+    let f = x - t;
+    let step = f32::from(u8::from(f >= 0.5)) - f32::from(u8::from(f <= -0.5));
+    // NaN: t is 0 and f NaN; x + 0 passes it on.
+    // The sign of x, as `round` keeps it (−0.3 → −0).
+    if x.is_nan() {
+        x
+    } else {
+        (t + step).copysign(x)
+    }
+}
+
+/// The quantiser's u8 codes, value by value: clamp(offset + round_half_away(scale · v), 0, 255),
+/// NaN → 0 (the float-to-int cast of a NaN).
+pub(super) fn quantize_u8(src: &[f32], dst: &mut [u8], scale: f32, offset: f32) {
+    for (d, &v) in dst.iter_mut().zip(src) {
+        *d = (offset + round_half_away(scale * v)).clamp(0.0, 255.0) as u8;
+    }
+}
+
 pub(super) fn sad_f64(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum()
 }

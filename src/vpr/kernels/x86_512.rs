@@ -430,6 +430,40 @@ pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u6
     [reduce8_epi64(&acc0), reduce8_epi64(&acc1)]
 }
 
+/// The quantiser's u8 codes, 16 values per step with the scalar definition's f32 operations
+/// (so the same codes): x = scale · v clamped to ±2^30, t = trunc(x), a step of ±1 where the
+/// fraction x − t reaches ±½ (round half away from zero), then offset + t + step clamped to
+/// 0..=255, NaN → 0. Tails use masked loads and stores.
+#[target_feature(enable = "avx512f,avx512bw,avx512vl")]
+pub(super) fn quantize_u8(src: &[f32], dst: &mut [u8], scale: f32, offset: f32) {
+    let n = src.len().min(dst.len());
+    let (scale, offset) = (_mm512_set1_ps(scale), _mm512_set1_ps(offset));
+    let limit = _mm512_set1_ps(super::scalar::ROUND_LIMIT);
+    let (half, one) = (_mm512_set1_ps(0.5), _mm512_set1_ps(1.0));
+    let (zero, top) = (_mm512_setzero_ps(), _mm512_set1_ps(255.0));
+    let mut i = 0;
+    while i < n {
+        let m = mask16(n - i);
+        // SAFETY: lanes at or past `n` are masked off (no access, no fault); the rest are in
+        // bounds of `src`.
+        let v = unsafe { _mm512_maskz_loadu_ps(m, src.as_ptr().add(i)) };
+        let x = _mm512_mul_ps(v, scale);
+        let nan = _mm512_cmp_ps_mask::<_CMP_UNORD_Q>(x, x);
+        let x = _mm512_min_ps(_mm512_max_ps(x, _mm512_sub_ps(zero, limit)), limit);
+        let t = _mm512_cvtepi32_ps(_mm512_cvttps_epi32(x));
+        let f = _mm512_sub_ps(x, t);
+        let up = _mm512_cmp_ps_mask::<_CMP_GE_OQ>(f, half);
+        let down = _mm512_cmp_ps_mask::<_CMP_LE_OQ>(f, _mm512_sub_ps(zero, half));
+        let step = _mm512_sub_ps(_mm512_maskz_mov_ps(up, one), _mm512_maskz_mov_ps(down, one));
+        let c = _mm512_add_ps(_mm512_add_ps(offset, t), step);
+        let c = _mm512_min_ps(_mm512_max_ps(c, zero), top);
+        let codes = _mm512_cvtepi32_epi8(_mm512_maskz_cvttps_epi32(!nan, c));
+        // SAFETY: bytes at or past `n` are masked off; the rest are in bounds of `dst`.
+        unsafe { _mm_mask_storeu_epi8(dst.as_mut_ptr().add(i).cast(), m, codes) };
+        i += 16;
+    }
+}
+
 /// The 8 × 8 tile at (`tr`, `tc`) as one vector (row r in bytes 8r..8r+8).
 #[inline]
 #[target_feature(enable = "avx512f")]
