@@ -115,9 +115,18 @@ pub struct Database {
     sums: Vec<f64>,
 }
 
-/// Σ of `row` in f64, in order.
-fn sum_of(row: &[f32]) -> f64 {
-    row.iter().map(|&v| f64::from(v)).sum()
+/// Σ of `values` in f64: eight interleaved partial sums (so the adds vectorise instead of
+/// waiting on each other), then added in order. The batched matcher takes its query sums from
+/// here too.
+pub(crate) fn sum_of(values: &[f32]) -> f64 {
+    let (eights, tail) = values.as_chunks::<8>();
+    let mut acc = [0.0f64; 8];
+    for chunk in eights {
+        for (a, &v) in acc.iter_mut().zip(chunk) {
+            *a += f64::from(v);
+        }
+    }
+    acc.iter().sum::<f64>() + tail.iter().map(|&v| f64::from(v)).sum::<f64>()
 }
 
 impl Database {
@@ -208,7 +217,7 @@ impl Database {
         self.data.as_slice()
     }
 
-    /// Σ of the values of row `index`, summed in f64 in order, or `None` past the end.
+    /// Σ of the values of row `index`, summed in f64, or `None` past the end.
     pub fn row_sum(&self, index: usize) -> Option<f64> {
         self.sums.get(index).copied()
     }

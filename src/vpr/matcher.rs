@@ -3,7 +3,7 @@
 //! database, a u8-quantised path, and the f64 parity distance matrix.
 
 use crate::vpr::aligned::AlignedBuf;
-use crate::vpr::database::{Database, QuantizedDatabase};
+use crate::vpr::database::{Database, QuantizedDatabase, sum_of};
 use crate::vpr::kernels::{self, Kernel};
 
 /// Queries handled per pass over the database by the batched functions.
@@ -151,7 +151,7 @@ impl Matcher {
             let q = |i: usize| &qs[i * stride..(i + 1) * stride];
             let mut q_sums = [0.0f64; BATCH];
             for (s, query) in q_sums.iter_mut().zip(group) {
-                *s = query.iter().map(|&v| f64::from(v)).sum();
+                *s = sum_of(query);
             }
             let base = g * BATCH * n;
             // Unused lanes of a partial batch repeat query 0; their sums are dropped.
