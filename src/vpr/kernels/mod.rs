@@ -133,16 +133,10 @@ fn avx512_available() -> bool {
 }
 
 /// AVX-512 with VNNI (VPDPWSSD), which the two-reference u8 kernel also needs.
+#[cfg(target_arch = "x86_64")]
 #[inline]
 fn avx512_vnni_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        avx512_available() && std::arch::is_x86_feature_detected!("avx512vnni")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    avx512_available() && std::arch::is_x86_feature_detected!("avx512vnni")
 }
 
 /// True when `kernel` should run AVX2 code: `Avx2` on an AVX2 CPU, or `Avx512` on a CPU with
