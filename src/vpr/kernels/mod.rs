@@ -39,6 +39,11 @@ mod x86;
 #[cfg(target_arch = "x86_64")]
 mod x86_512;
 
+/// `TERM` of the multi-query f32 kernels: sum |r − q| per element pair (their SAD).
+const TERM_ABS_DIFF: u8 = 0;
+/// `TERM` of the multi-query f32 kernels: sum min(r, q) (see [`min_sum_f32_x8_prefetch`]).
+const TERM_MIN: u8 = 1;
+
 /// Which implementation of the kernels to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kernel {
@@ -216,7 +221,7 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { x86::sad_f32_x4(r, q) }
         }
-        _ => portable::sad_f32_x4(r, q),
+        _ => portable::sums_f32_x4::<TERM_ABS_DIFF>(r, q),
     }
 }
 
@@ -229,16 +234,16 @@ pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 if avx512_available() => {
             // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::sad_f32_x8(r, q, &[]) }
+            unsafe { x86_512::sums_f32_x8::<TERM_ABS_DIFF>(r, q, &[]) }
         }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { x86::sad_f32_x8(r, q) }
+            unsafe { x86::sums_f32_x8::<TERM_ABS_DIFF>(r, q) }
         }
         _ => {
-            let lo = portable::sad_f32_x4(r, [q[0], q[1], q[2], q[3]]);
-            let hi = portable::sad_f32_x4(r, [q[4], q[5], q[6], q[7]]);
+            let lo = portable::sums_f32_x4::<TERM_ABS_DIFF>(r, [q[0], q[1], q[2], q[3]]);
+            let hi = portable::sums_f32_x4::<TERM_ABS_DIFF>(r, [q[4], q[5], q[6], q[7]]);
             std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
         }
     }
@@ -263,18 +268,18 @@ pub fn min_sum_f32_x8_prefetch(
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 if avx512_available() => {
             // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::min_sum_f32_x8(r, q, next) }
+            unsafe { x86_512::sums_f32_x8::<TERM_MIN>(r, q, next) }
         }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
             prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { x86::min_sum_f32_x8(r, q) }
+            unsafe { x86::sums_f32_x8::<TERM_MIN>(r, q) }
         }
         _ => {
             prefetch(next);
-            let lo = portable::min_sum_f32_x4(r, [q[0], q[1], q[2], q[3]]);
-            let hi = portable::min_sum_f32_x4(r, [q[4], q[5], q[6], q[7]]);
+            let lo = portable::sums_f32_x4::<TERM_MIN>(r, [q[0], q[1], q[2], q[3]]);
+            let hi = portable::sums_f32_x4::<TERM_MIN>(r, [q[4], q[5], q[6], q[7]]);
             std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
         }
     }

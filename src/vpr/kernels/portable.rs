@@ -24,36 +24,34 @@ pub(super) fn sad_f32(a: &[f32], b: &[f32]) -> f32 {
     total.reduce_add() + super::scalar::sad_f32(a_tail, b_tail)
 }
 
-pub(super) fn sad_f32_x4(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
-    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
-    let (r8, r_tail) = r[..n].as_chunks::<8>();
-    let [(q0, t0), (q1, t1), (q2, t2), (q3, t3)] = q.map(|q| q[..n].as_chunks::<8>());
-    let mut acc = [f32x8::ZERO; 4];
-    for ((((rv, a), b), c), d) in r8.iter().zip(q0).zip(q1).zip(q2).zip(q3) {
-        let rv = f32x8::new(*rv);
-        acc[0] += (rv - f32x8::new(*a)).abs();
-        acc[1] += (rv - f32x8::new(*b)).abs();
-        acc[2] += (rv - f32x8::new(*c)).abs();
-        acc[3] += (rv - f32x8::new(*d)).abs();
+/// |r − q| or min(r, q) per lane, as `TERM` says (a function, not a closure, so the inliner
+/// treats it like the `wide` operations it wraps).
+#[inline]
+fn term<const TERM: u8>(r: f32x8, q: &[f32; 8]) -> f32x8 {
+    let q = f32x8::new(*q);
+    if TERM == super::TERM_MIN {
+        r.min(q)
+    } else {
+        (r - q).abs()
     }
-    let tails = [t0, t1, t2, t3];
-    std::array::from_fn(|i| acc[i].reduce_add() + super::scalar::sad_f32(r_tail, tails[i]))
 }
 
-pub(super) fn min_sum_f32_x4(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
+/// One reference against four queries: Σ |r − q| (`TERM_ABS_DIFF`) or Σ min(r, q)
+/// (`TERM_MIN`) per query, the reference vector loaded once per four comparisons.
+pub(super) fn sums_f32_x4<const TERM: u8>(r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let (r8, r_tail) = r[..n].as_chunks::<8>();
     let [(q0, t0), (q1, t1), (q2, t2), (q3, t3)] = q.map(|q| q[..n].as_chunks::<8>());
     let mut acc = [f32x8::ZERO; 4];
     for ((((rv, a), b), c), d) in r8.iter().zip(q0).zip(q1).zip(q2).zip(q3) {
         let rv = f32x8::new(*rv);
-        acc[0] += rv.min(f32x8::new(*a));
-        acc[1] += rv.min(f32x8::new(*b));
-        acc[2] += rv.min(f32x8::new(*c));
-        acc[3] += rv.min(f32x8::new(*d));
+        acc[0] += term::<TERM>(rv, a);
+        acc[1] += term::<TERM>(rv, b);
+        acc[2] += term::<TERM>(rv, c);
+        acc[3] += term::<TERM>(rv, d);
     }
     let tails = [t0, t1, t2, t3];
-    std::array::from_fn(|i| acc[i].reduce_add() + super::scalar::min_sum_f32(r_tail, tails[i]))
+    std::array::from_fn(|i| acc[i].reduce_add() + super::scalar::sums_f32::<TERM>(r_tail, tails[i]))
 }
 
 /// [`super::scalar::quantize_u8`] eight lanes at a time (the scalar loop does not vectorise:

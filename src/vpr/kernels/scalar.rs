@@ -8,6 +8,15 @@ pub(super) fn min_sum_f32(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x.min(*y)).sum()
 }
 
+/// [`sad_f32`] or [`min_sum_f32`] as the multi-query kernels' `TERM` says.
+pub(super) fn sums_f32<const TERM: u8>(a: &[f32], b: &[f32]) -> f32 {
+    if TERM == super::TERM_MIN {
+        min_sum_f32(a, b)
+    } else {
+        sad_f32(a, b)
+    }
+}
+
 /// Magnitude above which [`round_half_away`] saturates (2^30: inside i32, and every f32 there is
 /// an integer already).
 pub(super) const ROUND_LIMIT: f32 = (1u32 << 30) as f32;

@@ -15,6 +15,12 @@ impl Rng {
     fn u8(&mut self) -> u8 {
         self.next() as u8
     }
+    fn f32s(&mut self, n: usize) -> Vec<f32> {
+        (0..n).map(|_| self.f32()).collect()
+    }
+    fn u8s(&mut self, n: usize) -> Vec<u8> {
+        (0..n).map(|_| self.u8()).collect()
+    }
 }
 
 const LENS: [usize; 8] = [0, 1, 7, 8, 31, 33, 5590, 5632];
@@ -23,7 +29,7 @@ const LENS: [usize; 8] = [0, 1, 7, 8, 31, 33, 5590, 5632];
 fn sad_f32_every_kernel_matches_scalar() {
     let mut rng = Rng(1);
     for n in LENS {
-        let a: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
+        let a: Vec<f32> = rng.f32s(n);
         let b: Vec<f32> = (0..n + 3).map(|_| rng.f32()).collect();
         let want = f64::from(scalar::sad_f32(&a, &b));
         for k in Kernel::ALL {
@@ -40,10 +46,8 @@ fn sad_f32_every_kernel_matches_scalar() {
 fn sad_f32_x4_every_kernel_matches_single() {
     let mut rng = Rng(2);
     for n in LENS {
-        let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
-        let q: Vec<Vec<f32>> = (0..4)
-            .map(|_| (0..n).map(|_| rng.f32()).collect())
-            .collect();
+        let r: Vec<f32> = rng.f32s(n);
+        let q: Vec<Vec<f32>> = (0..4).map(|_| rng.f32s(n)).collect();
         let qs = [&q[0][..], &q[1][..], &q[2][..], &q[3][..]];
         for k in Kernel::ALL {
             let got = sad_f32_x4(k, &r, qs);
@@ -59,13 +63,11 @@ fn sad_f32_x4_every_kernel_matches_single() {
 fn sad_x8_every_kernel_matches_single() {
     let mut rng = Rng(5);
     for n in LENS {
-        let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
-        let q: Vec<Vec<f32>> = (0..8)
-            .map(|_| (0..n).map(|_| rng.f32()).collect())
-            .collect();
+        let r: Vec<f32> = rng.f32s(n);
+        let q: Vec<Vec<f32>> = (0..8).map(|_| rng.f32s(n)).collect();
         let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
-        let ru: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
-        let qu: Vec<Vec<u8>> = (0..8).map(|_| (0..n).map(|_| rng.u8()).collect()).collect();
+        let ru: Vec<u8> = rng.u8s(n);
+        let qu: Vec<Vec<u8>> = (0..8).map(|_| rng.u8s(n)).collect();
         let qus: [&[u8]; 8] = std::array::from_fn(|i| &qu[i][..]);
         for k in Kernel::ALL {
             let got = sad_f32_x8(k, &r, qs);
@@ -83,12 +85,8 @@ fn sad_x8_every_kernel_matches_single() {
 fn two_by_eight_kernels_match_the_scalar_definitions() {
     let mut rng = Rng(8);
     for n in LENS {
-        let r: Vec<Vec<f32>> = (0..2)
-            .map(|_| (0..n + 1).map(|_| rng.f32()).collect())
-            .collect();
-        let q: Vec<Vec<f32>> = (0..8)
-            .map(|_| (0..n).map(|_| rng.f32()).collect())
-            .collect();
+        let r: Vec<Vec<f32>> = (0..2).map(|_| rng.f32s(n + 1)).collect();
+        let q: Vec<Vec<f32>> = (0..8).map(|_| rng.f32s(n)).collect();
         let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
         for k in Kernel::ALL {
             let got = min_sum_f32_2x8_prefetch(k, [&r[0], &r[1]], qs, [&r[1], &[]]);
@@ -100,10 +98,8 @@ fn two_by_eight_kernels_match_the_scalar_definitions() {
                     assert!(err <= 1e-5 * f64::from(scale.max(1.0)), "{k:?} n={n}");
                 }
             }
-            let ru: Vec<Vec<u8>> = (0..2)
-                .map(|_| (0..n + 1).map(|_| rng.u8()).collect())
-                .collect();
-            let qu: Vec<Vec<u8>> = (0..8).map(|_| (0..n).map(|_| rng.u8()).collect()).collect();
+            let ru: Vec<Vec<u8>> = (0..2).map(|_| rng.u8s(n + 1)).collect();
+            let qu: Vec<Vec<u8>> = (0..8).map(|_| rng.u8s(n)).collect();
             let qus: [&[u8]; 8] = std::array::from_fn(|i| &qu[i][..]);
             let got = sad_u8_2x8_prefetch(k, [&ru[0], &ru[1]], qus, [&ru[1], &[]]);
             for (g, r) in got.iter().zip(&ru) {
@@ -118,9 +114,9 @@ fn two_by_eight_kernels_match_the_scalar_definitions() {
 fn sad_u8_every_kernel_is_exact() {
     let mut rng = Rng(3);
     for n in LENS.iter().copied().chain([100_000]) {
-        let a: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
-        let b: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
-        let c: Vec<u8> = (0..n).map(|_| rng.u8()).collect();
+        let a: Vec<u8> = rng.u8s(n);
+        let b: Vec<u8> = rng.u8s(n);
+        let c: Vec<u8> = rng.u8s(n);
         let want = scalar::sad_u8(&a, &b);
         for k in Kernel::ALL {
             assert_eq!(sad_u8(k, &a, &b), want, "{k:?} n={n}");
@@ -323,10 +319,8 @@ fn kernel_names_say_which_path_runs() {
 fn min_sums_every_kernel_matches_scalar_and_give_the_sad() {
     let mut rng = Rng(21);
     for n in LENS {
-        let r: Vec<f32> = (0..n).map(|_| rng.f32()).collect();
-        let q: Vec<Vec<f32>> = (0..8)
-            .map(|_| (0..n).map(|_| rng.f32()).collect())
-            .collect();
+        let r: Vec<f32> = rng.f32s(n);
+        let q: Vec<Vec<f32>> = (0..8).map(|_| rng.f32s(n)).collect();
         let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
         let sum = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>();
         for k in Kernel::ALL {
@@ -352,7 +346,7 @@ fn min_sums_every_kernel_matches_scalar_and_give_the_sad() {
 #[test]
 fn min_sum_of_a_row_with_itself_is_its_sum() {
     let mut rng = Rng(22);
-    let r: Vec<f32> = (0..5590).map(|_| rng.f32()).collect();
+    let r: Vec<f32> = rng.f32s(5590);
     for k in Kernel::ALL {
         let got = min_sum_f32_x8_prefetch(k, &r, [&r[..]; 8], &[]);
         let pair = min_sum_f32_2x8_prefetch(k, [&r, &r], [&r[..]; 8], [&[], &[]]);

@@ -137,10 +137,11 @@ pub(super) fn sad_u8_x4(r: &[u8], q: [&[u8]; 4]) -> [u64; 4] {
     out
 }
 
-/// One f32 reference against eight queries: each reference vector is loaded once and reused
-/// for eight comparisons (eight accumulators in registers).
+/// One f32 reference against eight queries: Σ |r − q| (`TERM_ABS_DIFF`) or Σ min(r, q)
+/// (`TERM_MIN`: one VMINPS instead of VSUBPS and VANDPS) per query. Each reference vector is
+/// loaded once and reused for eight comparisons (eight accumulators in registers).
 #[target_feature(enable = "avx2")]
-pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
+pub(super) fn sums_f32_x8<const TERM: u8>(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let (r8, r_tail) = r[..n].as_chunks::<8>();
     let qc = q.map(|q| q[..n].as_chunks::<8>());
@@ -148,33 +149,18 @@ pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
     for (j, rv) in r8.iter().enumerate() {
         let rv = load_ps(rv);
         for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
-            *acc = _mm256_add_ps(*acc, absdiff_ps(rv, load_ps(&qv[j])));
+            let qv = load_ps(&qv[j]);
+            let term = if TERM == super::TERM_MIN {
+                _mm256_min_ps(rv, qv)
+            } else {
+                absdiff_ps(rv, qv)
+            };
+            *acc = _mm256_add_ps(*acc, term);
         }
     }
     let mut out = [0.0; 8];
     for (m, o) in out.iter_mut().enumerate() {
-        *o = hsum_ps(acc[m]) + super::scalar::sad_f32(r_tail, qc[m].1);
-    }
-    out
-}
-
-/// Σ min(r, q) of one f32 reference against eight queries, shaped as [`sad_f32_x8`] (one
-/// VMINPS and one VADDPS per pair instead of a subtract, a mask and an add).
-#[target_feature(enable = "avx2")]
-pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
-    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
-    let (r8, r_tail) = r[..n].as_chunks::<8>();
-    let qc = q.map(|q| q[..n].as_chunks::<8>());
-    let mut acc = [_mm256_setzero_ps(); 8];
-    for (j, rv) in r8.iter().enumerate() {
-        let rv = load_ps(rv);
-        for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
-            *acc = _mm256_add_ps(*acc, _mm256_min_ps(rv, load_ps(&qv[j])));
-        }
-    }
-    let mut out = [0.0; 8];
-    for (m, o) in out.iter_mut().enumerate() {
-        *o = hsum_ps(acc[m]) + super::scalar::min_sum_f32(r_tail, qc[m].1);
+        *o = hsum_ps(acc[m]) + super::scalar::sums_f32::<TERM>(r_tail, qc[m].1);
     }
     out
 }

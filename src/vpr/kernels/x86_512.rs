@@ -208,44 +208,25 @@ fn prefetch_line<T>(next: &[T], i: usize) {
     }
 }
 
-/// One f32 reference against eight queries: each 16-value reference vector is loaded once and
-/// compared with the eight query vectors (eight accumulators in registers). One cache line of
-/// `next` (the reference data compared after this call) is prefetched per reference vector, so
-/// the prefetches are spread over the computation instead of queueing up in a burst.
+/// The per-pair term of [`sums_f32_x8`]: |r − q| or min(r, q) (see `super::TERM_MIN`).
+#[inline]
 #[target_feature(enable = "avx512f")]
-pub(super) fn sad_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
-    let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
-    let pr = r.as_ptr();
-    let pq = q.map(<[f32]>::as_ptr);
-    let mut acc = [_mm512_setzero_ps(); 8];
-    let mut i = 0;
-    while i + 16 <= n {
-        prefetch_line(next, i);
-        // SAFETY: i + 16 ≤ n, and all nine slices hold ≥ n values.
-        let rv = unsafe { load16_full(pr, i) };
-        for (acc, &p) in acc.iter_mut().zip(&pq) {
-            // SAFETY: as above.
-            let qv = unsafe { load16_full(p, i) };
-            *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
-        }
-        i += 16;
+fn term_ps<const TERM: u8>(r: __m512, q: __m512) -> __m512 {
+    if TERM == super::TERM_MIN {
+        _mm512_min_ps(r, q)
+    } else {
+        absdiff_ps(r, q)
     }
-    if i < n {
-        // SAFETY: i < n, and all nine slices hold ≥ n values.
-        let rv = unsafe { load16(pr, i, n) };
-        for (acc, &p) in acc.iter_mut().zip(&pq) {
-            // SAFETY: as above.
-            let qv = unsafe { load16(p, i, n) };
-            *acc = _mm512_add_ps(*acc, absdiff_ps(rv, qv));
-        }
-    }
-    reduce8_ps(&acc)
 }
 
-/// Σ min(r, q) of one f32 reference against eight queries, shaped as [`sad_f32_x8`] (one
-/// VMINPS and one VADDPS per pair instead of VSUBPS, VANDPS and VADDPS).
+/// One f32 reference against eight queries: Σ |r − q| (`TERM_ABS_DIFF`) or Σ min(r, q)
+/// (`TERM_MIN`, one VMINPS instead of VSUBPS and VANDPS) per query. Each 16-value reference
+/// vector is loaded once and compared with the eight query vectors (eight accumulators in
+/// registers). One cache line of `next` (the reference data compared after this call) is
+/// prefetched per reference vector, so the prefetches are spread over the computation instead
+/// of queueing up in a burst.
 #[target_feature(enable = "avx512f")]
-pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
+pub(super) fn sums_f32_x8<const TERM: u8>(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let pr = r.as_ptr();
     let pq = q.map(<[f32]>::as_ptr);
@@ -258,17 +239,18 @@ pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8
         for (acc, &p) in acc.iter_mut().zip(&pq) {
             // SAFETY: as above.
             let qv = unsafe { load16_full(p, i) };
-            *acc = _mm512_add_ps(*acc, _mm512_min_ps(rv, qv));
+            *acc = _mm512_add_ps(*acc, term_ps::<TERM>(rv, qv));
         }
         i += 16;
     }
     if i < n {
-        // SAFETY: i < n, and all nine slices hold ≥ n values. Masked-off lanes are 0 in both.
+        // SAFETY: i < n, and all nine slices hold ≥ n values. Masked-off lanes are 0 in both,
+        // and both terms of (0, 0) are 0.
         let rv = unsafe { load16(pr, i, n) };
         for (acc, &p) in acc.iter_mut().zip(&pq) {
             // SAFETY: as above.
             let qv = unsafe { load16(p, i, n) };
-            *acc = _mm512_add_ps(*acc, _mm512_min_ps(rv, qv));
+            *acc = _mm512_add_ps(*acc, term_ps::<TERM>(rv, qv));
         }
     }
     reduce8_ps(&acc)
@@ -276,7 +258,7 @@ pub(super) fn min_sum_f32_x8(r: &[f32], q: [&[f32]; 8], next: &[f32]) -> [f32; 8
 
 /// Σ min(r, q) of two f32 references against eight queries: each query vector is loaded once
 /// for two comparisons (16 accumulators in registers), halving the query loads of
-/// [`min_sum_f32_x8`]; prefetches one line of each `next` slice per reference vector.
+/// [`sums_f32_x8`]; prefetches one line of each `next` slice per reference vector.
 ///
 /// Why min and not |r − q|: the batched matcher recovers the SAD from Σr + Σq − 2 Σmin, and a
 /// min plus an add is two instructions per pair where subtract, absolute value (a mask) and add
@@ -348,7 +330,7 @@ pub(super) fn sad_u8(a: &[u8], b: &[u8]) -> u64 {
 }
 
 /// One u8 reference against eight queries (each 64-byte reference vector loaded once per eight
-/// VPSADBW); prefetches one line of `next` per reference vector, as [`sad_f32_x8`].
+/// VPSADBW); prefetches one line of `next` per reference vector, as [`sums_f32_x8`].
 #[target_feature(enable = "avx512f,avx512bw")]
 pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8], next: &[u8]) -> [u64; 8] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
