@@ -25,6 +25,9 @@ mod stream;
 #[path = "common/descriptors.rs"]
 mod descriptors;
 
+#[path = "common/probe.rs"]
+mod probe;
+
 use descriptors::{database, descriptor};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::database::Quantizer;
@@ -94,6 +97,7 @@ fn main() {
         "{n} references × {SEED_DESCRIPTOR_LEN} values; kernel {}; {ROUNDS} rounds, best of 3 per reading",
         kernel.name()
     );
+    println!("{} (before)", probe::line());
     let (mut fr, mut ur, mut fb, mut ub) = (vec![], vec![], vec![], vec![]);
     let (mut f_bw, mut u_bw) = (vec![], vec![]);
     // Per round: [measured, in-cache ceiling, overlapped bound, serial bound], M comparisons/s.
@@ -160,6 +164,7 @@ fn main() {
             hi * scale
         );
     };
+    println!("{} (after)", probe::line());
     line("single f32: scan / stream", fr, 100.0, " %");
     line("single u8: scan / stream", ur, 100.0, " %");
     line("stream read of the f32 buffer", f_bw, 1.0, " GB/s");
