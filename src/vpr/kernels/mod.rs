@@ -21,9 +21,9 @@
 //!   kernels when the CPU has AVX2, else the portable path. Kernels it has no AVX-512 version of
 //!   (four-query SAD) run the AVX2 code; f64 SAD runs the portable
 //!   path, as it does for `Avx2`. The two-reference u8 kernel also needs AVX-512 VNNI (its
-//!   VPDPWSSD accumulation); without it, it runs as two one-reference calls. The f64 patch normalisation stays bit-identical to the
-//!   definition (certified reciprocal quotients, see `x86_512.rs`); the f32 one is
-//!   bit-identical to the AVX2 kernel.
+//!   VPDPWSSD accumulation); without it, it runs as two one-reference calls. The f64 patch
+//!   normalisation stays bit-identical to the definition (certified reciprocal quotients, see
+//!   `x86_512.rs`); the f32 one is bit-identical to the AVX2 kernel.
 //!
 //! [`Kernel::detect`] returns the fastest kernel available on the running CPU. No
 //! `.cargo/config.toml` changes the build; users who want `wide` itself on AVX2/AVX-512 build
@@ -229,24 +229,7 @@ pub fn sad_f32_x4(kernel: Kernel, r: &[f32], q: [&[f32]; 4]) -> [f32; 4] {
 /// comparisons); compares the common prefix of all nine slices.
 #[inline]
 pub fn sad_f32_x8(kernel: Kernel, r: &[f32], q: [&[f32]; 8]) -> [f32; 8] {
-    match kernel {
-        Kernel::Scalar => q.map(|q| scalar::sad_f32(r, q)),
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Avx512 if avx512_available() => {
-            // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::sums_f32_x8::<TERM_ABS_DIFF>(r, q, &[]) }
-        }
-        #[cfg(target_arch = "x86_64")]
-        _ if runs_avx2(kernel) => {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { x86::sums_f32_x8::<TERM_ABS_DIFF>(r, q) }
-        }
-        _ => {
-            let lo = portable::sums_f32_x4::<TERM_ABS_DIFF>(r, [q[0], q[1], q[2], q[3]]);
-            let hi = portable::sums_f32_x4::<TERM_ABS_DIFF>(r, [q[4], q[5], q[6], q[7]]);
-            std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
-        }
-    }
+    sums_f32_x8::<TERM_ABS_DIFF>(kernel, r, q, &[])
 }
 
 /// Σ min(r, q_j) over the common prefix of one reference and eight queries (f32 accumulators,
@@ -263,23 +246,34 @@ pub fn min_sum_f32_x8_prefetch(
     q: [&[f32]; 8],
     next: &[f32],
 ) -> [f32; 8] {
+    sums_f32_x8::<TERM_MIN>(kernel, r, q, next)
+}
+
+/// The eight-query f32 kernels' dispatch, for either `TERM`.
+#[inline]
+fn sums_f32_x8<const TERM: u8>(
+    kernel: Kernel,
+    r: &[f32],
+    q: [&[f32]; 8],
+    next: &[f32],
+) -> [f32; 8] {
     match kernel {
-        Kernel::Scalar => q.map(|q| scalar::min_sum_f32(r, q)),
+        Kernel::Scalar => q.map(|q| scalar::sums_f32::<TERM>(r, q)),
         #[cfg(target_arch = "x86_64")]
         Kernel::Avx512 if avx512_available() => {
             // SAFETY: the CPU supports AVX-512 F/BW/DQ/VL and FMA (checked just above).
-            unsafe { x86_512::sums_f32_x8::<TERM_MIN>(r, q, next) }
+            unsafe { x86_512::sums_f32_x8::<TERM>(r, q, next) }
         }
         #[cfg(target_arch = "x86_64")]
         _ if runs_avx2(kernel) => {
             prefetch(next);
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { x86::sums_f32_x8::<TERM_MIN>(r, q) }
+            unsafe { x86::sums_f32_x8::<TERM>(r, q) }
         }
         _ => {
             prefetch(next);
-            let lo = portable::sums_f32_x4::<TERM_MIN>(r, [q[0], q[1], q[2], q[3]]);
-            let hi = portable::sums_f32_x4::<TERM_MIN>(r, [q[4], q[5], q[6], q[7]]);
+            let lo = portable::sums_f32_x4::<TERM>(r, [q[0], q[1], q[2], q[3]]);
+            let hi = portable::sums_f32_x4::<TERM>(r, [q[4], q[5], q[6], q[7]]);
             std::array::from_fn(|i| if i < 4 { lo[i] } else { hi[i - 4] })
         }
     }

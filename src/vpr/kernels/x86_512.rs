@@ -85,7 +85,8 @@ fn fold_lanes_epi64(x: __m512i, y: __m512i) -> __m512i {
 }
 
 /// The eight horizontal sums of eight u64-lane accumulators, by one add tree whose last level
-/// holds all eight: 21 instructions where eight `_mm512_reduce_add_epi64` take about nine each.
+/// holds all eight: 21 intrinsics in the source, where each `_mm512_reduce_add_epi64` is an
+/// extract-and-add sequence of about nine instructions.
 /// The kernels reduce once per call, and a call covers one row segment, so this matters for
 /// short segments (a seed descriptor's raw border is 8 vectors).
 ///
@@ -136,7 +137,7 @@ fn fold_lanes_ps(x: __m512, y: __m512) -> __m512 {
 }
 
 /// The eight horizontal sums of eight f32 accumulators by one add tree, as
-/// [`reduce8_epi64`] (24 instructions for all eight). Every accumulator's sixteen lanes are
+/// [`reduce8_epi64`] (24 intrinsics for all eight). Every accumulator's sixteen lanes are
 /// added in the same order, so equal accumulators give bit-equal sums.
 #[inline]
 #[target_feature(enable = "avx512f")]
@@ -372,9 +373,10 @@ pub(super) const SAD_U8_2X8_MAX_LEN: usize = 1 << 24;
 /// `next` slice per reference vector.
 ///
 /// The VPSADBW results are accumulated with VPDPWSSD (their u16 sums times one, added into i32
-/// lanes) rather than VPADDQ: VPSADBW runs only on port 5 and VPADDQ on port 0 or 5, so the
-/// adds stole port-5 slots (1.27–1.31 cycles per pair in registers), while VPDPWSSD runs on
-/// port 0 only (1.13–1.16). Exact for up to [`SAD_U8_2X8_MAX_LEN`] bytes; the caller checks.
+/// lanes) rather than VPADDQ. By the published port tables VPSADBW runs only on port 5 and
+/// VPADDQ on port 0 or 5, so the adds can steal port-5 slots, while VPDPWSSD runs on port 0
+/// only; measured in a register-only loop here: 1.27–1.31 cycles per pair with VPADDQ,
+/// 1.13–1.16 with VPDPWSSD. Exact for up to [`SAD_U8_2X8_MAX_LEN`] bytes; the caller checks.
 #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
 pub(super) fn sad_u8_2x8(r: [&[u8]; 2], q: [&[u8]; 8], next: [&[u8]; 2]) -> [[u64; 8]; 2] {
     let n = q
