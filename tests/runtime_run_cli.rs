@@ -17,16 +17,22 @@ struct Row {
 }
 
 fn run_quick(extra: &[&str]) -> (String, Vec<Row>) {
+    run_with(&["--quick"], extra)
+}
+
+fn run_with(base: &[&str], extra: &[&str]) -> (String, Vec<Row>) {
     // One folder per call: the tests of this file run in parallel.
     let dir = std::env::temp_dir().join(format!(
         "fastslow-run-{}-{}",
         std::process::id(),
-        extra.len()
+        base.len() * 16 + extra.len()
     ));
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("summary.csv");
     let out = Command::new(env!("CARGO_BIN_EXE_fastslow"))
-        .args(["run", "--quick", "--summary-csv", csv.to_str().unwrap()])
+        .arg("run")
+        .args(base)
+        .args(["--summary-csv", csv.to_str().unwrap()])
         .args(extra)
         .output()
         .unwrap();
@@ -116,4 +122,31 @@ fn quick_run_without_shot_noise_says_so() {
     assert!(stdout.contains("shot noise off"), "{stdout}");
     assert_eq!(rows.len(), 2);
     assert!(rows.iter().all(|r| r.method == "fast-slow"));
+}
+
+/// Place recognition works end to end: in the same light, on a 20 m route where a random
+/// reference choice scores about 0.5, the live pipeline's Recall@1 is far above that, in both
+/// directions. A pipeline that matched nothing, or matched at random, fails here.
+#[test]
+fn same_light_run_recognises_places_far_above_chance() {
+    let (_, rows) = run_with(
+        &[
+            "--route-m",
+            "20",
+            "--speed-mps",
+            "2",
+            "--drop-leading",
+            "30",
+            "--controllers",
+            "default",
+            "--low-brightness",
+            "1",
+        ],
+        &[],
+    );
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        assert!(r.chance > 0.3 && r.chance < 0.7, "{r:?}");
+        assert!(r.recall >= r.chance + 0.25, "{r:?}");
+    }
 }

@@ -6,7 +6,10 @@
 //! brightness (noise seed 2). The high one is driven with the matcher building the map; the low
 //! one is matched against that map live, frame by frame, and its descriptors are recorded, so it
 //! is also the map of the reverse pair (low reference, high query), whose queries are the high
-//! traversal's descriptors matched with the same matcher. One table follows: method, reference,
+//! traversal's descriptors matched with the same matcher. As in the reference pipeline, the
+//! first 200 places of every traversal are neither matched against nor scored: they hold the
+//! controller's start-up transient (the fast-and-slow controller starts from the paper's initial
+//! biases and takes several seconds of windows to bring RefrBp to its working point). One table follows: method, reference,
 //! query, Recall@1 (5 m tolerance, ground truth from the simulator's trajectory), the chance level
 //! (the Recall@1 a uniformly random reference choice scores on the same ground truth), bias writes
 //! and windows in the controller's band; then the bias traces and latency percentiles.
@@ -35,7 +38,9 @@ use fastslow::vpr::database::Database;
 use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::{Match, Matcher};
 use fastslow::vpr::metrics::{GroundTruth, chance_recall_at_1};
-use fastslow::vpr::{DEFAULT_TOLERANCE_M, frames::DEFAULT_WINDOW_US};
+use fastslow::vpr::{
+    DEFAULT_TOLERANCE_M, REFERENCE_DROPPED_LEADING_DESCRIPTORS, frames::DEFAULT_WINDOW_US,
+};
 
 /// The paper's event-rate band [R−, R+], events/s: the yardstick of the table's "windows in
 /// band" column for every method.
@@ -44,16 +49,23 @@ const PAPER_BAND_HZ: (f64, f64) = (PAPER_RATE_LOW_HZ, PAPER_RATE_HIGH_HZ);
 /// Arguments of `fastslow run`.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Route length, metres (60 m: a random reference choice scores about 0.17 with the 5 m
+    /// Route length, metres (60 m at 1 m/s: 910 places per traversal, 710 after the leading
+    /// 200 are dropped, on which a random reference choice scores about 0.20 with the 5 m
     /// tolerance).
     #[arg(long, default_value_t = 60.0)]
     route_m: f64,
-    /// Speed, m/s (constant, so that each traversal takes route / speed seconds of camera time).
-    #[arg(long, default_value_t = 2.0)]
+    /// Speed, m/s (constant, so that each traversal takes route / speed seconds of camera time;
+    /// 1 m/s is the evaluation's nominal speed).
+    #[arg(long, default_value_t = 1.0)]
     speed_mps: f64,
-    /// A short run (6 m route) for tests and smoke checks.
+    /// A short run (6 m route, 10 leading places dropped) for tests and smoke checks.
     #[arg(long)]
     quick: bool,
+    /// Leading places dropped from every traversal before matching and scoring, as the
+    /// reference pipeline does (§3 step 6.6: the controller's start-up transient is not a
+    /// place). Default 200, the reference's; 10 with `--quick`.
+    #[arg(long)]
+    drop_leading: Option<usize>,
     /// Methods to compare, comma separated controller presets (`fastslow control --help` lists
     /// them).
     #[arg(long, value_delimiter = ',', default_value = "default,fast-slow")]
@@ -85,6 +97,7 @@ struct Traversal {
     updates: Vec<ControlUpdate>,
     trajectory: Trajectory,
     lateral_m: f64,
+    route_end_us: u64,
     wall_s: f64,
 }
 
@@ -94,16 +107,6 @@ impl Traversal {
     fn position(&self, frame_start_us: u64) -> [f64; 2] {
         let mid = frame_start_us + DEFAULT_WINDOW_US / 2;
         [self.trajectory.position_m(mid), self.lateral_m]
-    }
-
-    /// Ground-truth positions of the references this traversal built (its map), metres.
-    fn map_positions(&self) -> Vec<[f64; 2]> {
-        self.report
-            .matcher
-            .reference_times_us
-            .iter()
-            .map(|t| self.position(t.unwrap_or(0)))
-            .collect()
     }
 
     /// Windows whose rate lay in the paper's band [R−, R+] (whatever band the method itself
@@ -143,6 +146,11 @@ struct Recall {
 /// Runs `fastslow run`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let route_m = if args.quick { 6.0 } else { args.route_m };
+    let drop = args.drop_leading.unwrap_or(if args.quick {
+        10
+    } else {
+        REFERENCE_DROPPED_LEADING_DESCRIPTORS
+    });
     if !(route_m.is_finite() && route_m > 0.0 && route_m <= 1000.0) {
         anyhow::bail!("--route-m must be in (0, 1000], got {route_m}");
     }
@@ -197,7 +205,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None,
         )?;
         print_traversal(&kind.name(), "high brightness, map", &high);
-        let map = high.report.matcher.database.clone();
+        let map = high.map(drop)?;
         let low = traverse(
             SimConfig {
                 noise_seed: 2,
@@ -216,7 +224,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             method: kind.name(),
             reference: "high",
             query: "low",
-            recall: live_recall(&high, &low),
+            recall: live_recall(&high, &low, drop),
             bias_writes: writes,
             windows_in_band: both,
         });
@@ -224,7 +232,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             method: kind.name(),
             reference: "low",
             query: "high",
-            recall: reverse_recall(&high, &low)?,
+            recall: reverse_recall(&high, &low, drop)?,
             bias_writes: writes,
             windows_in_band: both,
         });
@@ -290,6 +298,7 @@ fn traverse(
         updates,
         trajectory,
         lateral_m,
+        route_end_us: end_us,
         wall_s: wall.elapsed().as_secs_f64(),
     })
 }
@@ -317,36 +326,97 @@ fn recall(refs: &[[f64; 2]], queries: &[[f64; 2]], top1: &[usize]) -> Recall {
     }
 }
 
-/// The live pair: the low traversal's frames matched by the pipeline against the high map.
-fn live_recall(map: &Traversal, query: &Traversal) -> Recall {
-    let refs = map.map_positions();
-    let matched: Vec<&MatchResult> = query.results.iter().filter(|m| m.len > 0).collect();
-    let qpos: Vec<[f64; 2]> = matched
+/// Indices of the places among frames starting at `starts_us`: the first `drop` are the
+/// controller's start-up transient, and a frame that does not end by `route_end_us` was
+/// (partly) taken with the camera standing still at the route's end, so it shows noise, not a
+/// place (a noise-only reference attracts every sparse query).
+fn place_indices(starts_us: &[u64], drop: usize, route_end_us: u64) -> Vec<usize> {
+    starts_us
         .iter()
-        .map(|m| query.position(m.frame_start_us))
+        .enumerate()
+        .filter(|&(_, &t)| t + DEFAULT_WINDOW_US <= route_end_us)
+        .map(|(i, _)| i)
+        .skip(drop)
+        .collect()
+}
+
+/// The rows `rows` of `db`, in order, as a database of their own.
+fn select_rows(db: &Database, rows: &[usize]) -> anyhow::Result<Database> {
+    let mut out = Database::new(db.dim());
+    out.reserve(rows.len());
+    for &i in rows {
+        let row = db.row(i).context("map row")?;
+        out.push(&row[..db.dim()])?;
+    }
+    Ok(out)
+}
+
+impl Traversal {
+    /// Frame start of each reference this traversal built, µs.
+    fn map_starts_us(&self) -> Vec<u64> {
+        let times = &self.report.matcher.reference_times_us;
+        times.iter().map(|t| t.unwrap_or(0)).collect()
+    }
+
+    /// The places of the map this traversal built (see [`place_indices`]).
+    fn map_places(&self, drop: usize) -> Vec<usize> {
+        place_indices(&self.map_starts_us(), drop, self.route_end_us)
+    }
+
+    /// This traversal's map, restricted to its places: what a query traversal is matched
+    /// against.
+    fn map(&self, drop: usize) -> anyhow::Result<Database> {
+        select_rows(&self.report.matcher.database, &self.map_places(drop))
+    }
+}
+
+/// The live pair: the low traversal's frames matched by the pipeline against the high
+/// traversal's places; only the low traversal's places are scored.
+fn live_recall(map: &Traversal, query: &Traversal, drop: usize) -> Recall {
+    let starts = map.map_starts_us();
+    let refs: Vec<[f64; 2]> = map
+        .map_places(drop)
+        .into_iter()
+        .map(|i| map.position(starts[i]))
         .collect();
-    let top1: Vec<usize> = matched.iter().map(|m| m.top[0].reference).collect();
+    let matched: Vec<&MatchResult> = query.results.iter().filter(|m| m.len > 0).collect();
+    let match_starts: Vec<u64> = matched.iter().map(|m| m.frame_start_us).collect();
+    let places = place_indices(&match_starts, drop, query.route_end_us);
+    let qpos: Vec<[f64; 2]> = places
+        .iter()
+        .map(|&i| query.position(match_starts[i]))
+        .collect();
+    let top1: Vec<usize> = places
+        .iter()
+        .map(|&i| matched[i].top[0].reference)
+        .collect();
     recall(&refs, &qpos, &top1)
 }
 
-/// The reverse pair: the high traversal's descriptors matched against the low traversal's
-/// recorded ones, with the matcher the pipeline uses.
-fn reverse_recall(high: &Traversal, low: &Traversal) -> anyhow::Result<Recall> {
+/// The reverse pair: the high traversal's places matched against the low traversal's recorded
+/// ones, with the matcher the pipeline uses.
+fn reverse_recall(high: &Traversal, low: &Traversal, drop: usize) -> anyhow::Result<Recall> {
     let out = &low.report.matcher;
-    let refs: Vec<[f64; 2]> = out
-        .query_times_us
+    let ref_places = place_indices(&out.query_times_us, drop, low.route_end_us);
+    let refs: Vec<[f64; 2]> = ref_places
         .iter()
-        .map(|&t| low.position(t))
+        .map(|&i| low.position(out.query_times_us[i]))
         .collect();
+    let map = select_rows(&out.queries, &ref_places)?;
     let queries = &high.report.matcher.database;
-    let qpos = high.map_positions();
+    let starts = high.map_starts_us();
+    let query_places = high.map_places(drop);
+    let qpos: Vec<[f64; 2]> = query_places
+        .iter()
+        .map(|&i| high.position(starts[i]))
+        .collect();
     let mut matcher = Matcher::new(Kernel::detect());
     let mut top: Vec<Match> = Vec::with_capacity(1);
-    let mut top1 = Vec::with_capacity(queries.len());
-    for q in 0..queries.len() {
+    let mut top1 = Vec::with_capacity(query_places.len());
+    for &q in &query_places {
         let row = queries.row(q).context("query row")?;
         matcher
-            .top_k(&out.queries, &row[..queries.dim()], 1, &mut top)
+            .top_k(&map, &row[..queries.dim()], 1, &mut top)
             .context("matching the reverse pair")?;
         top1.push(top.first().map_or(usize::MAX, |m| m.reference));
     }
@@ -461,5 +531,36 @@ fn print_traversal(method: &str, what: &str, t: &Traversal) {
         &h.matcher.decode_to_match,
     ] {
         println!("  {}", hist.summary_row());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn places_skip_the_leading_frames_and_those_past_the_route_end() {
+        let w = DEFAULT_WINDOW_US;
+        let starts: Vec<u64> = (0..10).map(|i| i * w).collect();
+        // The route ends inside frame 7: frames 7..9 are not places; the first 2 are dropped.
+        assert_eq!(place_indices(&starts, 2, 7 * w + w / 2), [2, 3, 4, 5, 6]);
+        // A frame ending exactly at the route's end is a place.
+        assert_eq!(place_indices(&starts, 0, 3 * w), [0, 1, 2]);
+        // Dropping more than there is leaves nothing.
+        assert!(place_indices(&starts, 20, u64::MAX / 2).is_empty());
+    }
+
+    #[test]
+    fn selected_rows_keep_their_order_and_values() {
+        let mut db = Database::new(3);
+        for i in 0..4 {
+            let v = i as f32;
+            db.push(&[v, v + 0.5, -v]).unwrap();
+        }
+        let sub = select_rows(&db, &[1, 3]).unwrap();
+        assert_eq!(sub.len(), 2);
+        assert_eq!(&sub.row(0).unwrap()[..3], &[1.0, 1.5, -1.0]);
+        assert_eq!(&sub.row(1).unwrap()[..3], &[3.0, 3.5, -3.0]);
+        assert!(select_rows(&db, &[4]).is_err());
     }
 }
