@@ -4,23 +4,70 @@
 //! place recognition (VPR) on the adapted stream — after Nair, Milford and Fischer, "Enhancing
 //! Visual Place Recognition via Fast and Slow Adaptive Biasing in Event Cameras", IROS 2024.
 //!
-//! The crate is laid out along the data flow:
+//! ## Embedding
 //!
-//! - camera → events: [`davis346`] (wire codec, bias words, configuration requests) and
-//!   [`events`] (the event record and batches);
-//! - events → rate → controller → biases: the controller modules;
-//! - events → frames → descriptors → matches: the place-recognition modules.
+//! A robot starts from a [`Pipeline`]: it opens the camera ([`CameraFilter`] picks which), runs
+//! USB ingest, the bias controller ([`ControllerKind`]) and the place matcher on pinned threads
+//! joined by wait-free queues, and hands back [`MatchResult`]s against a reference
+//! [`Database`], [`ControlUpdate`]s (one per 300 ms window) and live [`PipelineStats`].
+//!
+//! ```
+//! use std::time::Duration;
+//! use fastslow::{ControllerKind, Database, Pipeline};
+//! use fastslow::davis346::emulated::{EmulatorConfig, SyntheticConfig, SyntheticSource};
+//!
+//! let map = Database::new(fastslow::vpr::SEED_DESCRIPTOR_LEN); // a robot loads its own map
+//! let camera = SyntheticSource::new(SyntheticConfig::default()); // `.camera(CameraFilter::default())` for a real DAVIS346
+//! let mut pipeline = Pipeline::builder()
+//!     .emulated(EmulatorConfig::default(), Box::new(camera))
+//!     .controller(ControllerKind::FastSlow)
+//!     .reference_database(map)
+//!     .start()?;
+//! let update = pipeline.recv_control_timeout(Duration::from_secs(5)).expect("a 300 ms window");
+//! println!("rate {:.0} events/s, RefrBp word {:#06x}", update.window.rate_hz,
+//!          update.biases.word(fastslow::davis346::bias::BiasAddress::RefrBp));
+//! let report = pipeline.shutdown()?; // threads joined, camera stopped
+//! assert!(report.stats.events > 0);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! ## Layout, along the data flow
+//!
+//! - camera → events: [`davis346`] (USB driver, wire codec, bias words, configuration
+//!   requests, the emulated camera), [`events`] (the event record and batches), [`aedat`] and
+//!   [`recording`] (files);
+//! - events → rate → controller → biases: [`control`];
+//! - events → frames → descriptors → matches: [`vpr`];
+//! - the threads, queues and latency histograms that join them: [`runtime`].
+//!
+//! ## Features
+//!
+//! The core above needs no feature. `sim` adds the bias-aware DAVIS346 simulator, `plots` the
+//! PR-curve and trace plots, `groundtruth` the ROS1 bag and CSV ground-truth readers, `eval` the
+//! paper's evaluation (all three), and `cli` (the default) the `fastslow` command-line tool.
+//! A robot depends on `fastslow = { version = "0.1", default-features = false }`.
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
 
 pub mod aedat;
 pub mod control;
 pub mod davis346;
+#[cfg(feature = "eval")]
 pub mod eval;
 pub mod events;
+#[cfg(feature = "groundtruth")]
 pub mod groundtruth;
 pub mod recording;
 pub mod runtime;
+#[cfg(feature = "sim")]
 pub mod sim;
 pub mod source;
 pub mod vpr;
+
+pub use control::ControllerKind;
+pub use davis346::usb::CameraFilter;
+pub use runtime::{
+    ControlUpdate, MatchResult, MatcherMode, MatcherSettings, Pipeline, PipelineBuilder,
+    PipelineReport, PipelineStats,
+};
+pub use vpr::database::Database;

@@ -24,6 +24,7 @@ pub mod placement;
 pub mod pool;
 pub mod recorded;
 pub mod replay;
+#[doc(hidden)] // the latency-report writer of the bench example, not API
 pub mod report;
 pub mod stats;
 

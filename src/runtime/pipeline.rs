@@ -455,6 +455,27 @@ fn spawn<R: Send + 'static>(
         .map_err(|source| PipelineError::Spawn { stage, source })
 }
 
+/// How often [`Pipeline::recv_match_timeout`] and [`Pipeline::recv_control_timeout`] look at
+/// their queue while waiting: 200 µs, short against a 66 ms frame and a 300 ms window.
+pub const RECV_POLL_INTERVAL: Duration = Duration::from_micros(200);
+
+/// Pops from `queue`, sleeping [`RECV_POLL_INTERVAL`] between tries, until an item comes,
+/// `timeout` passes or `stop` is set (a last try is made then, so nothing already queued is
+/// missed).
+fn recv_polling<T>(queue: &mut Consumer<T>, stop: &AtomicBool, timeout: Duration) -> Option<T> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Ok(item) = queue.pop() {
+            return Some(item);
+        }
+        let now = Instant::now();
+        if now >= deadline || stop.load(Ordering::Acquire) {
+            return queue.pop().ok();
+        }
+        std::thread::sleep(RECV_POLL_INTERVAL.min(deadline - now));
+    }
+}
+
 impl Pipeline {
     /// A builder with the defaults (fast-and-slow controller, two-core placement, no source).
     pub fn builder() -> PipelineBuilder {
@@ -469,6 +490,19 @@ impl Pipeline {
     /// The next controller update (one per closed window), if one is waiting.
     pub fn try_recv_control(&mut self) -> Option<ControlUpdate> {
         self.updates.pop().ok()
+    }
+
+    /// The next match result, waiting up to `timeout` for one; `None` if none came in time or
+    /// the pipeline stopped. For the embedder's thread, not a real-time one: the wait polls the
+    /// wait-free queue every [`RECV_POLL_INTERVAL`] (the stages never block on the embedder).
+    pub fn recv_match_timeout(&mut self, timeout: Duration) -> Option<MatchResult> {
+        recv_polling(&mut self.matches, &self.stop, timeout)
+    }
+
+    /// The next controller update, waiting up to `timeout` for one (as
+    /// [`Pipeline::recv_match_timeout`]).
+    pub fn recv_control_timeout(&mut self, timeout: Duration) -> Option<ControlUpdate> {
+        recv_polling(&mut self.updates, &self.stop, timeout)
     }
 
     /// Live counters (drops per stage, rate, windows, matches).
@@ -548,5 +582,50 @@ impl Drop for Pipeline {
         if self.ingest.is_some() {
             let _ = self.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polling_receive_returns_what_is_queued_and_times_out_on_nothing() {
+        let (mut tx, mut rx) = RingBuffer::<u32>::new(4);
+        let stop = AtomicBool::new(false);
+        tx.push(7).unwrap();
+        assert_eq!(recv_polling(&mut rx, &stop, Duration::ZERO), Some(7));
+        let t0 = Instant::now();
+        assert_eq!(
+            recv_polling(&mut rx, &stop, Duration::from_millis(20)),
+            None
+        );
+        assert!(t0.elapsed() >= Duration::from_millis(20));
+    }
+
+    #[test]
+    fn polling_receive_waits_for_a_late_item_and_stops_with_the_pipeline() {
+        let (mut tx, mut rx) = RingBuffer::<u32>::new(4);
+        let stop = Arc::new(AtomicBool::new(false));
+        let producer = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(10));
+            tx.push(3).unwrap();
+            tx
+        });
+        assert_eq!(
+            recv_polling(&mut rx, &stop, Duration::from_secs(10)),
+            Some(3)
+        );
+        let _tx = producer.join().unwrap();
+        // A stopped pipeline ends the wait long before the timeout.
+        let flag = Arc::clone(&stop);
+        let stopper = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(10));
+            flag.store(true, Ordering::Release);
+        });
+        let t0 = Instant::now();
+        assert_eq!(recv_polling(&mut rx, &stop, Duration::from_secs(10)), None);
+        assert!(t0.elapsed() < Duration::from_secs(5));
+        stopper.join().unwrap();
     }
 }

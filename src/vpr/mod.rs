@@ -25,6 +25,7 @@ pub mod kernels;
 pub mod matcher;
 pub mod metrics;
 pub mod npy;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod sequence;
 

@@ -27,6 +27,7 @@ mod config;
 mod decode;
 mod encode;
 mod error;
+#[doc(hidden)] // a test and benchmark fixture, not API
 pub mod example;
 mod imu;
 mod special;
