@@ -71,3 +71,8 @@ pub use runtime::{
     PipelineReport, PipelineStats,
 };
 pub use vpr::database::Database;
+
+/// The README's Rust snippets, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
