@@ -1,5 +1,5 @@
-//! The closed loop: an [`EventSource`] feeds a [`RateWindow`], the [`Controller`] is called per
-//! closed window, and its writes go back to the source through `apply_bias`.
+//! The closed loop: an [`EventSource`] feeds a [`ControlLoop`] (rate window, noise estimate,
+//! controller), and its writes go back to the source through `apply_bias`.
 //!
 //! Time runs in chunks of `step_us` (10 ms by default) of camera time: each chunk is produced,
 //! counted, and the writes of every window that closed in it land at the chunk's end (a write
@@ -16,7 +16,7 @@ use crate::events::Event;
 use crate::source::EventSource;
 
 use super::window::RateWindow;
-use super::{Controller, CorrelationNoiseEstimator, WindowReport};
+use super::{BiasWrites, ControlLoop, Controller, Decision, WindowReport};
 
 /// One 300 ms record of the loop.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,11 +64,9 @@ impl LoopSummary {
 /// A controller in closed loop with an event source.
 pub struct ClosedLoop<S: EventSource> {
     source: S,
-    controller: Box<dyn Controller + Send>,
+    control: ControlLoop,
     device: BiasSet,
-    control_window: RateWindow,
     record_window: RateWindow,
-    noise: Option<CorrelationNoiseEstimator>,
     buf: Vec<Event>,
     now_us: u64,
     step_us: u64,
@@ -79,17 +77,11 @@ pub struct ClosedLoop<S: EventSource> {
 impl<S: EventSource> ClosedLoop<S> {
     /// A loop of `controller` on `source`, whose device currently holds `device`.
     pub fn new(source: S, controller: Box<dyn Controller + Send>, device: BiasSet) -> Self {
-        let control_window = RateWindow::new(controller.window_us());
-        let noise = controller
-            .needs_noise_estimate()
-            .then(CorrelationNoiseEstimator::new);
         Self {
             source,
-            controller,
+            control: ControlLoop::new(controller, device),
             device,
-            control_window,
             record_window: RateWindow::paper(),
-            noise,
             buf: Vec::new(),
             now_us: 0,
             step_us: 10_000,
@@ -106,11 +98,8 @@ impl<S: EventSource> ClosedLoop<S> {
 
     /// Swaps the controller at run time: the new one starts from the biases now on the device.
     pub fn set_controller(&mut self, controller: Box<dyn Controller + Send>) {
-        self.control_window = RateWindow::new(controller.window_us());
-        self.noise = controller
-            .needs_noise_estimate()
-            .then(CorrelationNoiseEstimator::new);
-        self.controller = controller;
+        // Its start-up writes are issued at the next run, like a new loop's.
+        self.control = ControlLoop::new(controller, self.device);
         self.started = false;
     }
 
@@ -121,7 +110,7 @@ impl<S: EventSource> ClosedLoop<S> {
 
     /// The controller.
     pub fn controller(&self) -> &dyn Controller {
-        self.controller.as_ref()
+        self.control.controller()
     }
 
     /// The source (e.g. to change the simulated scene).
@@ -139,7 +128,7 @@ impl<S: EventSource> ClosedLoop<S> {
         self.summary
     }
 
-    fn apply(&mut self, writes: &super::BiasWrites) {
+    fn apply(&mut self, writes: &BiasWrites) {
         for &(bias, word) in writes {
             if self.device.set_word(bias, word).is_ok() {
                 self.source.apply_bias(self.now_us, bias, word);
@@ -165,7 +154,8 @@ impl<S: EventSource> ClosedLoop<S> {
         mut on_events: impl FnMut(&[Event]),
     ) -> bool {
         if !self.started {
-            let w = self.controller.start(&self.device);
+            let w = self.control.start();
+            self.control.commit(&w);
             self.apply(&w);
             self.started = true;
         }
@@ -198,7 +188,7 @@ impl<S: EventSource> ClosedLoop<S> {
 
     fn emit_record(&mut self, r: &WindowReport, on_record: &mut impl FnMut(&LoopRecord)) {
         Self::record(
-            self.controller.band_hz(),
+            self.control.controller().band_hz(),
             self.device,
             &mut self.summary,
             r,
@@ -227,7 +217,7 @@ impl<S: EventSource> ClosedLoop<S> {
     }
 
     fn feed_records(&mut self, on_record: &mut impl FnMut(&LoopRecord)) {
-        let band = self.controller.band_hz();
+        let band = self.control.controller().band_hz();
         let device = self.device;
         let summary = &mut self.summary;
         let mut emit = |r: &WindowReport| Self::record(band, device, summary, r, on_record);
@@ -238,43 +228,21 @@ impl<S: EventSource> ClosedLoop<S> {
         }
     }
 
+    /// Runs the chunk through the control loop; the writes of every window that closed in it
+    /// reach the source together at the chunk's end (each decision already sees the earlier
+    /// ones in the loop's device view).
     fn feed_control(&mut self) {
-        // Taken out for the loop (and put back) so `decide` may borrow `self`; no allocation.
-        let buf = core::mem::take(&mut self.buf);
-        let mut rest: &[Event] = &buf;
-        let mut pending = super::BiasWrites::new();
-        while !rest.is_empty() {
-            let p = self.control_window.push(rest, self.now_us);
-            let (head, tail) = rest.split_at(p.consumed.min(rest.len()));
-            if let Some(noise) = self.noise.as_mut() {
-                noise.feed(head);
+        let mut pending = BiasWrites::new();
+        let summary = &mut self.summary;
+        let mut take = |d: &Decision| {
+            summary.control_windows += 1;
+            for &(b, w) in &d.writes {
+                pending.push(b, w);
             }
-            rest = tail;
-            if let Some(r) = p.closed {
-                pending = self.decide(r, pending);
-            }
-        }
-        self.buf = buf;
-        if let Some(r) = self.control_window.poll_deadline(self.now_us) {
-            pending = self.decide(r, pending);
-        }
+            true
+        };
+        self.control.push(&self.buf, self.now_us, &mut take);
+        self.control.poll_deadline(self.now_us, &mut take);
         self.apply(&pending);
-    }
-
-    /// Calls the controller for window `r`; writes accumulate until the chunk ends, on a device
-    /// view that already includes the earlier ones.
-    fn decide(&mut self, mut r: WindowReport, mut pending: super::BiasWrites) -> super::BiasWrites {
-        if let Some(noise) = self.noise.as_mut() {
-            r.noise_rate_hz = Some(super::rate_hz(noise.take_noise(), r.span_us));
-        }
-        self.summary.control_windows += 1;
-        let mut view = self.device;
-        for &(b, w) in &pending {
-            let _ = view.set_word(b, w);
-        }
-        for &(b, w) in &self.controller.on_window(&r, &view) {
-            pending.push(b, w);
-        }
-        pending
     }
 }

@@ -4,14 +4,17 @@
 //!
 //! Data flow: events → [`RateWindow`] (back-to-back τ windows, R = count / span) →
 //! [`WindowReport`] → a [`Controller`] (one call per closed window, given the biases on the
-//! device) → [`BiasWrites`] (a fixed-capacity list of `(bias, word)`) → the device. The
-//! [`ClosedLoop`] harness wires these to any [`crate::source::EventSource`].
+//! device) → [`BiasWrites`] (a fixed-capacity list of `(bias, word)`) → the device.
+//! [`ControlLoop`] is that chain, threadless (events in, writes out); the runtime's controller
+//! thread and the [`ClosedLoop`] harness (which wires it to any
+//! [`crate::source::EventSource`]) both drive it.
 //!
 //! Controllers are trait objects (`Box<dyn Controller + Send>`) so they can be swapped at run
 //! time; [`ControllerKind`] names every preset for the CLI. Nothing in the per-window path
 //! allocates.
 
 mod bounds;
+mod control_loop;
 mod fast_slow;
 mod harness;
 mod jaer;
@@ -21,6 +24,7 @@ mod window;
 mod writes;
 
 pub use bounds::{BiasBounds, CONTROLLED, SafetyBounds, clamp_code, code_for_current};
+pub use control_loop::{ControlLoop, Decision};
 pub use fast_slow::{
     Ablation, Calibration, DEFAULT_SLEW_RUNGS, FastLaw, FastSlow, FastSlowConfig,
     PAPER_RATE_HIGH_HZ, PAPER_RATE_LOW_HZ, Saturation, SlowLoop, SlowStep, reference_fine,

@@ -1,9 +1,10 @@
-//! The controller stage: event batches → [`RateWindow`] → [`Controller`] → bias writes, sent to
-//! the ingest thread (which owns device control) over a wait-free queue.
+//! The controller stage: event batches → [`ControlLoop`] (rate window, noise estimate,
+//! controller) → bias writes, sent to the ingest thread (which owns device control) over a
+//! wait-free queue.
 //!
-//! The controller keeps its own view of the device's bias words, updated when it enqueues
-//! writes. Events the ingest thread had to drop for this stage are added to the open window with
-//! [`RateWindow::note_dropped`], so the controller sees the window as undercounted.
+//! The loop keeps the controller's view of the device's bias words, updated when a write is
+//! queued. Events the ingest thread had to drop for this stage are added to the open window with
+//! [`ControlLoop::note_dropped`], so the controller sees the window as undercounted.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,9 +12,8 @@ use std::time::{Duration, Instant};
 
 use rtrb::{Consumer, Producer};
 
-use crate::control::{Controller, CorrelationNoiseEstimator, RateWindow, WindowReport, rate_hz};
+use crate::control::{BiasWrites, ControlLoop, Controller, Decision};
 use crate::davis346::bias::BiasSet;
-use crate::events::Event;
 
 use super::SteadyHook;
 use super::ingest::{BiasCommand, micros};
@@ -48,57 +48,67 @@ pub(crate) struct ControlStage {
     pub warmup_windows: u64,
 }
 
-struct Loop {
-    window: RateWindow,
-    noise: Option<CorrelationNoiseEstimator>,
-}
-
 impl ControlStage {
-    fn fresh_loop(&self) -> Loop {
-        let mut window = RateWindow::new(self.controller.window_us());
-        if !self.deadline {
-            window = window.with_deadline_us(u64::MAX / 4);
-        }
-        Loop {
-            window,
-            noise: self
-                .controller
-                .needs_noise_estimate()
-                .then(CorrelationNoiseEstimator::new),
-        }
-    }
-
     /// Runs until `stop`; returns the histograms and the controller (for inspection).
-    pub fn run(mut self) -> (ControllerHistograms, Box<dyn Controller + Send>) {
+    pub fn run(self) -> (ControllerHistograms, Box<dyn Controller + Send>) {
+        let ControlStage {
+            controller,
+            device,
+            mut batches,
+            bias_tx,
+            mut swaps,
+            updates,
+            counters,
+            stop,
+            hook,
+            epoch,
+            deadline,
+            warmup_windows,
+        } = self;
         let mut h = ControllerHistograms {
             window_close_to_enqueue: LatencyHistogram::new("window_close_to_bias_enqueue"),
             queue_wait: LatencyHistogram::new("decode_to_controller"),
         };
-        let mut lp = self.fresh_loop();
-        let start = self.controller.start(&self.device);
-        self.enqueue(start, Instant::now(), false, &mut h);
+        let mut lp = ControlLoop::new(controller, device);
+        if !deadline {
+            lp = lp.without_deadline();
+        }
+        let mut out = Outbox {
+            bias_tx,
+            updates,
+            counters,
+            device,
+        };
+        let start = lp.start();
+        if out.enqueue(start, Instant::now(), false, &mut h) {
+            lp.commit(&start);
+            out.device = *lp.device();
+        }
+        let host_us = |at: Instant| micros(at.saturating_duration_since(epoch));
         let mut windows = 0u64;
         let mut steady = false;
-        while !self.stop.load(Ordering::Acquire) {
-            if !steady && windows >= self.warmup_windows {
+        while !stop.load(Ordering::Acquire) {
+            if !steady && windows >= warmup_windows {
                 steady = true;
-                if let Some(hook) = &self.hook {
+                if let Some(hook) = &hook {
                     hook(Stage::Controller, true);
                 }
             }
-            if let Ok(next) = self.swaps.pop() {
+            if let Ok(next) = swaps.pop() {
                 // The old controller is dropped here: a deallocation, never an allocation.
-                self.controller = next;
-                lp = self.fresh_loop();
-                let w = self.controller.start(&self.device);
-                self.enqueue(w, Instant::now(), false, &mut h);
-            }
-            let Some(batch) = self.batches.pop() else {
-                if let Some(r) = lp.window.poll_deadline(self.host_us(Instant::now())) {
-                    windows += 1;
-                    self.decide(r, &mut lp, Instant::now(), &mut h);
+                let (start, _old) = lp.swap(next);
+                if out.enqueue(start, Instant::now(), false, &mut h) {
+                    lp.commit(&start);
+                    out.device = *lp.device();
                 }
-                if self.batches.is_abandoned() {
+            }
+            let Some(batch) = batches.pop() else {
+                let now = Instant::now();
+                lp.poll_deadline(host_us(now), |d| {
+                    windows += 1;
+                    out.decided(d, now, &mut h)
+                });
+                if batches.is_abandoned() {
                     break;
                 }
                 std::thread::sleep(IDLE_SLEEP);
@@ -106,44 +116,35 @@ impl ControlStage {
             };
             h.queue_wait.record_us(micros(batch.decoded_at.elapsed()));
             if batch.dropped_before > 0 {
-                lp.window.note_dropped(batch.dropped_before);
+                lp.note_dropped(batch.dropped_before);
             }
-            let host = self.host_us(batch.decoded_at);
-            let mut rest: &[Event] = batch.events.as_slice();
-            while !rest.is_empty() {
-                let p = lp.window.push(rest, host);
-                let (head, tail) = rest.split_at(p.consumed.min(rest.len()));
-                if let Some(n) = lp.noise.as_mut() {
-                    n.feed(head);
-                }
-                rest = tail;
-                if let Some(r) = p.closed {
-                    windows += 1;
-                    self.decide(r, &mut lp, batch.decoded_at, &mut h);
-                }
-            }
-            self.batches.recycle(batch);
+            lp.push(batch.events.as_slice(), host_us(batch.decoded_at), |d| {
+                windows += 1;
+                out.decided(d, batch.decoded_at, &mut h)
+            });
+            batches.recycle(batch);
         }
-        if steady && let Some(hook) = &self.hook {
+        if steady && let Some(hook) = &hook {
             hook(Stage::Controller, false);
         }
-        (h, self.controller)
+        (h, lp.into_controller())
     }
+}
 
-    fn host_us(&self, at: Instant) -> u64 {
-        micros(at.saturating_duration_since(self.epoch))
-    }
+/// Where the controller thread's decisions go: bias writes to ingest, updates to the embedder.
+struct Outbox {
+    bias_tx: Producer<BiasCommand>,
+    updates: Producer<ControlUpdate>,
+    counters: Arc<Counters>,
+    /// The loop's device view, as of the last decision (what each update reports).
+    device: BiasSet,
+}
 
-    fn decide(
-        &mut self,
-        mut r: WindowReport,
-        lp: &mut Loop,
-        closed_at: Instant,
-        h: &mut ControllerHistograms,
-    ) {
-        if let Some(n) = lp.noise.as_mut() {
-            r.noise_rate_hz = Some(rate_hz(n.take_noise(), r.span_us));
-        }
+impl Outbox {
+    /// Counts window `d`, queues its writes and its update; true when the writes were queued
+    /// (they then enter the loop's device view).
+    fn decided(&mut self, d: &Decision, closed_at: Instant, h: &mut ControllerHistograms) -> bool {
+        let r = &d.window;
         Counters::add(&self.counters.windows, 1);
         if r.undercounted() {
             Counters::add(&self.counters.undercounted_windows, 1);
@@ -151,29 +152,33 @@ impl ControlStage {
         self.counters
             .last_rate_hz_bits
             .store(r.rate_hz.to_bits(), Ordering::Relaxed);
-        let writes = self.controller.on_window(&r, &self.device);
-        let n = writes.len();
-        self.enqueue(writes, closed_at, true, h);
+        let sent = self.enqueue(d.writes, closed_at, true, h);
+        if sent {
+            for &(b, w) in &d.writes {
+                let _ = self.device.set_word(b, w);
+            }
+        }
         let update = ControlUpdate {
-            window: r,
+            window: *r,
             biases: self.device,
-            writes: n,
+            writes: d.writes.len(),
         };
         if self.updates.push(update).is_err() {
             Counters::add(&self.counters.control_updates_dropped, 1);
         }
+        sent
     }
 
-    /// Queues `writes` for the device; on success the local device view takes them.
+    /// Queues `writes` for the device; true when they were queued (or there were none).
     fn enqueue(
         &mut self,
-        writes: crate::control::BiasWrites,
+        writes: BiasWrites,
         closed_at: Instant,
         from_window: bool,
         h: &mut ControllerHistograms,
-    ) {
+    ) -> bool {
         if writes.is_empty() {
-            return;
+            return true;
         }
         let cmd = BiasCommand {
             writes,
@@ -183,15 +188,13 @@ impl ControlStage {
         };
         if self.bias_tx.push(cmd).is_err() {
             Counters::add(&self.counters.bias_commands_dropped, 1);
-            return;
+            return false;
         }
         Counters::add(&self.counters.bias_commands, 1);
         if from_window {
             h.window_close_to_enqueue
                 .record_us(micros(cmd.enqueued_at.saturating_duration_since(closed_at)));
         }
-        for &(b, w) in writes.as_slice() {
-            let _ = self.device.set_word(b, w);
-        }
+        true
     }
 }
