@@ -43,6 +43,9 @@ pub enum EvalError {
     /// A descriptor could not be computed.
     #[error("descriptor: {0}")]
     Descriptor(#[from] crate::vpr::descriptor::DescriptorError),
+    /// The place-recognition chain failed on a traversal's events.
+    #[error("places: {0}")]
+    Recognizer(#[from] crate::vpr::recognizer::RecognizerError),
     /// Matching failed (shape mismatch).
     #[error("matching: {0}")]
     Match(#[from] crate::vpr::matcher::MatchError),

@@ -13,10 +13,10 @@ use crate::davis346::bias::{BiasAddress, BiasSet, CurrentModel};
 use crate::sim::world::World;
 use crate::sim::{SimConfig, Simulator};
 use crate::vpr::SEED_DESCRIPTOR_LEN;
-use crate::vpr::descriptor::{DescriptorExtractor, FramePlanes};
 use crate::vpr::filters::{OccupancyRule, burst_keep_mask, stationary_keep_mask};
-use crate::vpr::frames::{EventFrame, FrameBuilder, FrameConfig};
+use crate::vpr::frames::{EventFrame, FrameConfig};
 use crate::vpr::kernels::Kernel;
+use crate::vpr::recognizer::{Descriptor, DescriptorMode, PlaceRecognizer};
 
 use super::EvalError;
 
@@ -208,31 +208,32 @@ pub fn run_traversal(
     let trajectory = sim.trajectory().clone();
     let lateral_m = sim.position_m(0).1;
     let mut lp = ClosedLoop::new(sim, controller, device).with_step_us(chunk_us);
-    let mut builder = FrameBuilder::new(rules.frames);
-    let mut extractor = DescriptorExtractor::new(Kernel::detect());
+    let mut places = PlaceRecognizer::new(
+        rules.frames,
+        rules.occupancy,
+        DescriptorMode::Seed,
+        Kernel::detect(),
+    );
     let mut run = TraversalRun::default();
-    let mut descriptor = vec![0.0f64; SEED_DESCRIPTOR_LEN];
     let mut failure = None;
     let mut trace = Vec::new();
     lp.run_for_with_events(
         end_us,
         |r| trace.push(TracePoint::from_record(r)),
         |events| {
-            builder.push_events(events, |frame| {
+            let pushed = places.push_events(events, |p| {
                 run.frames_total += 1;
-                if !rules.occupancy.keeps(frame) {
-                    return;
+                if let Some(Descriptor::Seed(d)) = p.descriptor {
+                    keep_frame(&mut run, p.frame, d, &trajectory, lateral_m);
                 }
-                if let Err(e) = extractor.seed(FramePlanes::from_frame(frame), &mut descriptor) {
-                    failure.get_or_insert(e);
-                    return;
-                }
-                keep_frame(&mut run, frame, &descriptor, &trajectory, lateral_m);
             });
+            if let Err(e) = pushed {
+                failure.get_or_insert(e);
+            }
         },
     );
     if let Some(e) = failure.take() {
-        return Err(EvalError::Descriptor(e));
+        return Err(EvalError::Recognizer(e));
     }
     run.trace = trace;
     run.summary = lp.summary();

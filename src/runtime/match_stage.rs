@@ -1,5 +1,6 @@
-//! The matcher stage: event batches → [`FrameBuilder`] → fast descriptors → top-k matches
-//! against the reference [`Database`] (query mode), or → new references (build mode).
+//! The matcher stage: event batches → [`PlaceRecognizer`] (frames, occupancy rule, fast
+//! descriptors) → top-k matches against the reference [`Database`] (query mode), or → new
+//! references (build mode).
 //!
 //! Every buffer is sized at start: the descriptor row, the top-k list, the distance scratch
 //! (grown by the first query), and in build mode the database and its frame-time list
@@ -13,12 +14,12 @@ use std::time::{Duration, Instant};
 use rtrb::{Consumer, Producer};
 
 use crate::vpr::SEED_DESCRIPTOR_LEN;
-use crate::vpr::database::{Database, QuantizedDatabase, Quantizer};
-use crate::vpr::descriptor::{DescriptorExtractor, FramePlanes};
+use crate::vpr::database::{Database, Quantizer};
 use crate::vpr::filters::OccupancyRule;
-use crate::vpr::frames::{EventFrame, FrameBuilder, FrameConfig};
+use crate::vpr::frames::FrameConfig;
 use crate::vpr::kernels::Kernel;
-use crate::vpr::matcher::{Match, Matcher, top_k_of};
+use crate::vpr::matcher::Match;
+use crate::vpr::recognizer::{Descriptor, DescriptorMode, Outcome, Place, PlaceRecognizer, Role};
 
 use super::SteadyHook;
 use super::ingest::micros;
@@ -122,13 +123,7 @@ pub(crate) struct MatchStage {
 }
 
 struct Work {
-    extractor: DescriptorExtractor,
-    matcher: Matcher,
-    descriptor: Vec<f32>,
-    top: Vec<Match>,
-    quantized: Option<QuantizedDatabase>,
-    scores: Vec<f32>,
-    mode: MatcherMode,
+    places: PlaceRecognizer,
     frames_done: u64,
     decoded_at: Instant,
     error: Option<PipelineError>,
@@ -139,42 +134,47 @@ struct Work {
 impl MatchStage {
     /// Runs until `stop`; returns the histograms and the database.
     pub fn run(mut self) -> (MatcherHistograms, MatcherOutput) {
-        let kernel = Kernel::detect();
         let mut h = MatcherHistograms {
             decode_to_frame_close: LatencyHistogram::new("decode_to_frame_close"),
             frame_close_to_match: LatencyHistogram::new("frame_close_to_match"),
             decode_to_match: LatencyHistogram::new("decode_to_match"),
         };
-        let mut w = Work {
-            extractor: DescriptorExtractor::new(kernel),
-            matcher: Matcher::new(kernel),
-            descriptor: vec![0.0; SEED_DESCRIPTOR_LEN],
-            top: Vec::with_capacity(MAX_TOP_K),
-            quantized: None,
-            scores: Vec::new(),
-            mode: self.settings.mode,
-            frames_done: 0,
-            decoded_at: Instant::now(),
-            error: None,
-            queries: Database::new(SEED_DESCRIPTOR_LEN),
-            query_times_us: Vec::new(),
-        };
-        if self.settings.mode == MatcherMode::Build || self.database.is_empty() {
-            self.database.reserve(self.settings.max_references);
-            self.reference_times_us
-                .reserve(self.settings.max_references);
+        let settings = self.settings;
+        let database = std::mem::replace(&mut self.database, Database::new(SEED_DESCRIPTOR_LEN));
+        let building = settings.mode == MatcherMode::Build || database.is_empty();
+        let mut places = PlaceRecognizer::new(
+            settings.frames,
+            settings.occupancy,
+            DescriptorMode::Fast,
+            Kernel::detect(),
+        )
+        .with_references(
+            database,
+            settings.top_k.clamp(1, MAX_TOP_K),
+            settings.quantized.then(Quantizer::default),
+        );
+        if building {
+            places.reserve_references(settings.max_references);
+            self.reference_times_us.reserve(settings.max_references);
+        } else {
+            places.set_reference_limit(settings.max_references);
         }
         let mut queries = Database::new(SEED_DESCRIPTOR_LEN);
         let mut query_times_us = Vec::new();
-        if self.settings.record_queries {
-            queries.reserve(self.settings.max_references);
-            query_times_us.reserve(self.settings.max_references);
+        if settings.record_queries {
+            queries.reserve(settings.max_references);
+            query_times_us.reserve(settings.max_references);
         }
-        w.queries = queries;
-        w.query_times_us = query_times_us;
-        self.prepare_query(&mut w);
+        places.set_role(role_of(settings.mode));
+        let mut w = Work {
+            places,
+            frames_done: 0,
+            decoded_at: Instant::now(),
+            error: None,
+            queries,
+            query_times_us,
+        };
         self.ready.store(true, Ordering::Release);
-        let mut builder = FrameBuilder::new(self.settings.frames);
         let mut steady = false;
         while !self.stop.load(Ordering::Acquire) {
             if !steady && w.frames_done >= self.warmup_frames {
@@ -184,8 +184,7 @@ impl MatchStage {
                 }
             }
             if let Ok(mode) = self.modes.pop() {
-                w.mode = mode;
-                self.prepare_query(&mut w);
+                w.places.set_role(role_of(mode));
             }
             let Some(batch) = self.batches.pop() else {
                 if self.batches.is_abandoned() {
@@ -195,9 +194,27 @@ impl MatchStage {
                 continue;
             };
             w.decoded_at = batch.decoded_at;
-            builder.push_events(batch.events.as_slice(), |frame| {
-                self.on_frame(frame, &mut w, &mut h);
-            });
+            let Work {
+                places,
+                frames_done,
+                decoded_at,
+                error,
+                queries,
+                query_times_us,
+            } = &mut w;
+            let mut out = Outputs {
+                stage: &mut self,
+                queries,
+                query_times_us,
+                decoded_at: *decoded_at,
+                frames_done,
+                error,
+                h: &mut h,
+            };
+            let pushed = places.push_events(batch.events.as_slice(), |p| out.on_place(p));
+            if let Err(e) = pushed {
+                w.error.get_or_insert(e.into());
+            }
             self.batches.recycle(batch);
             if let Some(e) = w.error.take() {
                 self.errors.set(e);
@@ -211,47 +228,50 @@ impl MatchStage {
         (
             h,
             MatcherOutput {
-                database: self.database,
+                database: w.places.into_references(),
                 reference_times_us: self.reference_times_us,
                 queries: w.queries,
                 query_times_us: w.query_times_us,
             },
         )
     }
+}
 
-    /// Sizes the distance scratch and, when asked, quantises the references for querying.
-    fn prepare_query(&self, w: &mut Work) {
-        if w.mode != MatcherMode::Query {
-            return;
-        }
-        w.scores.resize(self.database.len(), 0.0);
-        if self.settings.quantized {
-            w.quantized = Some(self.database.quantize(Quantizer::default()));
-        }
+fn role_of(mode: MatcherMode) -> Role {
+    match mode {
+        MatcherMode::Build => Role::Build,
+        MatcherMode::Query => Role::Query,
     }
+}
 
-    fn on_frame(&mut self, frame: &EventFrame, w: &mut Work, h: &mut MatcherHistograms) {
+/// Where the matcher thread's places go: counters, histograms, the recorded queries, the
+/// embedder's callback and queue.
+struct Outputs<'a> {
+    stage: &'a mut MatchStage,
+    queries: &'a mut Database,
+    query_times_us: &'a mut Vec<u64>,
+    decoded_at: Instant,
+    frames_done: &'a mut u64,
+    error: &'a mut Option<PipelineError>,
+    h: &'a mut MatcherHistograms,
+}
+
+impl Outputs<'_> {
+    fn on_place(&mut self, p: &Place<'_>) {
         let closed_at = Instant::now();
-        let c = &self.counters;
+        let stage = &mut *self.stage;
+        let c = &stage.counters;
         Counters::add(&c.frames, 1);
-        h.decode_to_frame_close
-            .record_us(micros(closed_at.saturating_duration_since(w.decoded_at)));
-        let room = self.database.len() < self.settings.max_references;
-        let building = w.mode == MatcherMode::Build;
-        if !self.settings.occupancy.keeps(frame) || (building && !room) || w.error.is_some() {
+        self.h
+            .decode_to_frame_close
+            .record_us(micros(closed_at.saturating_duration_since(self.decoded_at)));
+        if self.error.is_some() {
             Counters::add(&c.frames_rejected, 1);
             return;
         }
-        if let Err(e) = w
-            .extractor
-            .fast(FramePlanes::from_frame(frame), &mut w.descriptor)
-        {
-            w.error = Some(e.into());
-            return;
-        }
         let mut result = MatchResult {
-            frame_start_us: frame.start_us,
-            frame_events: frame.events,
+            frame_start_us: p.frame.start_us,
+            frame_events: p.frame.events,
             closed_at,
             stored_as: None,
             top: [Match {
@@ -260,61 +280,57 @@ impl MatchStage {
             }; MAX_TOP_K],
             len: 0,
         };
-        if building {
-            match self.database.push(&w.descriptor) {
-                Ok(i) => {
-                    self.reference_times_us.push(Some(frame.start_us));
-                    result.stored_as = Some(i);
-                    Counters::add(&c.references_stored, 1);
-                }
-                Err(e) => {
-                    w.error = Some(e.into());
-                    return;
-                }
-            }
-        } else if !self.database.is_empty() {
-            let k = self.settings.top_k.clamp(1, MAX_TOP_K);
-            let done = match &w.quantized {
-                Some(q) => w
-                    .matcher
-                    .distances_quantized(q, &w.descriptor, &mut w.scores)
-                    .map(|()| top_k_of(&w.scores, k, &mut w.top)),
-                None => w
-                    .matcher
-                    .top_k(&self.database, &w.descriptor, k, &mut w.top),
-            };
-            if let Err(e) = done {
-                w.error = Some(e.into());
+        match p.outcome {
+            Outcome::Rejected | Outcome::NoRoom | Outcome::Described => {
+                Counters::add(&c.frames_rejected, 1);
                 return;
             }
-            for (slot, m) in result.top.iter_mut().zip(&w.top) {
-                *slot = *m;
+            Outcome::Stored { index } => {
+                stage.reference_times_us.push(Some(p.frame.start_us));
+                result.stored_as = Some(index);
+                Counters::add(&c.references_stored, 1);
             }
-            result.len = w.top.len();
-            Counters::add(&c.matches, 1);
-            if self.settings.record_queries {
-                if w.queries.len() < self.settings.max_references {
-                    if let Err(e) = w.queries.push(&w.descriptor) {
-                        w.error = Some(e.into());
-                        return;
-                    }
-                    w.query_times_us.push(frame.start_us);
-                } else {
-                    Counters::add(&c.frames_rejected, 1);
+            Outcome::Matched([]) => {}
+            Outcome::Matched(top) => {
+                for (slot, m) in result.top.iter_mut().zip(top) {
+                    *slot = *m;
+                }
+                result.len = top.len();
+                Counters::add(&c.matches, 1);
+                if stage.settings.record_queries {
+                    self.record_query(p);
                 }
             }
         }
-        if let Some(cb) = self.callback.as_mut() {
+        let stage = &mut *self.stage;
+        if let Some(cb) = stage.callback.as_mut() {
             cb(&result);
         }
-        if self.results.push(result).is_err() {
-            Counters::add(&c.match_results_dropped, 1);
+        if stage.results.push(result).is_err() {
+            Counters::add(&stage.counters.match_results_dropped, 1);
         }
         let done = Instant::now();
-        h.frame_close_to_match
+        self.h
+            .frame_close_to_match
             .record_us(micros(done.saturating_duration_since(closed_at)));
-        h.decode_to_match
-            .record_us(micros(done.saturating_duration_since(w.decoded_at)));
-        w.frames_done += 1;
+        self.h
+            .decode_to_match
+            .record_us(micros(done.saturating_duration_since(self.decoded_at)));
+        *self.frames_done += 1;
+    }
+
+    /// Keeps a matched frame's descriptor, within the room reserved for it.
+    fn record_query(&mut self, p: &Place<'_>) {
+        let Some(Descriptor::Fast(d)) = p.descriptor else {
+            return;
+        };
+        if self.queries.len() >= self.stage.settings.max_references {
+            Counters::add(&self.stage.counters.frames_rejected, 1);
+            return;
+        }
+        match self.queries.push(d) {
+            Ok(_) => self.query_times_us.push(p.frame.start_us),
+            Err(e) => *self.error = Some(e.into()),
+        }
     }
 }

@@ -69,6 +69,9 @@ pub enum PipelineError {
     /// A recording to replay could not be read.
     #[error("recording: {0}")]
     Recording(#[from] RecordingError),
+    /// The matcher's place-recognition chain stopped on an earlier failure.
+    #[error("matcher: stopped by an earlier failure")]
+    MatcherStopped,
     /// The builder was given no event source or an inconsistent setting.
     #[error("pipeline configuration: {0}")]
     Config(String),
@@ -232,5 +235,17 @@ impl ErrorSlot {
 
     pub fn is_set(&self) -> bool {
         self.0.lock().map(|s| s.is_some()).unwrap_or(true)
+    }
+}
+
+impl From<crate::vpr::recognizer::RecognizerError> for PipelineError {
+    fn from(e: crate::vpr::recognizer::RecognizerError) -> Self {
+        use crate::vpr::recognizer::RecognizerError as R;
+        match e {
+            R::Descriptor(e) => Self::Descriptor(e),
+            R::Match(e) => Self::Match(e),
+            R::Database(e) => Self::Database(e),
+            R::Stopped => Self::MatcherStopped,
+        }
     }
 }

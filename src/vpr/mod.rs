@@ -14,6 +14,9 @@
 //! 5. [`metrics`] + [`plot`]: Recall@N, the reference's precision–recall curve, recall at 99 %
 //!    precision, and a PNG plot. [`npy`] reads and writes NumPy arrays for interop.
 //!
+//! [`recognizer`] is steps 1, 3, 4 (and the occupancy rule of 2) as one threadless core, events
+//! in and places out, driven by the runtime's matcher thread and the evaluation alike.
+//!
 //! SIMD kernels live in [`kernels`]; see its docs for how AVX2 is selected on x86-64.
 
 pub mod aligned;
@@ -27,6 +30,7 @@ pub mod metrics;
 pub mod npy;
 #[cfg(feature = "plots")]
 pub mod plot;
+pub mod recognizer;
 pub mod sequence;
 
 /// Columns of the downsampled (quarter-resolution) grey image: cvRound-free 346 / 4 → 86.

@@ -14,10 +14,9 @@ use std::path::Path;
 use crate::aedat::{Aedat2Options, Aedat2Reader, Aedat2Stats};
 use crate::events::Event;
 use crate::groundtruth::{TfFrames, TfStats, Trajectory, read_rosbag_poses};
-use crate::vpr::SEED_DESCRIPTOR_LEN;
-use crate::vpr::descriptor::{DescriptorExtractor, FramePlanes};
-use crate::vpr::frames::{EventFrame, FrameBuilder, FrameStats};
+use crate::vpr::frames::{EventFrame, FrameStats};
 use crate::vpr::kernels::Kernel;
+use crate::vpr::recognizer::{Descriptor, DescriptorMode, PlaceRecognizer};
 
 use super::DatasetError;
 use crate::eval::traversal::{PlaceRules, TraversalRun};
@@ -72,14 +71,16 @@ pub fn read_recording(
             path: bag.display().to_string(),
         })?;
     let mut reader = Aedat2Reader::open_with(aedat, options.aedat)?;
-    let mut builder = FrameBuilder::new(options.rules.frames);
-    let mut extractor = DescriptorExtractor::new(Kernel::detect());
+    let mut places = PlaceRecognizer::new(
+        options.rules.frames,
+        options.rules.occupancy,
+        DescriptorMode::Seed,
+        Kernel::detect(),
+    );
     let mut run = TraversalRun::default();
-    let mut descriptor = vec![0.0f64; SEED_DESCRIPTOR_LEN];
     let mut batch: Vec<Event> = Vec::with_capacity(16_384);
     let mut epoch_offset_us: Option<u64> = None;
     let (mut first_us, mut last_us) = (None, 0u64);
-    let mut failure = None;
     loop {
         batch.clear();
         if reader.read_batch(&mut batch)? == 0 {
@@ -95,25 +96,19 @@ pub fn read_recording(
         };
         first_us.get_or_insert(batch.first().map_or(0, |e| e.t_us));
         last_us = batch.last().map_or(last_us, |e| e.t_us.max(last_us));
-        builder.push_events(&batch, |frame| {
-            run.frames_total += 1;
-            if failure.is_some() || !options.rules.occupancy.keeps(frame) {
-                return;
-            }
-            if let Err(e) = extractor.seed(FramePlanes::from_frame(frame), &mut descriptor) {
-                failure = Some(e);
-                return;
-            }
-            if keep_frame(&mut run, frame, &descriptor, &trajectory, offset) {
-                stats.frames_outside_ground_truth += 1;
-            }
-        });
-        if let Some(e) = failure.take() {
-            return Err(crate::eval::EvalError::Descriptor(e).into());
-        }
+        places
+            .push_events(&batch, |p| {
+                run.frames_total += 1;
+                if let Some(Descriptor::Seed(d)) = p.descriptor
+                    && keep_frame(&mut run, p.frame, d, &trajectory, offset)
+                {
+                    stats.frames_outside_ground_truth += 1;
+                }
+            })
+            .map_err(crate::eval::EvalError::Recognizer)?;
     }
     stats.aedat = reader.stats();
-    stats.frames = builder.stats();
+    stats.frames = places.frame_stats();
     // Windows skipped over a long gap were built (empty) by the reference too.
     run.frames_total += stats.frames.skipped_windows;
     run.summary.events = stats.aedat.dvs_events;
