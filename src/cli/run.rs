@@ -17,6 +17,8 @@
 //! The simulator integrates every pixel and runs slower than real time on small machines, so
 //! the emulated camera runs with as-fast-as-possible pacing here (lossless; rate windows close on
 //! camera time).
+//!
+//! Section numbers (§) are those of the VPR reference, `docs/reference/vpr-pipeline.md`.
 
 use std::io::Write;
 use std::path::PathBuf;

@@ -1,5 +1,7 @@
 //! `fastslow vpr`: place-recognition tools with NumPy interop, so results can be compared with
 //! the Python reference pipeline.
+//!
+//! Section numbers (§) are those of the VPR reference, `docs/reference/vpr-pipeline.md`.
 
 use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};

@@ -12,6 +12,8 @@
 //! The functions here are pure: they build the setup fields and payload bytes and touch no USB.
 //! They do not allocate: payloads are fixed arrays or caller-supplied buffers, so bias writes can
 //! be encoded on a real-time thread.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use thiserror::Error;
 

@@ -9,6 +9,9 @@
 //!
 //! Units: log intensities are natural-log units ("ln units") of photocurrent relative to 1 fA;
 //! currents in amperes; times in µs unless the name says otherwise; rates in Hz (events/s).
+//!
+//! Section numbers (§) are those of the pixel-model reference,
+//! `docs/reference/pixel-model-and-bias-physics.md`.
 
 use crate::davis346::bias::{BiasAddress, BiasSet, CurrentModel};
 

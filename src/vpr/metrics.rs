@@ -1,6 +1,8 @@
 //! Place-recognition metrics as the reference computes them (§3 step 8): Recall@N, the
 //! precision–recall curve over its thresholds, and recall at 99 % precision — without its
 //! crashes (no threshold reaching the precision; d_max == d_min).
+//!
+//! Section numbers (§) are those of the VPR reference, `docs/reference/vpr-pipeline.md`.
 
 use crate::vpr::matcher::DistanceMatrix;
 

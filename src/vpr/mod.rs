@@ -18,6 +18,8 @@
 //! in and places out, driven by the runtime's matcher thread and the evaluation alike.
 //!
 //! SIMD kernels live in [`kernels`]; see its docs for how AVX2 is selected on x86-64.
+//!
+//! Section numbers (§) are those of the VPR reference, `docs/reference/vpr-pipeline.md`.
 
 pub mod aligned;
 pub mod database;

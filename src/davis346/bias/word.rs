@@ -2,6 +2,8 @@
 //!
 //! A bias word is 16 bits, sent zero-extended as the u32 value of a 0xBF write to module 5 at the
 //! bias's address.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use super::{BiasAddress, BiasError, BiasKind, CurrentModel, Sex};
 

@@ -1,5 +1,7 @@
 //! The emulated camera's device thread: runs camera time, pulls events from the source, encodes
 //! them into the bulk stream, and applies bias writes at the time they land.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use std::collections::VecDeque;
 use std::sync::Arc;

@@ -27,6 +27,8 @@
 //! driver.start()?;
 //! # Ok::<(), fastslow::davis346::usb::DriverError>(())
 //! ```
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 mod device;
 mod log;

@@ -2,6 +2,8 @@
 //!
 //! Listing opens each matching device only to read its serial string and logic version; it never
 //! claims the interface, so it works while another program streams from the camera.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use std::time::Duration;
 

@@ -4,6 +4,8 @@
 //! [`Driver::next_transfer`] with bias writes in between → [`Driver::stop`]. The driver runs on
 //! one thread; bulk transfers keep completing on the transport's own thread while a control
 //! request (a bias write) is in progress, and wait in the recycled-buffer ring.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use std::thread;
 use std::time::Duration;

@@ -9,6 +9,8 @@
 //! nothing is freed while it is non-zero. Shutdown cancels repeatedly until it reaches zero
 //! (§7.2: "one cancel pass is not enough"); if transfers never come back, everything is leaked
 //! rather than freed under libusb's feet.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use std::cell::UnsafeCell;
 use std::ffi::{c_int, c_void};

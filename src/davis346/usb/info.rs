@@ -1,5 +1,7 @@
 //! What a DAVIS346 says about itself at open: SYSINFO and the feature/size parameters
 //! (protocol reference §1.6), read in that table's order.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use crate::davis346::config::{aps, dvs, extinput, imu, module, mux, sysinfo};
 

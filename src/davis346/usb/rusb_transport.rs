@@ -4,6 +4,8 @@
 //! the [`Transport`] seam. Control requests are rusb's synchronous calls with a finite timeout;
 //! bulk data uses libusb's asynchronous transfers ([`super::ffi`]), and one pump thread calls
 //! `libusb_handle_events_timeout` with a 10 ms timeout for as long as the device is open (§1.3).
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -2,6 +2,8 @@
 //!
 //! The driver sends each entry as one `0xBF` write, in list order. The sleeps, the clear-halt and
 //! the bulk submission between the start steps are the driver's (see [`super::Driver::start`]).
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use super::info::{DeviceInfo, cycles};
 use crate::davis346::bias::{BiasSet, bias_write};

@@ -1,5 +1,7 @@
 //! Word layout of the bulk-endpoint stream (protocol reference §5.1–§5.3): the bit fields, codes and
 //! special-event identifiers shared by the decoder and the encoder.
+//!
+//! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 /// Bit 15 set: a timestamp word carrying the low 15 bits of the µs time.
 pub const TIMESTAMP_FLAG: u16 = 0x8000;

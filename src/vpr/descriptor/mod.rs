@@ -2,13 +2,15 @@
 //! patch normalisation.
 //!
 //! - *Seed* mode ([`DescriptorExtractor::seed`]) reproduces the reference pipeline bit for bit
-//!   (reference §8): 5,590 f64 values, z-scores in full tiles and 470 raw border values.
+//!   (VPR reference §8): 5,590 f64 values, z-scores in full tiles and 470 raw border values.
 //! - *Fast* mode ([`DescriptorExtractor::fast`]) computes the same definition in f32, straight
 //!   into a database row; [`DescriptorExtractor::fast_full_resolution`] skips the downsampling
 //!   (89,960 values).
 //!
 //! Input planes are row-major 260 × 346 u8 images: B = OFF counts, G = the reference's unused
 //! channel (normally zero), R = ON counts.
+//!
+//! Section numbers (§) are those of the VPR reference, `docs/reference/vpr-pipeline.md`.
 
 mod seed;
 #[cfg(target_arch = "x86_64")]

@@ -1,4 +1,6 @@
-//! Bit-exact re-implementations of the OpenCV steps the reference uses (reference §8).
+//! Bit-exact re-implementations of the OpenCV steps the reference uses (VPR reference §8).
+//!
+//! Section numbers (§) are those of the VPR reference, `docs/reference/vpr-pipeline.md`.
 
 use super::FramePlanes;
 use crate::events::{HEIGHT, WIDTH};
