@@ -58,6 +58,7 @@ pub mod events;
 #[cfg(feature = "groundtruth")]
 pub mod groundtruth;
 pub mod recording;
+pub mod recycle;
 pub mod runtime;
 #[cfg(feature = "sim")]
 pub mod sim;

@@ -1,17 +1,15 @@
 //! Pre-allocated event batches recycled between the ingest thread and one consumer.
 //!
-//! Each consumer owns a pair of wait-free `rtrb` rings: *free* (consumer → ingest, empty batches)
-//! and *full* (ingest → consumer, filled batches). Every batch is allocated once, at
-//! [`batch_channel`]; afterwards batches only travel around the two rings, so the steady state
+//! Each consumer owns a [`crate::recycle`] channel of batches: every batch is allocated once, at
+//! [`batch_channel`], and then only travels between ingest and the consumer, so the steady state
 //! neither allocates nor locks. When the consumer is slow the free ring runs dry and the ingest
 //! thread drops the events instead of waiting: the count is kept, attached to the next batch
 //! that does get through ([`Batch::dropped_before`]) and summed in [`BatchSender::dropped_events`].
 
 use std::time::Instant;
 
-use rtrb::{Consumer, Producer, RingBuffer};
-
 use crate::events::{Event, EventBatch};
+use crate::recycle::{self, Drainer, Filler};
 
 /// One batch of decoded events in flight, stamped with the host time it was decoded.
 #[derive(Debug)]
@@ -26,47 +24,34 @@ pub struct Batch {
 
 /// The ingest side of a consumer's pair of rings.
 pub struct BatchSender {
-    free: Consumer<Batch>,
-    full: Producer<Batch>,
+    ring: Filler<Batch>,
     pending_dropped: u64,
     dropped_events: u64,
     dropped_batches: u64,
-    capacity: usize,
 }
 
 /// The consumer side of a pair of rings.
 pub struct BatchReceiver {
-    full: Consumer<Batch>,
-    free: Producer<Batch>,
+    ring: Drainer<Batch>,
 }
 
 /// `batches` batches of `batch_events` events each, all initially free.
 pub fn batch_channel(batches: usize, batch_events: usize) -> (BatchSender, BatchReceiver) {
-    let batches = batches.max(1);
-    let (mut free_tx, free_rx) = RingBuffer::<Batch>::new(batches);
-    let (full_tx, full_rx) = RingBuffer::<Batch>::new(batches);
     let now = Instant::now();
-    for _ in 0..batches {
-        // Cannot fail: the ring holds exactly `batches` slots.
-        let _ = free_tx.push(Batch {
-            events: EventBatch::with_capacity(batch_events),
-            decoded_at: now,
-            dropped_before: 0,
-        });
-    }
+    let batch = || Batch {
+        events: EventBatch::with_capacity(batch_events),
+        decoded_at: now,
+        dropped_before: 0,
+    };
+    let (filler, drainer) = recycle::channel((0..batches).map(|_| batch()).collect(), batch);
     (
         BatchSender {
-            free: free_rx,
-            full: full_tx,
+            ring: filler,
             pending_dropped: 0,
             dropped_events: 0,
             dropped_batches: 0,
-            capacity: batches,
         },
-        BatchReceiver {
-            full: full_rx,
-            free: free_tx,
-        },
+        BatchReceiver { ring: drainer },
     )
 }
 
@@ -77,7 +62,7 @@ impl BatchSender {
     pub fn send(&mut self, mut events: &[Event], decoded_at: Instant) -> u64 {
         let mut dropped = 0;
         while !events.is_empty() {
-            let Ok(mut batch) = self.free.pop() else {
+            let Some(mut batch) = self.ring.take_free() else {
                 dropped += events.len() as u64;
                 self.dropped_batches += 1;
                 break;
@@ -89,7 +74,7 @@ impl BatchSender {
             events = tail;
             batch.decoded_at = decoded_at;
             batch.dropped_before = core::mem::take(&mut self.pending_dropped);
-            if let Err(rtrb::PushError::Full(b)) = self.full.push(batch) {
+            if let Err(b) = self.ring.submit(batch) {
                 // Unreachable while every batch is in one of the two rings; kept lossless anyway.
                 dropped += b.events.len() as u64;
                 self.pending_dropped += b.dropped_before;
@@ -113,25 +98,24 @@ impl BatchSender {
 
     /// Filled batches waiting for the consumer (the queue depth).
     pub fn depth(&self) -> usize {
-        self.capacity - self.full.slots()
+        self.ring.depth()
     }
 }
 
 impl BatchReceiver {
     /// The oldest filled batch, if any. Give it back with [`BatchReceiver::recycle`].
     pub fn pop(&mut self) -> Option<Batch> {
-        self.full.pop().ok()
+        self.ring.pop()
     }
 
     /// Returns a batch to the ingest thread for reuse. Wait-free.
     pub fn recycle(&mut self, batch: Batch) {
-        // Cannot fail: the free ring holds every batch of the channel.
-        let _ = self.free.push(batch);
+        self.ring.recycle(batch);
     }
 
     /// True when the ingest side has gone away and nothing is left to read.
     pub fn is_abandoned(&self) -> bool {
-        self.full.is_abandoned() && self.full.is_empty()
+        self.ring.is_abandoned()
     }
 }
 

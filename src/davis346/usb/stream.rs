@@ -1,15 +1,8 @@
 //! Delivery of bulk-IN buffers from the USB side to the consumer, wait-free and allocation-free.
 //!
-//! Two single-producer/single-consumer `rtrb` rings connect the thread that completes USB
-//! transfers (libusb's event thread, or the emulated camera's device thread) with the consumer
-//! (the driver's caller):
-//!
-//! ```text
-//!   USB side  --filled ring-->  consumer
-//!   USB side  <--free ring----  consumer
-//! ```
-//!
-//! All [`BulkBuffer`]s are allocated once, at [`bulk_channel`]; they circulate between the two
+//! A [`crate::recycle`] channel connects the thread that completes USB transfers (libusb's event
+//! thread, or the emulated camera's device thread) with the consumer (the driver's caller). All
+//! [`BulkBuffer`]s are allocated once, at [`bulk_channel`]; they circulate between the two
 //! rings. The USB side copies a completed transfer into a free buffer and pushes it to the filled
 //! ring; the consumer pops it, reads it, and returns it. Neither side ever blocks the other: when
 //! the consumer falls behind and no free buffer is left, the USB side drops that transfer and
@@ -24,6 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::error::UsbError;
+use crate::recycle::{self, Drainer, Filler};
 
 /// How long the consumer sleeps between looks at an empty ring, µs. Short against a transfer
 /// period (8 KiB at 12 M events/s ≈ 300 µs), long enough not to spin.
@@ -107,38 +101,29 @@ impl Shared {
 /// The USB side of a bulk stream (held by the transfer-completion code).
 #[derive(Debug)]
 pub struct BulkSender {
-    filled: rtrb::Producer<BulkBuffer>,
-    free: rtrb::Consumer<BulkBuffer>,
+    ring: Filler<BulkBuffer>,
     shared: Arc<Shared>,
 }
 
 /// The consumer side of a bulk stream.
 #[derive(Debug)]
 pub struct BulkReceiver {
-    filled: rtrb::Consumer<BulkBuffer>,
-    free: rtrb::Producer<BulkBuffer>,
+    ring: Drainer<BulkBuffer>,
     shared: Arc<Shared>,
 }
 
 /// A bulk stream of `buffers` recycled buffers of `transfer_bytes` each (both at least 1).
 pub fn bulk_channel(buffers: usize, transfer_bytes: usize) -> (BulkSender, BulkReceiver) {
-    let buffers = buffers.max(1);
-    let (filled_tx, filled_rx) = rtrb::RingBuffer::new(buffers);
-    let (mut free_tx, free_rx) = rtrb::RingBuffer::new(buffers);
-    for _ in 0..buffers {
-        // Capacity equals the buffer count, so every push fits.
-        let _ = free_tx.push(BulkBuffer::with_capacity(transfer_bytes.max(2)));
-    }
+    let buffer = || BulkBuffer::with_capacity(transfer_bytes.max(2));
+    let (filler, drainer) = recycle::channel((0..buffers).map(|_| buffer()).collect(), buffer);
     let shared = Arc::new(Shared::default());
     (
         BulkSender {
-            filled: filled_tx,
-            free: free_rx,
+            ring: filler,
             shared: Arc::clone(&shared),
         },
         BulkReceiver {
-            filled: filled_rx,
-            free: free_tx,
+            ring: drainer,
             shared,
         },
     )
@@ -150,7 +135,7 @@ impl BulkSender {
     /// no allocation.
     #[inline]
     pub fn send(&mut self, bytes: &[u8]) -> bool {
-        let Ok(mut buf) = self.free.pop() else {
+        let Some(mut buf) = self.ring.take_free() else {
             self.count_drop(bytes.len());
             return false;
         };
@@ -159,7 +144,7 @@ impl BulkSender {
             self.count_drop(lost);
         }
         let len = buf.len;
-        match self.filled.push(buf) {
+        match self.ring.submit(buf) {
             Ok(()) => {
                 self.shared
                     .delivered_transfers
@@ -189,7 +174,7 @@ impl BulkSender {
     /// Free buffers the consumer has handed back, i.e. transfers that can be delivered now.
     #[inline]
     pub fn free_buffers(&self) -> usize {
-        self.free.slots()
+        self.ring.free_items()
     }
 
     /// Ends the stream with `reason`; the first reason wins. The consumer sees it after it has
@@ -230,12 +215,12 @@ impl BulkReceiver {
     pub fn recv(&mut self, timeout: Duration) -> Result<Option<BulkBuffer>, UsbError> {
         let mut deadline: Option<Instant> = None;
         loop {
-            if let Ok(buf) = self.filled.pop() {
+            if let Some(buf) = self.ring.pop() {
                 return Ok(Some(buf));
             }
             if self.shared.ended.load(Ordering::Acquire) {
                 // A buffer may have been pushed between the pop and the flag; look once more.
-                if let Ok(buf) = self.filled.pop() {
+                if let Some(buf) = self.ring.pop() {
                     return Ok(Some(buf));
                 }
                 return Err(self.end_reason());
@@ -252,8 +237,7 @@ impl BulkReceiver {
     /// Hands a buffer back for reuse. Wait-free.
     #[inline]
     pub fn recycle(&mut self, buf: BulkBuffer) {
-        // Cannot fail: the free ring holds every buffer of the stream.
-        let _ = self.free.push(buf);
+        self.ring.recycle(buf);
     }
 
     /// Why the stream ended, if it has.
