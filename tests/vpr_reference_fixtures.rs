@@ -108,25 +108,9 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Prints which kernels ran their own code and which fell back on this CPU.
+/// Names the kernels test `test` runs and those this CPU cannot run.
 fn kernel_summary(test: &str) {
-    let (ran, fell_back): (Vec<Kernel>, Vec<Kernel>) =
-        Kernel::ALL.iter().partition(|k| k.is_native());
-    let names = |ks: &[Kernel]| {
-        if ks.is_empty() {
-            "none".to_string()
-        } else {
-            ks.iter()
-                .map(|k| format!("{k:?}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        }
-    };
-    eprintln!(
-        "kernel coverage [{test}]: ran {}; not run on this CPU (fell back): {}",
-        names(&ran),
-        names(&fell_back)
-    );
+    eprintln!("{test}: {}", fastslow::vpr::kernels::coverage_summary());
 }
 
 #[test]

@@ -64,6 +64,41 @@ impl PassKernel {
     pub const ALL: [PassKernel; 3] = [Self::Portable, Self::Avx2, Self::Avx512];
 }
 
+/// One line naming the simulator pass kernels that run their own code on this CPU and those
+/// that cannot run here, for test output and CI logs, e.g. `simulator pass kernels: ran
+/// portable, avx2; NOT RUN on this CPU: avx512 (the AVX-512 f64 event path, sim::lanes64, is
+/// untested here; PassKernel::Avx512 ran the avx2 pass and the scalar event path instead)`.
+pub fn coverage_summary() -> String {
+    let ran: Vec<&str> = PassKernel::ALL
+        .into_iter()
+        .filter(|k| k.is_native())
+        .map(PassKernel::name)
+        .collect();
+    let mut not_run: Vec<String> = PassKernel::ALL
+        .into_iter()
+        .filter(|k| !k.is_native())
+        .map(|k| match k {
+            PassKernel::Avx512 => format!(
+                "avx512 (the AVX-512 f64 event path, sim::lanes64, is untested here; \
+                 PassKernel::Avx512 ran the {} pass and the scalar event path instead)",
+                if avx2_available() { "avx2" } else { "portable" }
+            ),
+            other => format!(
+                "{} (PassKernel::{other:?} ran the portable pass instead)",
+                other.name().trim_end_matches("-fallback")
+            ),
+        })
+        .collect();
+    if not_run.is_empty() {
+        not_run.push("none".into());
+    }
+    format!(
+        "simulator pass kernels: ran {}; NOT RUN on this CPU: {}",
+        ran.join(", "),
+        not_run.join(", ")
+    )
+}
+
 #[cfg(target_arch = "x86_64")]
 fn avx2_available() -> bool {
     std::arch::is_x86_feature_detected!("avx2")
@@ -398,8 +433,14 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_lanes_are_bit_identical_to_portable_lanes() {
+        eprintln!(
+            "avx2_lanes_are_bit_identical_to_portable_lanes: {}",
+            coverage_summary()
+        );
         if !PassKernel::Avx2.is_native() {
-            eprintln!("no AVX2 on this CPU: only the portable lanes run");
+            eprintln!(
+                "avx2_lanes_are_bit_identical_to_portable_lanes: SKIPPED, no AVX2 on this CPU"
+            );
             return;
         }
         #[target_feature(enable = "avx2")]

@@ -429,8 +429,14 @@ mod tests {
 
     #[test]
     fn avx512_lanes_are_bit_identical_to_scalar_f64() {
+        eprintln!(
+            "avx512_lanes_are_bit_identical_to_scalar_f64: {}",
+            crate::sim::lanes::coverage_summary()
+        );
         if !avx512() {
-            eprintln!("no AVX-512 on this CPU: nothing to compare");
+            eprintln!(
+                "avx512_lanes_are_bit_identical_to_scalar_f64: SKIPPED, no AVX-512F on this CPU"
+            );
             return;
         }
         let special = [

@@ -686,6 +686,10 @@ mod tests {
 
     #[test]
     fn every_kernel_gives_the_same_stream_bit_for_bit() {
+        eprintln!(
+            "every_kernel_gives_the_same_stream_bit_for_bit: {}",
+            crate::sim::lanes::coverage_summary()
+        );
         let config = SimConfig {
             route_length_m: 12.0,
             ..SimConfig::default()

@@ -21,6 +21,11 @@ fn flat(l: f32, theta: f64) -> PixelState {
     s
 }
 
+/// Names the pass kernels test `test` compares and those this CPU cannot run.
+fn announce(test: &str) {
+    eprintln!("{test}: {}", crate::sim::lanes::coverage_summary());
+}
+
 /// One step of `s` with input `next`, by the portable kernel and (where the CPU has them) the
 /// AVX2 and AVX-512 kernels on copies, which must agree bit for bit (the events after the
 /// step's sort: the AVX-512 event path emits a step's events in another order).
@@ -114,6 +119,7 @@ fn ramp(s: &mut PixelState, rate: f64, ms: usize, f_bias: f64, refr: f64) -> Vec
 
 #[test]
 fn ideal_pixel_counts_contrast_over_threshold() {
+    announce("ideal_pixel_counts_contrast_over_threshold");
     // Fast photoreceptor, no refractory: a rise of 1.0 ln gives floor(1.0 / 0.2) = 5 ON events.
     let mut s = flat(5.0, 0.2);
     let ev = ramp(&mut s, 10.0, 100, 1e6, 0.0);
@@ -126,6 +132,7 @@ fn ideal_pixel_counts_contrast_over_threshold() {
 
 #[test]
 fn crossing_times_are_accurate_within_a_step() {
+    announce("crossing_times_are_accurate_within_a_step");
     // Ramp of 10 ln/s through a fast photoreceptor (τ = 0.16 µs): the k-th crossing of
     // θ = 0.2 happens at k · 20 ms (+ lag τ); timestamps must be within a few µs.
     let mut s = flat(5.0, 0.2);
@@ -152,6 +159,7 @@ fn crossing_times_are_accurate_within_a_step() {
 
 #[test]
 fn step_response_reaches_63_percent_after_tau() {
+    announce("step_response_reaches_63_percent_after_tau");
     let f = 50.0;
     let tau_us = 1e6 / (core::f64::consts::TAU * f);
     let mut s = flat(5.0, 10.0);
@@ -177,6 +185,7 @@ fn step_response_reaches_63_percent_after_tau() {
 
 #[test]
 fn refractory_caps_the_rate_and_loses_change() {
+    announce("refractory_caps_the_rate_and_loses_change");
     // 100 ln/s with θ 0.2 wants 500 ev/s; a 10 ms refractory allows ≤ 100 ev/s.
     let mut s = flat(5.0, 0.2);
     let ev = ramp(&mut s, 100.0, 200, 1e6, 10_000.0);
@@ -191,6 +200,7 @@ fn refractory_caps_the_rate_and_loses_change() {
 
 #[test]
 fn transient_kick_fires_pixels_near_threshold() {
+    announce("transient_kick_fires_pixels_near_threshold");
     let mut s = flat(5.0, 0.2);
     // Half the pixels sit 0.15 above their memorised level.
     for p in 0..PIXELS / 2 {
@@ -225,6 +235,7 @@ fn assert_consistent(s: &PixelState) {
 
 #[test]
 fn comparator_levels_and_refractory_flags_track_the_direct_values() {
+    announce("comparator_levels_and_refractory_flags_track_the_direct_values");
     let mut s = flat(5.0, 0.2);
     assert_consistent(&s);
     // Ramps of different rates and signs per pixel, a refractory period that spans steps,
@@ -251,6 +262,7 @@ fn comparator_levels_and_refractory_flags_track_the_direct_values() {
 
 #[test]
 fn cached_cutoff_is_kept_only_while_the_intensity_stays_within_tolerance() {
+    announce("cached_cutoff_is_kept_only_while_the_intensity_stays_within_tolerance");
     let mut s = flat(5.0, 10.0);
     let mut out = Vec::new();
     let mut c = IntegratorCounts::default();
@@ -287,6 +299,7 @@ fn cached_cutoff_is_kept_only_while_the_intensity_stays_within_tolerance() {
 
 #[test]
 fn event_paths_agree_on_releases_kicks_repeats_and_the_cap() {
+    announce("event_paths_agree_on_releases_kicks_repeats_and_the_cap");
     // A mix that exercises every branch of the event path: pixels with tiny thresholds and no
     // refractory period (hundreds of crossings in a step: the per-step cap), pixels released
     // from a refractory period inside the step, ramps of both signs, and a decaying kick.

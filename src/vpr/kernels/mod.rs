@@ -137,6 +137,52 @@ fn avx512_available() -> bool {
     }
 }
 
+/// One line naming the VPR kernels that run their own code on this CPU and those that cannot
+/// run here, with the code they run instead, for test output and CI logs, e.g.
+/// `VPR kernels: ran scalar, wide-sse2, avx2; NOT RUN on this CPU: avx512 (Kernel::Avx512 ran
+/// the avx2 code instead)`. Where AVX-512 runs but VNNI is missing, the two-reference u8 kernel
+/// is named as not run.
+pub fn coverage_summary() -> String {
+    let mut ran: Vec<String> = Kernel::ALL
+        .into_iter()
+        .filter(|k| k.is_native())
+        .map(|k| k.name().to_string())
+        .collect();
+    let mut not_run: Vec<String> = Kernel::ALL
+        .into_iter()
+        .filter(|k| !k.is_native())
+        .map(|k| {
+            let instead = match k {
+                Kernel::Avx512 if Kernel::Avx2.is_native() => Kernel::Avx2,
+                _ => Kernel::Portable,
+            };
+            let bare = k.name().trim_end_matches("-fallback");
+            format!(
+                "{bare} (Kernel::{k:?} ran the {} code instead)",
+                instead.name()
+            )
+        })
+        .collect();
+    #[cfg(target_arch = "x86_64")]
+    if Kernel::Avx512.is_native() {
+        if avx512_vnni_available() {
+            ran.push("avx512-vnni".into());
+        } else {
+            not_run.push(
+                "avx512-vnni (the two-reference u8 kernel ran as two one-reference calls)".into(),
+            );
+        }
+    }
+    if not_run.is_empty() {
+        not_run.push("none".into());
+    }
+    format!(
+        "VPR kernels: ran {}; NOT RUN on this CPU: {}",
+        ran.join(", "),
+        not_run.join(", ")
+    )
+}
+
 /// AVX-512 with VNNI (VPDPWSSD), which the two-reference u8 kernel also needs.
 #[cfg(target_arch = "x86_64")]
 #[inline]

@@ -23,10 +23,16 @@ impl Rng {
     }
 }
 
+/// Names the kernels test `test` runs and those this CPU cannot run.
+fn announce(test: &str) {
+    eprintln!("{test}: {}", coverage_summary());
+}
+
 const LENS: [usize; 8] = [0, 1, 7, 8, 31, 33, 5590, 5632];
 
 #[test]
 fn sad_f32_every_kernel_matches_scalar() {
+    announce("sad_f32_every_kernel_matches_scalar");
     let mut rng = Rng(1);
     for n in LENS {
         let a: Vec<f32> = rng.f32s(n);
@@ -44,6 +50,7 @@ fn sad_f32_every_kernel_matches_scalar() {
 
 #[test]
 fn sad_f32_x4_every_kernel_matches_single() {
+    announce("sad_f32_x4_every_kernel_matches_single");
     let mut rng = Rng(2);
     for n in LENS {
         let r: Vec<f32> = rng.f32s(n);
@@ -61,6 +68,7 @@ fn sad_f32_x4_every_kernel_matches_single() {
 
 #[test]
 fn sad_x8_every_kernel_matches_single() {
+    announce("sad_x8_every_kernel_matches_single");
     let mut rng = Rng(5);
     for n in LENS {
         let r: Vec<f32> = rng.f32s(n);
@@ -83,6 +91,7 @@ fn sad_x8_every_kernel_matches_single() {
 
 #[test]
 fn two_by_eight_kernels_match_the_scalar_definitions() {
+    announce("two_by_eight_kernels_match_the_scalar_definitions");
     let mut rng = Rng(8);
     for n in LENS {
         let r: Vec<Vec<f32>> = (0..2).map(|_| rng.f32s(n + 1)).collect();
@@ -112,6 +121,7 @@ fn two_by_eight_kernels_match_the_scalar_definitions() {
 
 #[test]
 fn sad_u8_every_kernel_is_exact() {
+    announce("sad_u8_every_kernel_is_exact");
     let mut rng = Rng(3);
     for n in LENS.iter().copied().chain([100_000]) {
         let a: Vec<u8> = rng.u8s(n);
@@ -137,6 +147,7 @@ fn sad_u8_every_kernel_is_exact() {
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn sad_u8_2x8_is_exact_at_its_bound_and_where_32_bits_would_wrap() {
+    announce("sad_u8_2x8_is_exact_at_its_bound_and_where_32_bits_would_wrap");
     let bound = x86_512::SAD_U8_2X8_MAX_LEN;
     let wraps = (u32::MAX as usize / 255 + 1).next_multiple_of(64);
     let (a, b) = (vec![255u8; wraps], vec![0u8; wraps]);
@@ -148,6 +159,7 @@ fn sad_u8_2x8_is_exact_at_its_bound_and_where_32_bits_would_wrap() {
 
 #[test]
 fn sad_f64_every_kernel_matches_scalar_closely() {
+    announce("sad_f64_every_kernel_matches_scalar_closely");
     let mut rng = Rng(4);
     for n in LENS {
         let a: Vec<f64> = (0..n).map(|_| f64::from(rng.f32())).collect();
@@ -167,6 +179,7 @@ fn random_image(rng: &mut Rng, w: usize, h: usize, max: u8) -> Vec<u8> {
 
 #[test]
 fn patch_norm_f64_is_bit_identical_across_kernels() {
+    announce("patch_norm_f64_is_bit_identical_across_kernels");
     let mut rng = Rng(5);
     for (w, h) in [(86, 65), (16, 8), (9, 17), (346, 260)] {
         let mut img = random_image(&mut rng, w, h, 105);
@@ -192,6 +205,7 @@ fn patch_norm_f64_is_bit_identical_across_kernels() {
 
 #[test]
 fn patch_norm_f64_is_bit_identical_on_many_tiles() {
+    announce("patch_norm_f64_is_bit_identical_on_many_tiles");
     // 4,000 tiles of every contrast (binary, low, full range, offset), so the AVX-512 kernel's
     // certified reciprocal quotients and its true-division fallback both meet the definition.
     let mut rng = Rng(7);
@@ -217,6 +231,7 @@ fn patch_norm_f64_is_bit_identical_on_many_tiles() {
 
 #[test]
 fn patch_norm_f32_matches_f64_definition() {
+    announce("patch_norm_f32_matches_f64_definition");
     let mut rng = Rng(6);
     let (w, h) = (86, 65);
     let img = random_image(&mut rng, w, h, 105);
@@ -233,7 +248,11 @@ fn patch_norm_f32_matches_f64_definition() {
 
 #[test]
 fn patch_norm_f32_avx512_is_bit_identical_to_avx2() {
+    announce("patch_norm_f32_avx512_is_bit_identical_to_avx2");
     if !(Kernel::Avx512.is_native() && Kernel::Avx2.is_native()) {
+        eprintln!(
+            "patch_norm_f32_avx512_is_bit_identical_to_avx2: SKIPPED, needs AVX-512 and AVX2 on this CPU"
+        );
         return;
     }
     let mut rng = Rng(16);
@@ -255,6 +274,7 @@ fn patch_norm_f32_avx512_is_bit_identical_to_avx2() {
 
 #[test]
 fn patch_norm_known_answer() {
+    announce("patch_norm_known_answer");
     // 8 × 9 image: one tile with columns alternating 0 and 2 (mean 1, std 1), plus a raw column.
     let (w, h) = (9, 8);
     let img: Vec<u8> = (0..w * h)
@@ -305,6 +325,7 @@ fn patch_norm_rejects_short_buffers() {
 
 #[test]
 fn kernel_names_say_which_path_runs() {
+    announce("kernel_names_say_which_path_runs");
     assert_eq!(Kernel::Scalar.name(), "scalar");
     assert!(Kernel::Portable.name().starts_with("wide-"));
     assert_eq!(Kernel::Avx2.is_native(), Kernel::Avx2.name() == "avx2");
@@ -317,6 +338,7 @@ fn kernel_names_say_which_path_runs() {
 
 #[test]
 fn min_sums_every_kernel_matches_scalar_and_give_the_sad() {
+    announce("min_sums_every_kernel_matches_scalar_and_give_the_sad");
     let mut rng = Rng(21);
     for n in LENS {
         let r: Vec<f32> = rng.f32s(n);
@@ -345,6 +367,7 @@ fn min_sums_every_kernel_matches_scalar_and_give_the_sad() {
 
 #[test]
 fn min_sum_of_a_row_with_itself_is_its_sum() {
+    announce("min_sum_of_a_row_with_itself_is_its_sum");
     let mut rng = Rng(22);
     let r: Vec<f32> = rng.f32s(5590);
     for k in Kernel::ALL {
