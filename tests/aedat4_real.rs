@@ -8,6 +8,7 @@ use fastslow::aedat::aedat4::{Compression, StreamKind};
 use fastslow::aedat::{Aedat4Reader, Format, detect_format};
 use fastslow::events::Polarity;
 use serde_json::Value;
+use sha2::{Digest, Sha256};
 
 fn data_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/aedat4")
@@ -21,6 +22,35 @@ fn expected() -> Value {
 
 fn u(v: &Value) -> u64 {
     v.as_u64().unwrap_or_else(|| panic!("not a u64: {v}"))
+}
+
+/// Lower-case hex of `bytes`.
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn sha256_digest_known_answer() {
+    // FIPS 180-4 example "abc", so the check below cannot pass with a broken digest.
+    assert_eq!(
+        hex(&Sha256::digest(b"abc")),
+        "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+    );
+}
+
+#[test]
+fn data_files_match_sha256sums() {
+    let sums = std::fs::read_to_string(data_dir().join("SHA256SUMS")).unwrap();
+    let mut names = Vec::new();
+    for line in sums.lines().filter(|l| !l.trim().is_empty()) {
+        let (want, name) = line
+            .split_once("  ")
+            .unwrap_or_else(|| panic!("not a sha256sum line: {line:?}"));
+        let bytes = std::fs::read(data_dir().join(name)).unwrap();
+        assert_eq!(hex(&Sha256::digest(&bytes)), want, "{name}");
+        names.push(name);
+    }
+    assert_eq!(names, ["davis346.aedat4", "LICENSE"]);
 }
 
 #[test]
