@@ -147,11 +147,13 @@ impl Traverse {
     }
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fastslow-dataset-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A directory for one test under Cargo's temporary folder for integration tests, removed
+/// with everything in it when the returned guard drops (also when the test fails).
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("eval-dataset-{name}-"))
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap()
 }
 
 /// Writes one iteration of `exp` (files `<short>_<c>_<ref|qry>`): references h and l, queries
@@ -185,7 +187,11 @@ fn write_iteration(root: &Path, exp: &str, short: &str, iteration: u32, foreign_
 fn dataset() -> &'static Path {
     static ROOT: OnceLock<PathBuf> = OnceLock::new();
     ROOT.get_or_init(|| {
-        let root = temp_dir("layout");
+        // Shared by the tests of this file, so it outlives each of them: a fixed folder under
+        // Cargo's temporary folder, rebuilt by every run (one copy, never under /tmp).
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("eval-dataset-layout");
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(&root).unwrap();
         write_iteration(&root, "Fast_Slow", "c", 1, false);
         write_iteration(&root, "PxBw", "ln", 1, true);
         std::fs::create_dir_all(root.join("PxTh")).unwrap();
@@ -257,8 +263,9 @@ fn recall_follows_appearance_and_the_report_has_the_tables() {
     );
     assert!(skipped.contains("n10: no directory"), "{skipped}");
 
-    let dir = temp_dir("report");
-    let files = report::write_report(r, &dir, "fastslow eval --dataset test").unwrap();
+    let dir_guard = temp_dir("report");
+    let dir = dir_guard.path();
+    let files = report::write_report(r, dir, "fastslow eval --dataset test").unwrap();
     let md = std::fs::read_to_string(dir.join("results.md")).unwrap();
     assert!(
         md.starts_with("# fastslow evaluation on recordings"),
@@ -300,7 +307,8 @@ fn recall_follows_appearance_and_the_report_has_the_tables() {
 
 #[test]
 fn a_missing_bag_is_named() {
-    let root = temp_dir("missing-bag");
+    let root_guard = temp_dir("missing-bag");
+    let root = root_guard.path();
     let dir = root.join("RfPr").join("1");
     std::fs::create_dir_all(dir.join("aedats")).unwrap();
     std::fs::create_dir_all(dir.join("bags")).unwrap();
@@ -310,7 +318,7 @@ fn a_missing_bag_is_named() {
             std::fs::write(dir.join("bags").join(format!("lr_{stem}.bag")), b"").unwrap();
         }
     }
-    let e = run_dataset(&root, &config(), &|_| {}).unwrap_err();
+    let e = run_dataset(root, &config(), &|_| {}).unwrap_err();
     let missing = dir.join("bags").join("lr_m_qry.bag");
     assert_eq!(
         e.to_string(),
@@ -320,14 +328,15 @@ fn a_missing_bag_is_named() {
         )
     );
     // A root without any experiment is an error, not an empty report.
-    let empty = temp_dir("empty");
-    let e = run_dataset(&empty, &config(), &|_| {}).unwrap_err();
+    let empty_guard = temp_dir("empty");
+    let empty = empty_guard.path();
+    let e = run_dataset(empty, &config(), &|_| {}).unwrap_err();
     assert!(matches!(e, DatasetError::Layout { .. }));
     assert!(e.to_string().contains("no experiment found"), "{e}");
     // An unknown experiment filter is named.
     let mut c = config();
     c.experiments = vec!["Fast-Slow".into()];
-    let e = run_dataset(&root, &c, &|_| {}).unwrap_err();
+    let e = run_dataset(root, &c, &|_| {}).unwrap_err();
     assert!(
         e.to_string()
             .contains("unknown dataset experiment 'Fast-Slow'"),
@@ -337,7 +346,8 @@ fn a_missing_bag_is_named() {
 
 #[test]
 fn a_malformed_recording_names_the_file() {
-    let root = temp_dir("malformed");
+    let root_guard = temp_dir("malformed");
+    let root = root_guard.path();
     let dir = root.join("n2").join("1");
     std::fs::create_dir_all(dir.join("aedats")).unwrap();
     std::fs::create_dir_all(dir.join("bags")).unwrap();
@@ -358,20 +368,21 @@ fn a_malformed_recording_names_the_file() {
     let mut c = config();
     c.workers = 1;
     c.rules.drop_leading = 0;
-    let e = run_dataset(&root, &c, &|_| {}).unwrap_err();
+    let e = run_dataset(root, &c, &|_| {}).unwrap_err();
     assert!(matches!(e, DatasetError::NoCreationTime { .. }), "{e}");
     assert!(e.to_string().starts_with(&bad.display().to_string()), "{e}");
 }
 
 #[test]
 fn the_cli_runs_on_the_dataset() {
-    let out_dir = temp_dir("cli");
+    let out_dir_guard = temp_dir("cli");
+    let out_dir = out_dir_guard.path();
     let output = std::process::Command::new(env!("CARGO_BIN_EXE_fastslow"))
         .args(["eval", "--dataset"])
         .arg(dataset())
         .args(["--dataset-experiments", "Fast_Slow", "--drop-leading", "5"])
         .args(["--tolerance-m", "1", "--out"])
-        .arg(&out_dir)
+        .arg(out_dir)
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
@@ -401,7 +412,8 @@ fn frames_and_ground_truth_follow_the_reference_windowing() {
     use fastslow::aedat::Aedat2Reader;
     use fastslow::eval::dataset::{RecordingOptions, read_recording};
     use fastslow::vpr::frames::{CountMode, reference_frames};
-    let dir = temp_dir("windowing");
+    let dir_guard = temp_dir("windowing");
+    let dir = dir_guard.path();
     let t = Traverse {
         duration_us: 1_000_000,
         ..Traverse::new(7, 3, 3.0, Condition::High, 1_700_000_123_456)
