@@ -246,6 +246,43 @@ mod tests {
     }
 
     #[test]
+    fn recall_at_n_ties_go_to_the_earlier_reference() {
+        // References at x = 0, 10, 20, 30 m; queries at 20, 10, 20 m (5 m tolerance: the true
+        // match of q0 and q2 is r2, of q1 r1). Every true match ties with another reference:
+        // q0: r0, r1, r2 at 0.2 (two earlier ones first ⇒ rank 2);
+        // q1: r1 and r3 at 0.1 (r1 earlier ⇒ rank 0);
+        // q2: r2 and r3 at 0.3 (r2 earlier ⇒ rank 0).
+        // ⇒ R@1 = R@2 = 2/3, R@3 = 1. Later-wins would give 1/3, 1, 1; a true match that
+        // always won its ties 1, 1, 1; one that always lost them 0, 0, 2/3.
+        let d = DistanceMatrix::new(
+            4,
+            3,
+            vec![
+                0.2, 0.5, 0.4, //
+                0.2, 0.1, 0.6, //
+                0.2, 0.3, 0.3, //
+                0.9, 0.1, 0.3,
+            ],
+        )
+        .unwrap();
+        let r = [[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]];
+        let q = [[20.0, 0.0], [10.0, 0.0], [20.0, 0.0]];
+        let gt = GroundTruth {
+            references_m: &r,
+            queries_m: &q,
+            tolerance_m: 5.0,
+        };
+        assert_eq!(
+            recall_at_n(&d, &gt, &[1, 2, 3]).unwrap(),
+            vec![2.0 / 3.0, 2.0 / 3.0, 1.0]
+        );
+        // The matrix's top-1 breaks ties the same way, so R@1 counts exactly the queries whose
+        // top-1 is a true match.
+        let top1: Vec<usize> = (0..3).map(|q| d.top1(q).unwrap().0).collect();
+        assert_eq!(top1, [0, 1, 2]);
+    }
+
+    #[test]
     fn chance_level_hand_computed() {
         let (_, r, q) = setup();
         let gt = GroundTruth {
