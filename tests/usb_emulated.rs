@@ -14,9 +14,9 @@ use fastslow::davis346::emulated::{
     emulate,
 };
 use fastslow::davis346::usb::{
-    BulkConfig, Driver, DriverError, DriverOptions, StartSleeps, UsbError,
+    BulkConfig, Driver, DriverError, DriverOptions, StartSleeps, Transport, UsbError,
 };
-use fastslow::davis346::wire::Sideband;
+use fastslow::davis346::wire::{Sideband, SpecialKind};
 use fastslow::events::Event;
 use fastslow::source::EventSource;
 
@@ -516,4 +516,150 @@ fn device_drop_counters_count_what_a_slow_consumer_lost() {
     assert_eq!(drops.mux_dvs_dropped, Some(handle.dvs_dropped()));
     assert_eq!(drops.dvs_dropped, Some(handle.dvs_dropped()));
     assert_eq!(drops.extinput_dropped, Some(0));
+}
+
+#[test]
+fn reset_timestamps_sends_the_impulse_and_the_stream_reports_the_reset() {
+    let (source, _) = tee(2_000_000);
+    let (transport, handle) = emulate(fast_config(), source);
+    let mut driver = Driver::open(transport, no_sleep_options()).unwrap();
+    driver.send_default_config().unwrap();
+    driver.start().unwrap();
+    let (mut events, mut side) = (Vec::new(), Sideband::default());
+    while events.len() < 200_000 {
+        driver
+            .next_events(Duration::from_secs(5), &mut events, &mut side)
+            .unwrap()
+            .expect("a transfer within 5 s");
+    }
+    assert!(
+        side.specials.is_empty(),
+        "no special event before the reset: {:?}",
+        side.specials
+    );
+    let before = events.last().unwrap().t_us;
+    let requests_before = logged(&handle).len();
+    driver.reset_timestamps().unwrap();
+    // §6.6: one 0xC2 request (wValue = 2 records, wLength = 12) of two 6-byte records
+    // [module, param, value big-endian]: (MUX 0, TIMESTAMP_RESET 2) = 1, then = 0.
+    let log = logged(&handle);
+    assert_eq!(log.len(), requests_before + 1);
+    assert_eq!(
+        log[requests_before],
+        (
+            [0x40, 0xC2, 0x02, 0x00, 0x00, 0x00, 0x0C, 0x00],
+            vec![0, 2, 0, 0, 0, 1, 0, 2, 0, 0, 0, 0]
+        )
+    );
+    // The device resets its timer: the stream carries a timestamp-reset special event, at or
+    // after the last time seen before the request, and (monotonic time base) time continues.
+    let t0 = Instant::now();
+    let reset = loop {
+        let from = events.len();
+        driver
+            .next_events(Duration::from_secs(5), &mut events, &mut side)
+            .unwrap()
+            .expect("a transfer within 5 s");
+        assert!(events[from..].iter().all(|e| e.t_us >= before));
+        if let Some(s) = side
+            .specials
+            .iter()
+            .find(|s| s.kind == SpecialKind::TimestampReset)
+        {
+            break *s;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(10), "no reset event");
+    };
+    assert!(reset.t_us >= before, "{} < {before}", reset.t_us);
+    driver.stop().unwrap();
+}
+
+/// The emulated transport, except that reads of `(module, param)` pairs in the script return
+/// the scripted values (in order) and every such read is logged.
+struct Scripted {
+    inner: Box<dyn Transport>,
+    script: Vec<((u8, u8), u32)>,
+    reads: Arc<Mutex<Vec<(u8, u8)>>>,
+}
+
+impl Transport for Scripted {
+    fn identity(&self) -> &fastslow::davis346::usb::DeviceIdentity {
+        self.inner.identity()
+    }
+    fn control_out(
+        &mut self,
+        setup: &fastslow::davis346::config::ControlSetup,
+        data: &[u8],
+    ) -> Result<(), UsbError> {
+        self.inner.control_out(setup, data)
+    }
+    fn control_in(
+        &mut self,
+        setup: &fastslow::davis346::config::ControlSetup,
+        buf: &mut [u8],
+    ) -> Result<usize, UsbError> {
+        let key = (setup.value as u8, setup.index as u8);
+        if let Some(i) = self.script.iter().position(|(k, _)| *k == key) {
+            let (_, v) = self.script.remove(i);
+            self.reads.lock().unwrap().push(key);
+            buf[..4].copy_from_slice(&v.to_be_bytes());
+            return Ok(4);
+        }
+        self.inner.control_in(setup, buf)
+    }
+    fn clear_halt(&mut self, endpoint: u8) -> Result<(), UsbError> {
+        self.inner.clear_halt(endpoint)
+    }
+    fn start_bulk(
+        &mut self,
+        config: &BulkConfig,
+    ) -> Result<fastslow::davis346::usb::BulkReceiver, UsbError> {
+        self.inner.start_bulk(config)
+    }
+    fn stop_bulk(&mut self) -> Result<(), UsbError> {
+        self.inner.stop_bulk()
+    }
+}
+
+#[test]
+fn read_config_u64_joins_high_and_low_words_and_rereads_a_moving_high_word() {
+    // Module 0 (MUX), statistics at 81 (high word) and 82 (low word).
+    let (m, hi, lo) = (0u8, 81u8, 82u8);
+    // The high word moves from 1 to 2 while the low word is read (the counter carried): the
+    // driver must re-read the low word and return 2·2^32 + 5, not 1·2^32 + 0xFFFF_FFFF.
+    let script = vec![
+        ((m, hi), 1),
+        ((m, lo), 0xFFFF_FFFF),
+        ((m, hi), 2),
+        ((m, lo), 5),
+        ((m, hi), 2),
+        ((m, hi), 7),
+        ((m, lo), 9),
+        ((m, hi), 7),
+    ];
+    let reads = Arc::new(Mutex::new(Vec::new()));
+    let (source, _) = tee(1_000_000);
+    let (transport, _handle) = emulate(fast_config(), source);
+    // Opening never reads 81/82, so the script is untouched until the calls below.
+    let mut driver = Driver::open(
+        Box::new(Scripted {
+            inner: Box::new(transport),
+            script,
+            reads: reads.clone(),
+        }),
+        no_sleep_options(),
+    )
+    .unwrap();
+    assert!(reads.lock().unwrap().is_empty(), "opening read 81/82");
+    assert_eq!(driver.read_config_u64(m, hi).unwrap(), (2 << 32) | 5);
+    assert_eq!(
+        *reads.lock().unwrap(),
+        [(m, hi), (m, lo), (m, hi), (m, lo), (m, hi)]
+    );
+    reads.lock().unwrap().clear();
+    // A stable high word: three reads.
+    assert_eq!(driver.read_config_u64(m, hi).unwrap(), (7 << 32) | 9);
+    assert_eq!(*reads.lock().unwrap(), [(m, hi), (m, lo), (m, hi)]);
+    // Unscripted, on the emulator: a counter that is 0 reads as 0.
+    assert_eq!(driver.read_config_u64(m, hi).unwrap(), 0);
 }
