@@ -1,14 +1,19 @@
 //! The pipeline's contract with its embedder: backpressure is counted (and marks windows as
-//! undercounted) instead of blocking, a stage error reaches the embedder as a typed error, and a
-//! controller can be swapped at run time.
+//! undercounted) instead of blocking, a stage error reaches the embedder as a typed error, a
+//! controller can be swapped at run time, the `on_match` callback sees every result, the
+//! matcher switches from building references to querying them on request, and the default
+//! pinned `SCHED_FIFO` placement is applied (or its documented fallback reported).
 
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use fastslow::control::ControllerKind;
 use fastslow::davis346::emulated::{
     EmulatorConfig, Faults, SyntheticConfig, SyntheticSource, Unplug,
 };
-use fastslow::runtime::{Pipeline, PipelineError, Placements, Stage};
+use fastslow::runtime::{
+    MatchResult, MatcherMode, MatcherSettings, Pipeline, PipelineError, Placements, Stage,
+};
 
 fn synthetic(rate_hz: u64) -> Box<SyntheticSource> {
     Box::new(SyntheticSource::new(SyntheticConfig {
@@ -128,4 +133,215 @@ fn a_recording_replays_through_the_pipeline() {
     );
     assert!(r.stats.frames > 3, "{:?}", r.stats);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// What the `on_match` callback saw of one result.
+#[derive(Debug, Clone, PartialEq)]
+struct Seen {
+    frame_start_us: u64,
+    stored_as: Option<usize>,
+    matches: Vec<(usize, f32)>,
+}
+
+impl Seen {
+    fn of(r: &MatchResult) -> Self {
+        Self {
+            frame_start_us: r.frame_start_us,
+            stored_as: r.stored_as,
+            matches: r
+                .matches()
+                .iter()
+                .map(|m| (m.reference, m.distance))
+                .collect(),
+        }
+    }
+}
+
+/// Polls `p` (draining its match queue into `queued`) until `done(callback log)` or 20 s.
+fn wait_for(
+    p: &mut Pipeline,
+    seen: &Mutex<Vec<Seen>>,
+    queued: &mut Vec<Seen>,
+    done: impl Fn(&[Seen]) -> bool,
+) {
+    let t0 = Instant::now();
+    loop {
+        while let Some(r) = p.try_recv_match() {
+            queued.push(Seen::of(&r));
+        }
+        if done(&seen.lock().unwrap()) || p.is_stopped() || t0.elapsed() > Duration::from_secs(20) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn on_match_sees_every_result_and_set_matcher_mode_switches_build_to_query() {
+    let seen = Arc::new(Mutex::new(Vec::<Seen>::new()));
+    let log = seen.clone();
+    let mut p = Pipeline::builder()
+        .emulated(EmulatorConfig::default(), synthetic(500_000))
+        .controller(ControllerKind::Constant)
+        .matcher(MatcherSettings {
+            mode: MatcherMode::Build,
+            max_references: 1000,
+            ..MatcherSettings::default()
+        })
+        .on_match(move |r| log.lock().unwrap().push(Seen::of(r)))
+        .placements(Placements::unpinned())
+        .start()
+        .unwrap();
+    let mut queued = Vec::new();
+    let builds = |s: &[Seen]| s.iter().filter(|s| s.stored_as.is_some()).count();
+    wait_for(&mut p, &seen, &mut queued, |s| builds(s) >= 5);
+    assert!(builds(&seen.lock().unwrap()) >= 5, "{:?}", p.stats());
+    assert!(p.set_matcher_mode(MatcherMode::Query));
+    let queries = |s: &[Seen]| s.iter().filter(|s| s.stored_as.is_none()).count();
+    wait_for(&mut p, &seen, &mut queued, |s| queries(s) >= 5);
+    let r = p.shutdown().unwrap();
+    let seen = seen.lock().unwrap().clone();
+    assert!(queries(&seen) >= 5, "{:?}", r.stats);
+
+    // The callback saw exactly what the queue delivered (nothing was dropped from the queue),
+    // one result per described frame, in camera-time order.
+    assert_eq!(queued, seen);
+    assert!(
+        seen.windows(2)
+            .all(|w| w[0].frame_start_us < w[1].frame_start_us)
+    );
+    // Build mode stored references 0, 1, 2, ... and nothing else; query mode, once switched,
+    // only matched (no build after the first query), the top 5 of the references stored.
+    let n_built = builds(&seen);
+    let first_query = seen.iter().position(|s| s.stored_as.is_none()).unwrap();
+    assert_eq!(first_query, n_built);
+    for (i, s) in seen[..n_built].iter().enumerate() {
+        assert_eq!(s.stored_as, Some(i));
+        assert!(s.matches.is_empty());
+    }
+    assert_eq!(r.matcher.database.len(), n_built);
+    assert_eq!(r.stats.references_stored, n_built as u64);
+    assert_eq!(
+        r.matcher.reference_times_us,
+        seen[..n_built]
+            .iter()
+            .map(|s| Some(s.frame_start_us))
+            .collect::<Vec<_>>()
+    );
+    for s in &seen[n_built..] {
+        assert_eq!(s.matches.len(), 5.min(n_built), "{s:?}");
+        assert!(s.matches.iter().all(|&(r, _)| r < n_built), "{s:?}");
+        assert!(s.matches.windows(2).all(|w| w[0].1 <= w[1].1), "{s:?}");
+    }
+    assert_eq!(r.stats.matches, (seen.len() - n_built) as u64);
+}
+
+/// The matcher thread's scheduling policy, SCHED_FIFO priority and allowed CPUs, from inside.
+fn current_thread_scheduling() -> (i32, i32, Vec<usize>) {
+    // SAFETY: plain queries of the calling thread into valid, writable locals.
+    unsafe {
+        let policy = libc::sched_getscheduler(0);
+        let mut param: libc::sched_param = std::mem::zeroed();
+        assert_eq!(libc::sched_getparam(0, &mut param), 0);
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        assert_eq!(
+            libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set),
+            0
+        );
+        let cpus = (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect();
+        (policy, param.sched_priority, cpus)
+    }
+}
+
+#[test]
+fn default_placement_is_pinned_sched_fifo_or_says_why_not() {
+    // Placements::default(): ingest core 0 FIFO 50, controller core 0 FIFO 60, matcher core 1
+    // FIFO 40. A short run at a modest rate: the threads block or sleep when idle.
+    let inside = Arc::new(Mutex::new(None));
+    let probe = inside.clone();
+    let p = Pipeline::builder()
+        .emulated(EmulatorConfig::default(), synthetic(300_000))
+        .controller(ControllerKind::Constant)
+        .matcher(MatcherSettings {
+            mode: MatcherMode::Build,
+            max_references: 100,
+            ..MatcherSettings::default()
+        })
+        .on_match(move |_| {
+            let mut slot = probe.lock().unwrap();
+            if slot.is_none() {
+                *slot = Some(current_thread_scheduling());
+            }
+        })
+        .start()
+        .unwrap();
+    let t0 = Instant::now();
+    while inside.lock().unwrap().is_none() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let r = p.shutdown().unwrap();
+    let cores: Vec<usize> = core_affinity::get_core_ids()
+        .unwrap_or_default()
+        .iter()
+        .map(|c| c.id)
+        .collect();
+    for (outcome, (stage, core, fifo)) in
+        r.placements
+            .iter()
+            .zip([("ingest", 0, 50), ("controller", 0, 60), ("matcher", 1, 40)])
+    {
+        eprintln!("{stage}: {outcome} {:?}", outcome.warnings);
+        // Pinned to the requested core, or the documented warning and unpinned.
+        let pin_warning = outcome
+            .warnings
+            .iter()
+            .filter(|w| w.contains(&format!("core {core}")) && w.contains("running unpinned"))
+            .count();
+        if core < cores.len() {
+            assert!(
+                outcome.pinned_core == Some(core) && pin_warning == 0
+                    || outcome.pinned_core.is_none() && pin_warning == 1,
+                "{stage}: {outcome:?}"
+            );
+        } else {
+            assert_eq!((outcome.pinned_core, pin_warning), (None, 1), "{stage}");
+        }
+        // SCHED_FIFO at the requested priority, or the documented refusal and normal priority.
+        let fifo_warning = outcome
+            .warnings
+            .iter()
+            .filter(|w| {
+                w.starts_with(&format!("SCHED_FIFO priority {fifo} refused"))
+                    && w.contains("running at normal priority")
+            })
+            .count();
+        assert_eq!(
+            fifo_warning,
+            usize::from(!outcome.realtime),
+            "{stage}: {outcome:?}"
+        );
+        assert_eq!(
+            outcome.warnings.len(),
+            pin_warning + fifo_warning,
+            "{stage}"
+        );
+    }
+    // What the matcher thread really ran with agrees with its reported outcome.
+    let (policy, priority, cpus) = inside
+        .lock()
+        .unwrap()
+        .clone()
+        .expect("the matcher produced a result");
+    let m = &r.placements[2];
+    if m.realtime {
+        assert_eq!((policy, priority), (libc::SCHED_FIFO, 40));
+    } else {
+        assert_eq!((policy, priority), (libc::SCHED_OTHER, 0));
+    }
+    match m.pinned_core {
+        Some(core) => assert_eq!(cpus, [cores[core]]),
+        None => assert_eq!(cpus, cores),
+    }
 }
