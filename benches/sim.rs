@@ -6,6 +6,10 @@
 //! `_avx2` row runs the AVX2 pass with the scalar event path, the `_portable` row the `wide`
 //! pass (SSE2 in a default build), both on the same CPU.
 //!
+//! Every timed chunk ends before the route's end ([`Simulator::route_end_us`]): a chunk that
+//! would pass it starts over on a fresh simulator, untimed, so no sample times a camera that has
+//! stopped.
+//!
 //! Group `sim` measures wall-clock time; group `sim_cpu` measures the CPU time of the simulating
 //! thread (`CLOCK_THREAD_CPUTIME_ID`), i.e. the cost on one core, which stays meaningful when
 //! other processes share the machine's cores (wall time then also counts time the thread waits
@@ -13,11 +17,12 @@
 //!
 //! `cargo bench --bench sim`
 
+use std::cell::RefCell;
 use std::sync::Arc;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use fastslow::sim::lanes::PassKernel;
 use fastslow::sim::traversal::SpeedProfile;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
@@ -90,20 +95,46 @@ fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
             step_us,
             ..base.clone()
         };
-        let mut sim = Simulator::with_world(cfg, Arc::clone(&world)).unwrap();
-        sim.set_kernel(kernel);
+        let fresh = || {
+            let mut sim = Simulator::with_world(cfg.clone(), Arc::clone(&world)).unwrap();
+            sim.set_kernel(kernel);
+            sim
+        };
+        let mut sim = fresh();
+        // The camera must move for the whole of every sample: a chunk that would pass the
+        // route's end starts over on a fresh simulator instead (outside the timed part), since
+        // past the end the camera stands still and simulates faster.
+        let end_us = sim.route_end_us();
+        assert!(
+            end_us >= 2 * CHUNK_US,
+            "route too short for one warm-up and one timed chunk"
+        );
         let name = format!("{name}/{}", kernel.name());
         let mut events = Vec::with_capacity(1 << 20);
         // Warm up past the start so every sample simulates a moving, settled camera.
         sim.run_until(CHUNK_US, &mut events);
-        let mut until = CHUNK_US;
+        let state = RefCell::new((sim, CHUNK_US, events));
         group.bench_function(&name, |b| {
-            b.iter(|| {
-                events.clear();
-                until += CHUNK_US;
-                sim.run_until(until, &mut events);
-                events.len()
-            })
+            b.iter_batched(
+                || {
+                    let (sim, until, events) = &mut *state.borrow_mut();
+                    if *until + CHUNK_US > end_us {
+                        *sim = fresh();
+                        events.clear();
+                        sim.run_until(CHUNK_US, events);
+                        *until = CHUNK_US;
+                    }
+                },
+                |()| {
+                    let (sim, until, events) = &mut *state.borrow_mut();
+                    events.clear();
+                    *until += CHUNK_US;
+                    sim.run_until(*until, events);
+                    assert!(*until <= sim.route_end_us());
+                    events.len()
+                },
+                BatchSize::PerIteration,
+            )
         });
     }
     group.finish();
