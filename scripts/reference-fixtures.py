@@ -19,7 +19,7 @@ Frames 0-2 are references, 3-5 queries. The equalisation inputs are chosen so th
 255 * cumsum / (N - h[0]) is exactly k + 0.5 for many k (non-zero pixel counts 510, 170,
 1020 and 102 make the scale an exact f32), where round-half-to-even and round-half-up give
 different tables; the script checks that every such frame has at least one of them in its
-equalised output. Patch normalisation is written here from its definition in numpy (it is not
+equalised output, and (frames 0, 1, 3) that a half-up table also changes the resized image. Patch normalisation is written here from its definition in numpy (it is not
 an OpenCV call): full 8 x 8 tiles become (v - mean) / std with the population std, a constant
 tile becomes zeros, row 64 and columns 80-85 keep their raw grey values.
 
@@ -121,7 +121,85 @@ def frames():
     g = np.full((H, W), 7, dtype=np.uint8)
     out.append((place(rng, geometric_values(rng, 400, 0.4), shifted(a, 4, 2), 14), g,
                 place(rng, tie_values(rng, 1020, 14), shifted(a, 4, 2), 10)))
-    return [np.dstack(f) for f in out]
+    frames = [np.dstack(f) for f in out]
+    notes = {}
+    # Frame 5's channel-0 values give no grey crossing for its ties; three frames suffice.
+    for k in (0, 1, 3):
+        frames[k], notes[k] = make_tie_visible(frames[k])
+    return frames, notes
+
+
+def opencv_small(img):
+    """The downsampled grey image of `img` by OpenCV."""
+    eq = cv2.merge([cv2.equalizeHist(c) for c in cv2.split(img)])
+    grey = cv2.cvtColor(eq, cv2.COLOR_BGR2GRAY)
+    return cv2.resize(grey, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+
+
+def half_up_small(img):
+    """`opencv_small` with every equalisation table rounded half up instead."""
+    eq = []
+    for c in range(3):
+        ch = np.ascontiguousarray(img[:, :, c])
+        lut = half_up_lut(ch)
+        eq.append(cv2.equalizeHist(ch) if lut is None else lut[ch])
+    grey = cv2.cvtColor(np.dstack(eq), cv2.COLOR_BGR2GRAY)
+    return cv2.resize(grey, None, fx=0.25, fy=0.25, interpolation=cv2.INTER_AREA)
+
+
+def make_tie_visible(img):
+    """Gathers 16 channel-2 pixels of one tie value, and 16 channel-0 pixels of one value (or
+    none), into an empty, aligned 4 x 4 block beside other events. The histograms, hence the
+    tables, are unchanged; the channel-0 value is chosen so that the grey value crosses a
+    rounding step where the channel-2 table entry does, so that rounding the table half up
+    changes the downsampled image, not only the equalised channel. Returns the frame and a
+    note."""
+    planes = [np.ascontiguousarray(img[:, :, c]) for c in range(3)]
+    eqs = [cv2.equalizeHist(p) for p in planes]
+    on, off = planes[2], planes[0]
+    up = half_up_lut(on)
+    h_on = np.bincount(on.ravel(), minlength=256)
+    h_off = np.bincount(off.ravel(), minlength=256)
+    g_eq = int(eqs[1][0, 0]) if planes[1].min() == planes[1].max() else None
+    if g_eq is None:
+        raise SystemExit("channel 1 must be constant in a frame whose tie is made visible")
+    nonzero = img.any(axis=2)
+
+    def grey(b, r):
+        px = np.array([[[b, g_eq, r]]], dtype=np.uint8)
+        return int(cv2.cvtColor(px, cv2.COLOR_BGR2GRAY)[0, 0])
+
+    for v in range(1, 256):
+        if h_on[v] < 16:
+            continue
+        even = int(eqs[2][on == v][0])
+        if up[v] == even:
+            continue
+        for w in [0] + [w for w in range(1, 256) if h_off[w] >= 16]:
+            e = int(eqs[0][off == w][0]) if w else 0
+            if grey(e, even) == grey(e, int(up[v])):
+                continue
+            for r in range(0, 256, 4):
+                for c in range(0, 320, 4):
+                    tr, tc = r // 32 * 32, c // 32 * 32
+                    if nonzero[r:r + 4, c:c + 4].any():
+                        continue
+                    if not nonzero[tr:tr + 32, tc:tc + 32].any():
+                        continue
+                    cand = img.copy()
+                    ys, xs = np.nonzero(on == v)
+                    cand[ys[:16], xs[:16], 2] = 0
+                    cand[r:r + 4, c:c + 4, 2] = v
+                    if w:
+                        ys, xs = np.nonzero(off == w)
+                        cand[ys[:16], xs[:16], 0] = 0
+                        cand[r:r + 4, c:c + 4, 0] = w
+                    if not np.array_equal(half_up_small(cand), opencv_small(cand)):
+                        return cand, (
+                            f"channel-2 value {v} and channel-0 value {w} gathered into rows "
+                            f"{r}-{r + 3}, columns {c}-{c + 3}"
+                        )
+    raise SystemExit("no placement makes the tie visible in the resized image")
 
 
 def patch_normalise(img, side=8):
@@ -165,7 +243,8 @@ def main():
         f"seed {SEED}",
     ]
     resized, descriptors = [], []
-    for k, frame in enumerate(frames()):
+    frames_, notes = frames()
+    for k, frame in enumerate(frames_):
         path = out / f"frame-{k}.png"
         cv2.imwrite(str(path), frame)
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
@@ -194,6 +273,9 @@ def main():
         )
         if k in (0, 1, 3, 5):
             assert ties, f"frame {k} was built to contain equalisation ties"
+        if k in notes:
+            assert not np.array_equal(half_up_small(img), small)
+            manifest.append(f"frame {k}: half-up rounding changes the resized image ({notes[k]})")
     resized = np.stack(resized)
     descriptors = np.stack(descriptors)
     refs, queries = descriptors[:3], descriptors[3:]

@@ -5,7 +5,7 @@
 //!
 //! Four of the six frames hold equalisation inputs whose table entry is exactly k + 0.5 (see
 //! the fixtures' `manifest.txt`), so rounding half up instead of OpenCV's half to even changes
-//! the equalised channels.
+//! the equalised channels, and in three of them also the resized image and the descriptor.
 
 use std::path::{Path, PathBuf};
 
