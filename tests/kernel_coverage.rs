@@ -1,41 +1,81 @@
 //! The kernel-coverage summary CI prints: which SIMD kernels ran their own code on this CPU and
 //! which could not run here (and so went untested by every kernel test of this run). Run with
-//! `--nocapture` to see the two lines; the assertions check that each summary puts every
-//! kernel on the side its `is_native` says.
+//! `--nocapture` to see the two lines. The assertions work out from the CPU's features (not
+//! from the kernels' own availability checks) which kernels must be listed on each side.
 
-use fastslow::sim::lanes::{self, PassKernel};
-use fastslow::vpr::kernels::{self, Kernel};
+use fastslow::sim::lanes;
+use fastslow::vpr::kernels;
 
-/// The part of `summary` before and after "NOT RUN on this CPU:".
-fn sides(summary: &str) -> (&str, &str) {
-    summary
-        .split_once("NOT RUN on this CPU:")
-        .unwrap_or_else(|| panic!("no NOT RUN part in {summary:?}"))
+/// True when the running CPU has every named x86-64 feature (false elsewhere).
+fn cpu_has(features: &[&str]) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        features.iter().all(|f| match *f {
+            "avx2" => std::arch::is_x86_feature_detected!("avx2"),
+            "fma" => std::arch::is_x86_feature_detected!("fma"),
+            "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
+            "avx512bw" => std::arch::is_x86_feature_detected!("avx512bw"),
+            "avx512dq" => std::arch::is_x86_feature_detected!("avx512dq"),
+            "avx512vl" => std::arch::is_x86_feature_detected!("avx512vl"),
+            other => panic!("unknown feature {other}"),
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = features;
+        false
+    }
+}
+
+/// The names listed after "ran" and the text after "NOT RUN on this CPU:".
+fn sides<'a>(summary: &'a str, prefix: &str) -> (Vec<&'a str>, &'a str) {
+    let rest = summary
+        .strip_prefix(prefix)
+        .unwrap_or_else(|| panic!("{summary:?} does not start with {prefix:?}"));
+    let (ran, not_run) = rest
+        .split_once("; NOT RUN on this CPU: ")
+        .unwrap_or_else(|| panic!("no NOT RUN part in {summary:?}"));
+    (ran.split(", ").collect(), not_run)
 }
 
 #[test]
 fn vpr_kernel_coverage_is_stated() {
     let summary = kernels::coverage_summary();
     eprintln!("kernel coverage: {summary}");
-    let (ran, not_run) = sides(&summary);
-    assert!(
-        ran.starts_with("VPR kernels: ran scalar, wide-"),
-        "{summary}"
-    );
-    for (k, name) in [(Kernel::Avx2, "avx2"), (Kernel::Avx512, "avx512")] {
-        let listed_ran = ran.split([',', ';', ' ']).any(|w| w == name);
-        let listed_not = not_run.contains(&format!("{name} (Kernel::{k:?} ran the "));
-        assert_eq!(listed_ran, k.is_native(), "{name} in {summary}");
-        assert_eq!(listed_not, !k.is_native(), "{name} in {summary}");
+    let (ran, not_run) = sides(&summary, "VPR kernels: ran ");
+    let avx2 = cpu_has(&["avx2"]);
+    let avx512 = cpu_has(&["avx512f", "avx512bw", "avx512dq", "avx512vl", "fma"]);
+    assert_eq!(ran[0], "scalar", "{summary}");
+    assert!(ran[1].starts_with("wide-"), "{summary}");
+    let mut rest = vec![];
+    if avx2 {
+        rest.push("avx2");
     }
-    if Kernel::Avx512.is_native() && Kernel::Avx2.is_native() {
-        assert!(not_run.trim().starts_with("none") || not_run.contains("avx512-vnni"));
+    if avx512 {
+        rest.push("avx512");
     }
-    if !Kernel::Avx512.is_native() && Kernel::Avx2.is_native() {
-        assert!(
-            not_run.contains("avx512 (Kernel::Avx512 ran the avx2 code instead)"),
+    // With AVX-512, "avx512-vnni" is listed on one side or the other.
+    let listed: Vec<&str> = ran[2..]
+        .iter()
+        .copied()
+        .filter(|&n| n != "avx512-vnni")
+        .collect();
+    assert_eq!(listed, rest, "{summary}");
+    let instead = if avx2 { "avx2" } else { "wide-" };
+    match (avx2, avx512) {
+        (_, true) => assert!(
+            not_run == "none" || not_run.starts_with("avx512-vnni ("),
             "{summary}"
-        );
+        ),
+        (true, false) => assert_eq!(
+            not_run,
+            format!("avx512 (untested here; Kernel::Avx512 ran the {instead} code instead)"),
+            "{summary}"
+        ),
+        (false, false) => {
+            assert!(not_run.starts_with("avx2 (untested here; Kernel::Avx2 ran the wide-"));
+            assert!(not_run.contains(", avx512 (untested here; Kernel::Avx512 ran the wide-"));
+        }
     }
 }
 
@@ -43,22 +83,27 @@ fn vpr_kernel_coverage_is_stated() {
 fn simulator_kernel_coverage_is_stated() {
     let summary = lanes::coverage_summary();
     eprintln!("kernel coverage: {summary}");
-    let (ran, not_run) = sides(&summary);
-    assert!(
-        ran.starts_with("simulator pass kernels: ran portable"),
-        "{summary}"
-    );
-    for (k, name) in [(PassKernel::Avx2, "avx2"), (PassKernel::Avx512, "avx512")] {
-        let listed_ran = ran.split([',', ';', ' ']).any(|w| w == name);
-        let listed_not = not_run.trim_start().starts_with(&format!("{name} ("))
-            || not_run.contains(&format!(", {name} ("));
-        assert_eq!(listed_ran, k.is_native(), "{name} in {summary}");
-        assert_eq!(listed_not, !k.is_native(), "{name} in {summary}");
+    let (ran, not_run) = sides(&summary, "simulator pass kernels: ran ");
+    let avx2 = cpu_has(&["avx2"]);
+    let avx512 = avx2 && cpu_has(&["avx512f"]);
+    let mut want = vec!["portable"];
+    if avx2 {
+        want.push("avx2");
     }
-    if !PassKernel::Avx512.is_native() {
+    if avx512 {
+        want.push("avx512");
+    }
+    assert_eq!(ran, want, "{summary}");
+    if avx512 {
+        assert_eq!(not_run, "none");
+    } else {
         assert!(
-            not_run.contains("sim::lanes64, is untested here"),
+            not_run.contains("avx512 (the AVX-512 f64 event path, sim::lanes64, is untested here"),
             "{summary}"
+        );
+        assert_eq!(
+            not_run.contains("avx2 (PassKernel::Avx2 ran the portable"),
+            !avx2
         );
     }
 }

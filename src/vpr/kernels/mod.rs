@@ -139,8 +139,8 @@ fn avx512_available() -> bool {
 
 /// One line naming the VPR kernels that run their own code on this CPU and those that cannot
 /// run here, with the code they run instead, for test output and CI logs, e.g.
-/// `VPR kernels: ran scalar, wide-sse2, avx2; NOT RUN on this CPU: avx512 (Kernel::Avx512 ran
-/// the avx2 code instead)`. Where AVX-512 runs but VNNI is missing, the two-reference u8 kernel
+/// `VPR kernels: ran scalar, wide-sse2, avx2; NOT RUN on this CPU: avx512 (untested here;
+/// Kernel::Avx512 ran the avx2 code instead)`. Where AVX-512 runs but VNNI is missing, the two-reference u8 kernel
 /// is named as not run.
 pub fn coverage_summary() -> String {
     let mut ran: Vec<String> = Kernel::ALL
@@ -158,7 +158,7 @@ pub fn coverage_summary() -> String {
             };
             let bare = k.name().trim_end_matches("-fallback");
             format!(
-                "{bare} (Kernel::{k:?} ran the {} code instead)",
+                "{bare} (untested here; Kernel::{k:?} ran the {} code instead)",
                 instead.name()
             )
         })
