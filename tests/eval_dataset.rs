@@ -188,7 +188,8 @@ fn dataset() -> &'static Path {
     static ROOT: OnceLock<PathBuf> = OnceLock::new();
     ROOT.get_or_init(|| {
         // Shared by the tests of this file, so it outlives each of them: a fixed folder under
-        // Cargo's temporary folder, rebuilt by every run (one copy, never under /tmp).
+        // Cargo's temporary folder, rebuilt by every run (one copy, not in the system temporary
+        // folder).
         let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("eval-dataset-layout");
         let _ = std::fs::remove_dir_all(&root);
         std::fs::create_dir_all(&root).unwrap();
