@@ -88,7 +88,7 @@ fn descriptors(frames: &[PathBuf], out: &Path) -> anyhow::Result<()> {
                 h.shape
             );
         }
-        all.reserve(h.shape[0] * SEED_DESCRIPTOR_LEN);
+        // No reservation from the header's frame count: the output grows with the frames read.
         for i in 0..h.shape[0] {
             r.read_exact(&mut image).with_context(|| {
                 format!(
@@ -120,7 +120,10 @@ fn load_descriptors(paths: &[PathBuf], what: &str) -> anyhow::Result<(Vec<f64>, 
     let mut dim: Option<(usize, String)> = None;
     for path in paths {
         let name = path.display().to_string();
-        let a = npy::read_npy(path)?;
+        let file = std::fs::File::open(path).with_context(|| format!("{name}: cannot open"))?;
+        let mut r = BufReader::new(file);
+        let h = npy::read_header(&mut r, &name)?;
+        let a = npy::read_data(&mut r, &h, &name)?;
         let NpyData::F64(data) = a.data else {
             bail!("{name}: need float64 descriptors, found another dtype");
         };
@@ -133,6 +136,15 @@ fn load_descriptors(paths: &[PathBuf], what: &str) -> anyhow::Result<(Vec<f64>, 
             }
             None => dim = Some((d, name.clone())),
             _ => {}
+        }
+        if let Some(at) = data.iter().position(|v| !v.is_finite()) {
+            bail!(
+                "{name}: offset {}: row {} column {}: descriptor value {} is not finite",
+                h.data_offset + at * 8,
+                at / d,
+                at % d,
+                data[at]
+            );
         }
         values.extend_from_slice(&data);
     }

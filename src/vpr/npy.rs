@@ -1,11 +1,25 @@
 //! A small NumPy `.npy` reader and writer (format versions 1.0, 2.0 and 3.0; C order;
 //! little-endian `<f8`, `|u1` and `<i8`), for interop with the Python reference pipeline.
 //! Anything else is an error naming the file.
+//!
+//! Limits: the header is at most [`MAX_HEADER_BYTES`], the shape at most [`MAX_DIMS`]
+//! dimensions, and the element count and byte size it declares must fit in a `usize`
+//! (checked when the header is parsed). Data buffers grow with the bytes actually read, never
+//! with the size the header declares, so a file that lies about its shape costs no more memory
+//! than its length.
 
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 6] = b"\x93NUMPY";
+
+/// Largest header dictionary accepted, bytes (1 MiB). NumPy pads the dictionary to 64 bytes and
+/// writes a few dozen; a megabyte leaves room for any real shape while bounding what a corrupt
+/// length field can make the reader allocate.
+pub const MAX_HEADER_BYTES: usize = 1 << 20;
+
+/// Most dimensions accepted in a shape (NumPy's own `NPY_MAXDIMS` is 64).
+pub const MAX_DIMS: usize = 64;
 
 /// Element types supported.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,7 +80,8 @@ pub enum NpyError {
     },
 }
 
-/// The parsed header of an `.npy` file.
+/// The parsed header of an `.npy` file. [`read_header`] only returns headers whose element
+/// count and data size fit in a `usize`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NpyHeader {
     /// Element type.
@@ -78,9 +93,14 @@ pub struct NpyHeader {
 }
 
 impl NpyHeader {
-    /// Number of elements.
-    pub fn elements(&self) -> usize {
-        self.shape.iter().product()
+    /// Number of elements, or `None` when the product of the shape overflows a `usize`.
+    pub fn elements(&self) -> Option<usize> {
+        self.shape.iter().try_fold(1usize, |n, &d| n.checked_mul(d))
+    }
+
+    /// Size of the data in bytes, or `None` when it overflows a `usize`.
+    pub fn data_bytes(&self) -> Option<usize> {
+        self.elements()?.checked_mul(self.dtype.size())
     }
 }
 
@@ -127,10 +147,10 @@ pub fn read_header(r: &mut impl Read, path: &str) -> Result<NpyHeader, NpyError>
             ));
         }
     };
-    if len > 1 << 20 {
+    if len > MAX_HEADER_BYTES {
         return Err(format_err(
             path,
-            format!("offset 8: header length {len} is implausible"),
+            format!("offset 8: header length {len} exceeds the limit of {MAX_HEADER_BYTES} bytes"),
         ));
     }
     let mut text = vec![0u8; len];
@@ -196,11 +216,31 @@ fn parse_dict(text: &str, path: &str, data_offset: usize) -> Result<NpyHeader, N
         .map(|s| s.trim_end_matches('L').parse::<usize>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(|_| format_err(path, format!("header: bad shape ({inner})")))?;
-    Ok(NpyHeader {
+    if shape.len() > MAX_DIMS {
+        return Err(format_err(
+            path,
+            format!(
+                "header: shape has {} dimensions, more than the limit of {MAX_DIMS}",
+                shape.len()
+            ),
+        ));
+    }
+    let header = NpyHeader {
         dtype,
         shape,
         data_offset,
-    })
+    };
+    if header.data_bytes().is_none() {
+        return Err(format_err(
+            path,
+            format!(
+                "header: shape ({inner}) of {} needs more than {} bytes",
+                dtype.descr(),
+                usize::MAX
+            ),
+        ));
+    }
+    Ok(header)
 }
 
 /// An in-memory array.
@@ -233,12 +273,21 @@ pub fn read_npy(path: &Path) -> Result<NpyArray, NpyError> {
 /// Reads a whole array from `r`; `path` labels errors. The data must fill the shape exactly.
 pub fn read_npy_from(r: &mut impl Read, path: &str) -> Result<NpyArray, NpyError> {
     let h = read_header(r, path)?;
-    let n = h.elements();
-    let bytes = n
-        .checked_mul(h.dtype.size())
-        .ok_or_else(|| format_err(path, "shape too large"))?;
+    read_data(r, &h, path)
+}
+
+/// Reads the data of an array whose header `h` has just been read from `r` (by
+/// [`read_header`]); `path` labels errors. The data must fill the shape exactly.
+pub fn read_data(r: &mut impl Read, h: &NpyHeader, path: &str) -> Result<NpyArray, NpyError> {
+    let bytes = h.data_bytes().ok_or_else(|| {
+        format_err(
+            path,
+            format!("header: shape {:?} overflows the address space", h.shape),
+        )
+    })?;
+    // Grows with the bytes present, not with `bytes`: a lying header costs nothing.
     let mut raw = Vec::new();
-    r.take(bytes as u64 + 1)
+    r.take((bytes as u64).saturating_add(1))
         .read_to_end(&mut raw)
         .map_err(io_err(path))?;
     if raw.len() != bytes {
@@ -269,7 +318,7 @@ pub fn read_npy_from(r: &mut impl Read, path: &str) -> Result<NpyArray, NpyError
         ),
     };
     Ok(NpyArray {
-        shape: h.shape,
+        shape: h.shape.clone(),
         data,
     })
 }
@@ -438,6 +487,71 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .starts_with("/nonexistent/x.npy: ")
+        );
+    }
+
+    /// A version-1.0 file with `dict` as its header and `body` as its data.
+    fn with_dict(dict: &str, body: &[u8]) -> Vec<u8> {
+        let mut v = b"\x93NUMPY\x01\x00".to_vec();
+        v.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        v.extend_from_slice(dict.as_bytes());
+        v.extend_from_slice(body);
+        v
+    }
+
+    #[test]
+    fn overflowing_shapes_are_errors() {
+        for shape in [
+            "(4611686018427387904, 4)",
+            "(18446744073709551615, 260, 346, 3)",
+            "(3300000000000001, 260, 346, 3)",
+        ] {
+            let dict = format!("{{'descr': '<f8', 'fortran_order': False, 'shape': {shape}, }}");
+            let bytes = with_dict(&dict, &[0; 16]);
+            let e = read_header(&mut &bytes[..], "big.npy")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.starts_with("big.npy: header: shape") && e.contains("needs more than"),
+                "{e}"
+            );
+            let e = read_npy_from(&mut &bytes[..], "big.npy")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("needs more than"), "{e}");
+        }
+        let h = NpyHeader {
+            dtype: Dtype::F64,
+            shape: vec![1 << 62, 4],
+            data_offset: 0,
+        };
+        assert_eq!((h.elements(), h.data_bytes()), (None, None));
+    }
+
+    #[test]
+    fn lying_shape_costs_only_the_bytes_present() {
+        // Declares 44.7 GB, holds 16 bytes: a truncation error, no allocation of the declared size.
+        let dict = "{'descr': '|u1', 'fortran_order': False, 'shape': (1000000, 260, 346, 3), }";
+        let bytes = with_dict(dict, &[0; 16]);
+        let e = read_npy_from(&mut &bytes[..], "lie.npy")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("data truncated (269880000000 bytes expected)"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn too_many_dimensions_is_an_error() {
+        let shape = vec!["1"; MAX_DIMS + 1].join(", ");
+        let dict = format!("{{'descr': '|u1', 'fortran_order': False, 'shape': ({shape}), }}");
+        let e = read_npy_from(&mut &with_dict(&dict, &[0])[..], "dims.npy")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("65 dimensions") && e.contains("limit of 64"),
+            "{e}"
         );
     }
 
