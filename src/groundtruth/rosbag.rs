@@ -11,8 +11,16 @@ use super::error::{GroundTruthError, GroundTruthErrorKind, Location, Result};
 
 /// The line that opens every v2.0 bag.
 pub const ROSBAG_SIGNATURE: &[u8] = b"#ROSBAG V2.0\n";
-/// Largest record header or data accepted, bytes.
+/// Largest record header or data accepted, bytes (1 GiB). Record buffers grow with the bytes
+/// actually read, so a lying length costs at most the file's length; the limit stops a corrupt
+/// length from making a pipe or a huge file look like one record.
 pub const MAX_RECORD_BYTES: u64 = 1 << 30;
+/// Largest decompressed chunk accepted, bytes (64 MiB), checked against the chunk's declared
+/// `size` before decompressing and enforced while decompressing. `rosbag record` closes a chunk
+/// once it passes 768 KiB (its default `--chunksize`), so a chunk exceeds that by at most one
+/// message; 64 MiB covers any such message of the event-camera datasets (event arrays, images,
+/// `/tf`) while keeping a compression bomb well under the memory of one evaluation worker.
+pub const MAX_CHUNK_BYTES: u64 = 64 << 20;
 
 const OP_MESSAGE_DATA: u8 = 0x02;
 const OP_CHUNK: u8 = 0x05;
@@ -261,6 +269,11 @@ impl<R: Read> BagReader<R> {
                 .u32_field("size")
                 .map_err(|m| fail(GroundTruthErrorKind::BadRecord(m)))?,
         );
+        if size > MAX_CHUNK_BYTES {
+            return Err(fail(GroundTruthErrorKind::Decompression(format!(
+                "{compression}: declared size {size} exceeds the limit of {MAX_CHUNK_BYTES} bytes"
+            ))));
+        }
         let mut out = Vec::new();
         let result = match compression.as_str() {
             "none" => return Ok(data.to_vec()),
@@ -398,5 +411,80 @@ impl<R: Read> BagReader<R> {
             _ => {}
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Write;
+
+    use super::*;
+
+    fn field(name: &str, value: &[u8]) -> Vec<u8> {
+        let mut f = ((name.len() + 1 + value.len()) as u32)
+            .to_le_bytes()
+            .to_vec();
+        f.extend_from_slice(name.as_bytes());
+        f.push(b'=');
+        f.extend_from_slice(value);
+        f
+    }
+
+    fn record(fields: &[Vec<u8>], data: &[u8]) -> Vec<u8> {
+        let header = fields.concat();
+        let mut r = (header.len() as u32).to_le_bytes().to_vec();
+        r.extend_from_slice(&header);
+        r.extend_from_slice(&(data.len() as u32).to_le_bytes());
+        r.extend_from_slice(data);
+        r
+    }
+
+    /// A bag of one LZ4 chunk that decompresses to `zeros` zero bytes but declares `size`.
+    fn lz4_bomb(zeros: usize, size: u32) -> Vec<u8> {
+        let mut e = lz4_flex::frame::FrameEncoder::new(Vec::new());
+        let block = vec![0u8; 1 << 20];
+        for _ in 0..zeros / block.len() {
+            e.write_all(&block).unwrap();
+        }
+        e.write_all(&block[..zeros % block.len()]).unwrap();
+        let data = e.finish().unwrap();
+        let mut bag = ROSBAG_SIGNATURE.to_vec();
+        bag.extend(record(
+            &[
+                field("op", &[OP_CHUNK]),
+                field("compression", b"lz4"),
+                field("size", &size.to_le_bytes()),
+            ],
+            &data,
+        ));
+        bag
+    }
+
+    fn first_error(bag: &[u8]) -> String {
+        let mut r = BagReader::new(bag, "bomb.bag").unwrap();
+        r.for_each_message(|_| true, |_, _, _| Ok(()))
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn declared_chunk_size_over_the_limit_is_refused_before_decompressing() {
+        let e = first_error(&lz4_bomb(1000, u32::MAX));
+        assert_eq!(
+            e,
+            "bomb.bag: byte 61: chunk decompression failed: lz4: declared size 4294967295 \
+             exceeds the limit of 67108864 bytes"
+        );
+    }
+
+    #[test]
+    fn chunk_decompressing_past_its_declared_size_stops_there() {
+        // Declares 1 MiB (under the limit) but holds a 40 MiB bomb: decoding stops after
+        // 1 MiB + 1 byte.
+        let e = first_error(&lz4_bomb(40 << 20, 1 << 20));
+        assert!(
+            e.contains("lz4: 1048577 bytes instead of the declared 1048576"),
+            "{e}"
+        );
     }
 }
