@@ -27,10 +27,18 @@ use super::error::{AedatError, AedatErrorKind, MEMORY_SOURCE, Result};
 use crate::events::Event;
 use header::read_exact_at;
 
-/// Largest packet payload accepted (compressed or not), bytes.
-pub const MAX_PACKET_BYTES: u64 = 1 << 30;
-/// Largest decompressed packet accepted, bytes.
-pub const MAX_DECOMPRESSED_BYTES: u64 = 1 << 30;
+/// Largest packet payload accepted (compressed or not), bytes (64 MiB). DV cuts its streams
+/// into packets of milliseconds: an event packet at the DAVIS346's 12 M events/s for 10 ms is
+/// about 2 MB (16-byte events), a frame about 90 kB, so 64 MiB is far above any real packet
+/// while bounding what one corrupt size field can make the reader buffer.
+pub const MAX_PACKET_BYTES: u64 = 64 << 20;
+/// Largest decompressed packet accepted, bytes (64 MiB, the same bound as
+/// [`MAX_PACKET_BYTES`]): decompression stops one byte past it, so an LZ4 bomb costs at most
+/// this much memory before the error.
+pub const MAX_DECOMPRESSED_BYTES: u64 = 64 << 20;
+/// Capacity the packet buffers keep between packets, bytes (4 MiB, twice the largest real
+/// packet): a rare large packet does not pin its memory for the rest of the file.
+pub const RETAINED_BUFFER_BYTES: usize = 4 << 20;
 
 /// Counters of everything the reader has seen.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -200,6 +208,7 @@ impl<R: Read> Aedat4Reader<R> {
             .map(|s| s.kind)
             .ok_or_else(|| self.error(head_offset, AedatErrorKind::UnknownStream(stream_id)))?;
         self.compressed.clear();
+        self.compressed.shrink_to(RETAINED_BUFFER_BYTES);
         (&mut self.input)
             .take(size)
             .read_to_end(&mut self.compressed)
@@ -228,6 +237,7 @@ impl<R: Read> Aedat4Reader<R> {
     /// Decompresses `self.compressed` into `self.payload`.
     fn decompress(&mut self, stream_id: i32, payload_offset: u64) -> Result<()> {
         self.payload.clear();
+        self.payload.shrink_to(RETAINED_BUFFER_BYTES);
         match self.header.compression {
             Compression::None => {
                 core::mem::swap(&mut self.payload, &mut self.compressed);
@@ -252,6 +262,8 @@ impl<R: Read> Aedat4Reader<R> {
             Ok(_) => return Ok(()),
             Err(e) => e.to_string(),
         };
+        // Whatever the bomb made the buffer grow to is given back now.
+        self.payload = Vec::new();
         Err(self.error(
             payload_offset,
             AedatErrorKind::Decompression { stream_id, reason },
@@ -315,5 +327,63 @@ impl<R: Read> Aedat4Reader<R> {
         let before = out.len();
         while self.read_batch(out)? > 0 {}
         Ok(out.len() - before)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::Write;
+
+    use super::*;
+
+    /// Header end and IOHeader data-table position of the real test recording.
+    const HEADER_END: usize = 3_126;
+    const DATA_TABLE_AT: usize = 54;
+
+    /// The real recording's LZ4 header (no data table) and one event packet holding an LZ4
+    /// frame of `zeros` zero bytes.
+    fn bomb(zeros: usize) -> Vec<u8> {
+        let real = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/aedat4/davis346.aedat4"
+        ))
+        .unwrap();
+        let mut file = real[..HEADER_END].to_vec();
+        file[DATA_TABLE_AT..DATA_TABLE_AT + 8].copy_from_slice(&(-1i64).to_le_bytes());
+        let mut e = lz4_flex::frame::FrameEncoder::new(Vec::new());
+        let block = vec![0u8; 1 << 20];
+        for _ in 0..zeros / block.len() {
+            e.write_all(&block).unwrap();
+        }
+        e.write_all(&block[..zeros % block.len()]).unwrap();
+        let payload = e.finish().unwrap();
+        file.extend_from_slice(&0i32.to_le_bytes());
+        file.extend_from_slice(&(payload.len() as i32).to_le_bytes());
+        file.extend_from_slice(&payload);
+        file
+    }
+
+    #[test]
+    fn lz4_bomb_is_capped_and_its_buffer_released() {
+        let file = bomb(MAX_DECOMPRESSED_BYTES as usize + (1 << 20));
+        let mut r = Aedat4Reader::from_bytes(&file).unwrap();
+        let e = r.read_batch(&mut Vec::new()).unwrap_err().to_string();
+        assert!(
+            e.starts_with("<memory>: byte 3134: ")
+                && e.contains("decompressed size exceeds 67108864 bytes"),
+            "{e}"
+        );
+        assert_eq!(r.payload.capacity(), 0);
+        assert!(r.compressed.capacity() <= MAX_PACKET_BYTES as usize);
+    }
+
+    #[test]
+    fn packet_size_over_the_limit_is_refused() {
+        let mut file = bomb(0);
+        let at = HEADER_END + 4;
+        file[at..at + 4].copy_from_slice(&(MAX_PACKET_BYTES as i32 + 1).to_le_bytes());
+        let mut r = Aedat4Reader::from_bytes(&file).unwrap();
+        let e = r.read_batch(&mut Vec::new()).unwrap_err().to_string();
+        assert!(e.contains("byte 3130") && e.contains("67108864"), "{e}");
     }
 }
