@@ -1,5 +1,6 @@
-//! `fastslow decode` detects its input format: raw bulk bytes, a fastslow recording, AEDAT 2.0 and
-//! AEDAT 4.0 all print the same `t_us,x,y,p` CSV.
+//! `fastslow decode` detects its input format: a fastslow recording, AEDAT 2.0 and AEDAT 4.0
+//! (and raw bulk bytes with `--format raw`) all print the same `t_us,x,y,p` CSV; an unknown
+//! signature is refused.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -84,7 +85,7 @@ fn recording_decodes_like_its_raw_transfers_and_lists_bias_writes() {
     ]);
     assert!(ok, "{err}");
     assert_eq!(from_rec, csv_of(&events));
-    let (ok, from_raw, err) = decode(&[raw_path.to_str().unwrap()]);
+    let (ok, from_raw, err) = decode(&["--format", "raw", raw_path.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert_eq!(from_raw, from_rec);
     let bias = std::fs::read_to_string(&bias_path).unwrap();

@@ -51,7 +51,7 @@ fn decodes_file_with_all_outputs() {
     std::fs::write(&sizes, format!("4\n{}\n", bytes.len() - 4)).unwrap();
     let (special, imu) = (dir.join("special.csv"), dir.join("imu.csv"));
     let out = Command::new(BIN)
-        .arg("decode")
+        .args(["decode", "--format", "raw"])
         .arg("--transfer-sizes")
         .arg(&sizes)
         .arg("--special-out")
@@ -93,7 +93,7 @@ fn decodes_file_with_all_outputs() {
 #[test]
 fn reads_stdin_and_device_time_base() {
     let mut child = Command::new(BIN)
-        .args(["decode", "--time-base", "device", "-"])
+        .args(["decode", "--format", "raw", "--time-base", "device", "-"])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -131,7 +131,7 @@ fn bad_transfer_sizes_name_file_and_line() {
     let sizes = dir.join("sizes.txt");
     std::fs::write(&sizes, "2\n2x\n").unwrap();
     let out = Command::new(BIN)
-        .arg("decode")
+        .args(["decode", "--format", "raw"])
         .arg("--transfer-sizes")
         .arg(&sizes)
         .arg(&input)
@@ -145,7 +145,7 @@ fn bad_transfer_sizes_name_file_and_line() {
     );
     std::fs::write(&sizes, "2\n").unwrap();
     let out = Command::new(BIN)
-        .arg("decode")
+        .args(["decode", "--format", "raw"])
         .arg("--transfer-sizes")
         .arg(&sizes)
         .arg(&input)

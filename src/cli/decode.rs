@@ -1,9 +1,11 @@
 //! `fastslow decode`: DAVIS346 event data → CSV.
 //!
-//! The input format is detected from its first bytes: a fastslow recording (`fastslow record`:
-//! transfers with their boundaries, plus bias writes, which go to `--bias-out`), jAER AEDAT 2.0
-//! (timestamps printed as stored, unwrapped to 64 bit), DV AEDAT 4.0 (timestamps as stored, µs
-//! since the epoch), or else raw bulk-endpoint bytes.
+//! The input format is given by `--format`, or detected from its first bytes (`--format auto`,
+//! the default): a fastslow recording (`fastslow record`: transfers with their boundaries, plus
+//! bias writes, which go to `--bias-out`), jAER AEDAT 2.0 (timestamps printed as stored,
+//! unwrapped to 64 bit) or DV AEDAT 4.0 (timestamps as stored, µs since the epoch). Raw
+//! bulk-endpoint bytes have no signature: they need `--format raw`; any other input with an
+//! unknown signature is refused with an error naming the signatures expected.
 //!
 //! Polarity events go to stdout as `t_us,x,y,p` (p = 1 ON, 0 OFF); special events to
 //! `--special-out` as `t_us,kind`; IMU samples to `--imu-out`; one summary line to stderr.
@@ -11,11 +13,15 @@
 //! Transfer splitting matters only for odd-length transfers (their last byte is dropped, as the
 //! live decoder does); state carries across transfers. `--transfer-sizes` names a file with one
 //! decimal byte count per line (blank lines are skipped); the counts must add up to exactly the
-//! input length, otherwise it is an error. Without it the input is cut into 8,192-byte transfers
-//! (libcaer's default transfer size).
+//! input length, otherwise it is an error (found when the input or the list runs out, so the
+//! events before that point have already been printed). Without it the input is cut into
+//! 8,192-byte transfers (libcaer's default transfer size).
+//!
+//! Every format is decoded as a stream, one transfer, packet or batch at a time, so memory stays
+//! bounded whatever the length of the input (multi-gigabyte files, pipes, stdin).
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -28,11 +34,25 @@ use fastslow::recording::{self, RecordRef, RecordingReader};
 /// Transfer size used when `--transfer-sizes` is not given, bytes.
 pub const DEFAULT_TRANSFER_BYTES: usize = 8192;
 
+/// Largest transfer accepted from `--transfer-sizes`, bytes: the recording format's record
+/// limit ([`recording::MAX_RECORD_BYTES`], 16 MiB), far above a real bulk transfer (a few
+/// hundred KiB), so one bad line cannot make the decoder allocate gigabytes.
+pub const MAX_TRANSFER_BYTES: usize = recording::MAX_RECORD_BYTES as usize;
+
+/// Longest line accepted in a `--transfer-sizes` file, bytes (a byte count has at most 20
+/// digits; the rest is room for whitespace and a CR).
+pub const MAX_SIZE_LINE_BYTES: usize = 64;
+
 /// Arguments of `fastslow decode`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Raw bulk-endpoint bytes (`-` for stdin).
+    /// Input file (`-` for stdin): a fastslow recording, AEDAT 2.0, AEDAT 4.0, or raw
+    /// bulk-endpoint bytes with `--format raw`.
     input: PathBuf,
+    /// Input format; `auto` tells the three formats with a signature apart and refuses
+    /// anything else (raw camera bytes have no signature).
+    #[arg(long, value_enum, default_value_t = FormatArg::Auto)]
+    format: FormatArg,
     /// File of transfer sizes in bytes, one decimal number per line, summing to the input length.
     #[arg(long)]
     transfer_sizes: Option<PathBuf>,
@@ -48,6 +68,21 @@ pub struct Args {
     /// Time across timestamp resets: `monotonic` continues, `device` restarts at 0 (libcaer).
     #[arg(long, value_enum, default_value_t = TimeBaseArg::Monotonic)]
     time_base: TimeBaseArg,
+}
+
+/// `--format` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum FormatArg {
+    /// Detect from the signature; unknown signatures are an error.
+    Auto,
+    /// Raw bulk-endpoint bytes.
+    Raw,
+    /// A fastslow recording.
+    Recording,
+    /// jAER AEDAT 2.0.
+    Aedat2,
+    /// DV AEDAT 4.0.
+    Aedat4,
 }
 
 /// `--time-base` values.
@@ -79,30 +114,91 @@ fn open_input(path: &Path) -> Result<(Vec<u8>, Box<dyn Read>)> {
     Ok((head, Box::new(stream)))
 }
 
-/// Parses a transfer-size file and checks the sizes add up to `input_len`.
-fn read_transfer_sizes(path: &Path, input_len: usize) -> Result<Vec<usize>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut sizes = Vec::new();
-    let mut total: usize = 0;
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() {
-            continue;
+/// The transfer sizes of a `--transfer-sizes` file, read one line at a time.
+struct TransferSizes {
+    path: PathBuf,
+    reader: BufReader<File>,
+    line: Vec<u8>,
+    line_no: u64,
+    /// Sum of the sizes read so far, bytes.
+    total: u64,
+}
+
+impl TransferSizes {
+    fn open(path: &Path) -> Result<Self> {
+        let file = File::open(path).with_context(|| format!("reading {}", path.display()))?;
+        Ok(Self {
+            path: path.to_owned(),
+            reader: BufReader::new(file),
+            line: Vec::with_capacity(MAX_SIZE_LINE_BYTES + 1),
+            line_no: 0,
+            total: 0,
+        })
+    }
+
+    /// The next size, `None` at the end of the file; sizes above [`MAX_TRANSFER_BYTES`] and
+    /// lines longer than [`MAX_SIZE_LINE_BYTES`] are errors naming the line.
+    fn next_size(&mut self) -> Result<Option<usize>> {
+        loop {
+            self.line.clear();
+            let got = (&mut self.reader)
+                .take(MAX_SIZE_LINE_BYTES as u64 + 1)
+                .read_until(b'\n', &mut self.line)
+                .with_context(|| format!("reading {}", self.path.display()))?;
+            if got == 0 {
+                return Ok(None);
+            }
+            self.line_no += 1;
+            let at = format!("{}:{}", self.path.display(), self.line_no);
+            if self.line.len() > MAX_SIZE_LINE_BYTES {
+                bail!("{at}: line longer than the limit of {MAX_SIZE_LINE_BYTES} bytes");
+            }
+            let text = String::from_utf8_lossy(&self.line);
+            let text = text.trim();
+            if text.is_empty() {
+                continue;
+            }
+            let size: usize = text
+                .parse()
+                .with_context(|| format!("{at}: not a byte count: {text:?}"))?;
+            if size > MAX_TRANSFER_BYTES {
+                bail!("{at}: transfer size {size} exceeds the limit of {MAX_TRANSFER_BYTES} bytes");
+            }
+            self.total += size as u64;
+            return Ok(Some(size));
         }
-        let size: usize = line
-            .parse()
-            .with_context(|| format!("{}:{}: not a byte count: {line:?}", path.display(), i + 1))?;
-        total = total.saturating_add(size);
-        sizes.push(size);
     }
-    if total != input_len {
-        bail!(
-            "{}: transfer sizes add up to {total} bytes but the input has {input_len}",
-            path.display()
-        );
+
+    /// The error for sizes that do not add up to an input of `input_len` bytes; reads the rest
+    /// of the file to report the full sum.
+    fn mismatch(&mut self, input_len: u64) -> anyhow::Error {
+        loop {
+            match self.next_size() {
+                Ok(Some(_)) => {}
+                Ok(None) => break,
+                Err(e) => return e,
+            }
+        }
+        anyhow::anyhow!(
+            "{}: transfer sizes add up to {} bytes but the input has {input_len}",
+            self.path.display(),
+            self.total
+        )
     }
-    Ok(sizes)
+}
+
+/// Reads until `buf` is full or the input ends; returns the bytes read.
+fn read_full(input: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut got = 0;
+    while got < buf.len() {
+        match input.read(&mut buf[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(got)
 }
 
 /// Opens an optional CSV output and writes its header.
@@ -129,10 +225,10 @@ fn push_decimal(buf: &mut Vec<u8>, mut v: u64) {
     buf.extend_from_slice(&digits[n..]);
 }
 
-/// What `INPUT` holds, from its first bytes.
+/// What `INPUT` holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum InputFormat {
-    /// Raw bulk-endpoint bytes (anything unrecognised).
+    /// Raw bulk-endpoint bytes (only with `--format raw`).
     Raw,
     /// A fastslow recording (`fastslow record`): transfers plus bias writes.
     Recording,
@@ -142,15 +238,37 @@ enum InputFormat {
     Aedat4,
 }
 
-fn detect(input: &[u8]) -> InputFormat {
-    if recording::is_recording(input) {
-        return InputFormat::Recording;
+/// The format of an input whose first bytes are `head`, or `None` for an unknown signature.
+fn detect(head: &[u8]) -> Option<InputFormat> {
+    if recording::is_recording(head) {
+        return Some(InputFormat::Recording);
     }
-    match aedat::detect_format(input) {
-        Some(aedat::Format::Aedat2) => InputFormat::Aedat2,
-        Some(aedat::Format::Aedat4) => InputFormat::Aedat4,
-        None => InputFormat::Raw,
+    match aedat::detect_format(head) {
+        Some(aedat::Format::Aedat2) => Some(InputFormat::Aedat2),
+        Some(aedat::Format::Aedat4) => Some(InputFormat::Aedat4),
+        None => None,
     }
+}
+
+/// The format `--format` asks for, detecting it for `auto`; `name` labels the error for an
+/// unknown signature.
+fn choose_format(arg: FormatArg, head: &[u8], name: &str) -> Result<InputFormat> {
+    Ok(match arg {
+        FormatArg::Raw => InputFormat::Raw,
+        FormatArg::Recording => InputFormat::Recording,
+        FormatArg::Aedat2 => InputFormat::Aedat2,
+        FormatArg::Aedat4 => InputFormat::Aedat4,
+        FormatArg::Auto => match detect(head) {
+            Some(f) => f,
+            None => bail!(
+                "{name}: offset 0: unknown signature {:?}; expected a fastslow recording \
+                 (\"{}\"), AEDAT 2.0 (\"#!AER-DAT2.0\") or AEDAT 4.0 (\"#!AER-DAT4.0\"); \
+                 raw camera bytes need --format raw",
+                String::from_utf8_lossy(&head[..head.len().min(12)]),
+                String::from_utf8_lossy(&recording::MAGIC)
+            ),
+        },
+    })
 }
 
 /// The CSV outputs of one run.
@@ -221,9 +339,9 @@ impl<W: Write> Outputs<W> {
 
 /// Runs `fastslow decode`.
 pub fn run(args: Args) -> Result<()> {
-    let (head, mut input) = open_input(&args.input)?;
+    let (head, input) = open_input(&args.input)?;
     let name = args.input.display().to_string();
-    let format = detect(&head);
+    let format = choose_format(args.format, &head, &name)?;
     if format != InputFormat::Raw && args.transfer_sizes.is_some() {
         bail!("{name}: --transfer-sizes applies to raw bulk bytes, but this is a {format:?} file");
     }
@@ -247,20 +365,12 @@ pub fn run(args: Args) -> Result<()> {
     };
     let summary = match format {
         InputFormat::Raw => {
-            // Raw bytes carry no framing: the transfer split needs the whole length up front.
-            let mut bytes = Vec::new();
-            input
-                .read_to_end(&mut bytes)
-                .with_context(|| format!("reading {name}"))?;
-            let input = bytes;
-            let sizes = match &args.transfer_sizes {
-                Some(path) => read_transfer_sizes(path, input.len())?,
-                None => input
-                    .chunks(DEFAULT_TRANSFER_BYTES)
-                    .map(<[u8]>::len)
-                    .collect(),
-            };
-            decode_raw(&input, &sizes, time_base, &mut out)?
+            let sizes = args
+                .transfer_sizes
+                .as_deref()
+                .map(TransferSizes::open)
+                .transpose()?;
+            decode_raw(input, &name, sizes, time_base, &mut out)?
         }
         InputFormat::Recording => decode_recording(input, &name, time_base, &mut out)?,
         InputFormat::Aedat2 => {
@@ -298,10 +408,12 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// Decodes raw bulk bytes cut into transfers of `sizes` bytes.
+/// Decodes raw bulk bytes as a stream, cut into transfers of the sizes in `sizes` (or of
+/// [`DEFAULT_TRANSFER_BYTES`] when `None`, the last one shorter); memory holds one transfer.
 fn decode_raw<W: Write>(
-    input: &[u8],
-    sizes: &[usize],
+    mut input: impl Read,
+    name: &str,
+    mut sizes: Option<TransferSizes>,
     time_base: TimeBase,
     out: &mut Outputs<W>,
 ) -> Result<String> {
@@ -309,15 +421,39 @@ fn decode_raw<W: Write>(
         time_base,
         ..DecoderConfig::default()
     });
-    let mut events = Vec::with_capacity(sizes.iter().copied().max().unwrap_or(0) / 2);
+    let mut events = Vec::with_capacity(DEFAULT_TRANSFER_BYTES / 2);
     let mut side = Sideband::default();
-    let mut offset = 0usize;
-    for &size in sizes {
-        let transfer = input
-            .get(offset..offset + size)
-            .context("transfer past the end of the input")?;
-        offset += size;
-        decode_transfer(&mut decoder, transfer, &mut events, &mut side, out)?;
+    let mut transfer = vec![0u8; DEFAULT_TRANSFER_BYTES];
+    let mut offset = 0u64;
+    loop {
+        let size = match sizes.as_mut() {
+            None => DEFAULT_TRANSFER_BYTES,
+            Some(s) => match s.next_size()? {
+                Some(size) => size,
+                None => {
+                    let rest = std::io::copy(&mut input, &mut std::io::sink())
+                        .with_context(|| format!("reading {name}"))?;
+                    if rest > 0 {
+                        return Err(s.mismatch(offset + rest));
+                    }
+                    break;
+                }
+            },
+        };
+        transfer.resize(size, 0);
+        let got = read_full(&mut input, &mut transfer)
+            .with_context(|| format!("reading {name} at offset {offset}"))?;
+        if got < size {
+            if let Some(s) = sizes.as_mut() {
+                return Err(s.mismatch(offset + got as u64));
+            }
+            if got > 0 {
+                decode_transfer(&mut decoder, &transfer[..got], &mut events, &mut side, out)?;
+            }
+            break;
+        }
+        decode_transfer(&mut decoder, &transfer, &mut events, &mut side, out)?;
+        offset += size as u64;
     }
     Ok(decoder.stats().to_string())
 }
@@ -388,18 +524,55 @@ mod tests {
         }
     }
 
-    #[test]
-    fn transfer_sizes_are_checked() {
+    fn sizes_of(text: &str) -> Result<Vec<usize>> {
         let dir = std::env::temp_dir().join(format!("fastslow-wire-sizes-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("sizes.txt");
-        std::fs::write(&p, "4\n\n 6 \n").unwrap();
-        assert_eq!(read_transfer_sizes(&p, 10).unwrap(), vec![4, 6]);
-        let e = read_transfer_sizes(&p, 11).unwrap_err().to_string();
-        assert!(e.contains("add up to 10") && e.contains("11"), "{e}");
-        std::fs::write(&p, "4\nfour\n").unwrap();
-        let e = format!("{:#}", read_transfer_sizes(&p, 8).unwrap_err());
-        assert!(e.contains("sizes.txt:2"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
+        std::fs::write(&p, text).unwrap();
+        let mut s = TransferSizes::open(&p)?;
+        let mut v = Vec::new();
+        while let Some(n) = s.next_size()? {
+            v.push(n);
+        }
+        Ok(v)
+    }
+
+    #[test]
+    fn transfer_sizes_are_checked() {
+        assert_eq!(sizes_of("4\n\n 6 \r\n").unwrap(), vec![4, 6]);
+        let e = format!("{:#}", sizes_of("4\nfour\n").unwrap_err());
+        assert!(e.contains("sizes.txt:2: not a byte count"), "{e}");
+        let e = format!(
+            "{:#}",
+            sizes_of(&format!("{}\n", MAX_TRANSFER_BYTES + 1)).unwrap_err()
+        );
+        assert!(
+            e.contains("sizes.txt:1: transfer size 16777217 exceeds the limit"),
+            "{e}"
+        );
+        let e = format!("{:#}", sizes_of(&"7".repeat(1000)).unwrap_err());
+        assert!(
+            e.contains("sizes.txt:1: line longer than the limit of 64 bytes"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn unknown_signature_is_refused_naming_the_expected_ones() {
+        let e = choose_format(FormatArg::Auto, b"\x23!AER-DAT4.0\r\n", "x").unwrap();
+        assert_eq!(e, InputFormat::Aedat4);
+        let e = choose_format(FormatArg::Auto, b"$!AER-DAT4.0\r\n", "x.aedat4")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("x.aedat4: offset 0: unknown signature \"$!AER-DAT4.0\"")
+                && e.contains("FSLOWRAW")
+                && e.contains("--format raw"),
+            "{e}"
+        );
+        assert_eq!(
+            choose_format(FormatArg::Raw, b"$!AER", "x").unwrap(),
+            InputFormat::Raw
+        );
     }
 }
