@@ -8,12 +8,18 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 
-use fastslow::davis346::emulated::{EmulatorConfig, SyntheticConfig, SyntheticSource, emulate};
+use fastslow::davis346::emulated::{
+    EmulatorConfig, MAX_RATE_HZ, SyntheticConfig, SyntheticSource, emulate,
+};
 use fastslow::davis346::usb::{
     BiasWritten, CameraFilter, Driver, DriverOptions, RusbOptions, Transport, open_camera,
 };
 use fastslow::davis346::wire::Sideband;
 use fastslow::recording::RecordingWriter;
+
+/// Longest recording accepted, seconds (one year): far beyond any real session, and small enough
+/// that the deadline it sets cannot overflow the clock.
+pub const MAX_RECORD_SECONDS: f64 = 365.0 * 24.0 * 3600.0;
 
 /// Records the raw bulk stream (transfer boundaries kept) and every bias write with its device
 /// time, in fastslow's recording format (see `fastslow::recording`).
@@ -28,7 +34,7 @@ pub struct Args {
     /// Record from the emulated DAVIS346 (synthetic moving bar) instead of a camera.
     #[arg(long)]
     emulated: bool,
-    /// Event rate of the emulated camera, events/s.
+    /// Event rate of the emulated camera, events/s (at most 12,000,000, the DAVIS346's maximum).
     #[arg(long, default_value_t = 1_000_000)]
     rate_hz: u64,
     /// Serial number of the camera to open (default: the first one found).
@@ -38,8 +44,17 @@ pub struct Args {
 
 /// Runs the subcommand.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        anyhow::bail!("--seconds must be a positive number, got {}", args.seconds);
+    if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= MAX_RECORD_SECONDS) {
+        anyhow::bail!(
+            "--seconds must be a positive number of at most {MAX_RECORD_SECONDS}, got {}",
+            args.seconds
+        );
+    }
+    if args.rate_hz > MAX_RATE_HZ {
+        anyhow::bail!(
+            "--rate-hz {} exceeds the limit of {MAX_RATE_HZ} events/s (the DAVIS346's maximum)",
+            args.rate_hz
+        );
     }
     let transport: Box<dyn Transport> = if args.emulated {
         let source = SyntheticSource::new(SyntheticConfig {

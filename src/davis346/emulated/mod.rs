@@ -40,7 +40,7 @@ use std::time::{Duration, Instant};
 
 pub use log::{LoggedRequest, RequestLog, RequestOutcome};
 pub use registers::{Refusal, RegisterFile, SysInfo};
-pub use synthetic::{SyntheticConfig, SyntheticSource};
+pub use synthetic::{MAX_RATE_HZ, SyntheticConfig, SyntheticSource};
 pub use transport::EmulatedTransport;
 
 use crate::davis346::usb::{DeviceIdentity, LinkSpeed, PRODUCT_ID_FX3, VENDOR_ID};

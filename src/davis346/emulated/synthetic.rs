@@ -5,10 +5,16 @@ use crate::davis346::bias::{BiasAddress, BiasSet};
 use crate::events::{Event, HEIGHT, Polarity, WIDTH};
 use crate::source::EventSource;
 
+/// Highest event rate of the [`SyntheticSource`], events/s: the DAVIS346's maximum event
+/// bandwidth (12 M events/s, iniVation's datasheet), so the emulated camera never produces more
+/// than the real one could. Higher configured rates are clamped to it.
+pub const MAX_RATE_HZ: u64 = 12_000_000;
+
 /// Settings of the [`SyntheticSource`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SyntheticConfig {
-    /// Events per second of camera time (events are evenly spaced in time).
+    /// Events per second of camera time (events are evenly spaced in time), at most
+    /// [`MAX_RATE_HZ`] (higher values are clamped to it).
     pub rate_hz: u64,
     /// Horizontal speed of the bar, pixels per second.
     pub bar_speed_px_per_s: f64,
@@ -43,8 +49,9 @@ pub struct SyntheticSource {
 }
 
 impl SyntheticSource {
-    /// A source with `config`.
-    pub fn new(config: SyntheticConfig) -> Self {
+    /// A source with `config` (its rate clamped to [`MAX_RATE_HZ`]).
+    pub fn new(mut config: SyntheticConfig) -> Self {
+        config.rate_hz = config.rate_hz.min(MAX_RATE_HZ);
         Self {
             config,
             next: 0,
@@ -118,6 +125,17 @@ impl EventSource for SyntheticSource {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rate_is_clamped_to_the_sensor_maximum() {
+        let mut s = SyntheticSource::new(SyntheticConfig {
+            rate_hz: u64::MAX,
+            ..Default::default()
+        });
+        let mut ev = Vec::new();
+        assert!(s.produce(1_000, &mut ev));
+        assert_eq!(ev.len() as u64, MAX_RATE_HZ / 1_000);
+    }
 
     #[test]
     fn rate_and_bounds() {
