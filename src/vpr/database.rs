@@ -32,6 +32,10 @@ pub const ELEMENT_F32: u32 = 1;
 pub const HEADER_LEN: usize = 32;
 /// Row padding granularity, values: rows are padded with zeros to a multiple of this.
 pub const ROW_ALIGN_VALUES: usize = 64;
+/// Longest descriptor a database file may declare, values (65,536, 256 KiB per f32 row). The
+/// longest descriptor fastslow builds is the seed layout's 5,590 values; the bound leaves ten
+/// times that while keeping the row buffer a file's header can demand small.
+pub const MAX_DESCRIPTOR_LEN: usize = 1 << 16;
 
 /// Errors of the database: bad files (with file name and offset) and mismatched descriptors.
 #[derive(Debug, thiserror::Error)]
@@ -82,12 +86,14 @@ pub enum DatabaseError {
         offset: u64,
     },
     /// A stored value is NaN or infinite.
-    #[error("{path}: offset {offset}: non-finite descriptor value")]
+    #[error("{path}: offset {offset}: row {row}: non-finite descriptor value")]
     NonFinite {
         /// File name.
         path: String,
         /// Offset of the value.
         offset: u64,
+        /// Row (descriptor index, from 0) holding the value.
+        row: u64,
     },
     /// A descriptor's length differs from the database's.
     #[error("descriptor has {got} values, the database holds {expected}-value descriptors")]
@@ -296,8 +302,8 @@ impl Database {
             return Err(bad(12, "element type", element.into()));
         }
         let dim = u32_at(16) as usize;
-        if dim == 0 {
-            return Err(bad(16, "descriptor length", 0));
+        if dim == 0 || dim > MAX_DESCRIPTOR_LEN {
+            return Err(bad(16, "descriptor length", dim as u64));
         }
         let mut count_bytes = [0u8; 8];
         count_bytes.copy_from_slice(&header[24..32]);
@@ -328,6 +334,7 @@ impl Database {
                     return Err(DatabaseError::NonFinite {
                         path: path(),
                         offset: offset + 4 * i as u64,
+                        row: db.rows as u64,
                     });
                 }
             }
@@ -605,7 +612,23 @@ mod tests {
         assert_eq!(err(&v), "refs.fsdb: offset 72: unexpected trailing bytes");
         let mut v = good.clone();
         v[HEADER_LEN + 8..HEADER_LEN + 12].copy_from_slice(&f32::NAN.to_le_bytes());
-        assert_eq!(err(&v), "refs.fsdb: offset 40: non-finite descriptor value");
+        assert_eq!(
+            err(&v),
+            "refs.fsdb: offset 40: row 0: non-finite descriptor value"
+        );
+        let mut v = good.clone();
+        let second_row = HEADER_LEN + 5 * 4;
+        v[second_row + 4..second_row + 8].copy_from_slice(&f32::INFINITY.to_le_bytes());
+        assert_eq!(
+            err(&v),
+            "refs.fsdb: offset 56: row 1: non-finite descriptor value"
+        );
+        let mut v = good.clone();
+        v[16..20].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert_eq!(
+            err(&v),
+            "refs.fsdb: offset 16: unsupported descriptor length 4294967295"
+        );
         let mut v = good.clone();
         v[24..32].copy_from_slice(&u64::MAX.to_le_bytes());
         assert!(err(&v).starts_with("refs.fsdb: offset 24: unsupported descriptor count"));
