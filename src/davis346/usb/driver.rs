@@ -107,6 +107,12 @@ impl core::fmt::Display for VersionComponent {
     }
 }
 
+/// Most reads of a 64-bit statistic's high word in [`Driver::read_config_u64`]. The high word
+/// of a counter changes once per 2³² increments, so a second read almost always agrees; eight
+/// allow for a carry between reads several times over, and a device whose high word changes on
+/// every read is faulty rather than busy.
+pub const MAX_U64_READ_ATTEMPTS: u32 = 8;
+
 /// Why a driver operation failed.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum DriverError {
@@ -156,6 +162,19 @@ pub enum DriverError {
     /// The bulk stream ended (unplug, stall, transfer error).
     #[error("event stream ended: {0}")]
     StreamEnded(UsbError),
+    /// A 64-bit statistic's high word kept changing between reads.
+    #[error(
+        "module {module} param {param}: the high word of the 64-bit value did not settle \
+         within {attempts} reads (limit {MAX_U64_READ_ATTEMPTS})"
+    )]
+    UnstableCounter {
+        /// Module address.
+        module: u8,
+        /// Parameter address of the high word.
+        param: u8,
+        /// Reads of the high word made.
+        attempts: u32,
+    },
     /// Data was asked for while not streaming.
     #[error("the camera is not streaming (call start first)")]
     NotStreaming,
@@ -352,11 +371,12 @@ impl<T: Transport> Driver<T> {
     }
 
     /// Reads a 64-bit statistic at `param` (high word) and `param + 1` (low word), re-reading
-    /// until the high word is stable (§2.5).
+    /// until the high word is stable (§2.5), at most [`MAX_U64_READ_ATTEMPTS`] reads of the high
+    /// word; [`DriverError::UnstableCounter`] when it never is.
     pub fn read_config_u64(&mut self, module_addr: u8, param: u8) -> Result<u64, DriverError> {
         let lo_param = param.wrapping_add(1);
         let mut hi = self.read_config(module_addr, param)?;
-        loop {
+        for _ in 1..MAX_U64_READ_ATTEMPTS {
             let lo = self.read_config(module_addr, lo_param)?;
             let hi_again = self.read_config(module_addr, param)?;
             if hi_again == hi {
@@ -364,6 +384,11 @@ impl<T: Transport> Driver<T> {
             }
             hi = hi_again;
         }
+        Err(DriverError::UnstableCounter {
+            module: module_addr,
+            param,
+            attempts: MAX_U64_READ_ATTEMPTS,
+        })
     }
 
     /// The device-side drop counters (MUX 81/83, DVS 85).
