@@ -8,6 +8,11 @@ use std::path::Path;
 use super::Pose;
 use super::error::{GroundTruthError, GroundTruthErrorKind, Location, Result};
 
+/// Longest line accepted, bytes, line break included (64 KiB). A `t,x,y` row is well under a hundred bytes; the
+/// bound keeps a file without line breaks (or a binary file given by mistake) from being read
+/// into memory whole.
+pub const MAX_CSV_LINE_BYTES: usize = 64 << 10;
+
 /// Reads the poses of the CSV file at `path`; errors name the file and line.
 pub fn read_csv(path: impl AsRef<Path>) -> Result<Vec<Pose>> {
     let name = path.as_ref().display().to_string();
@@ -43,10 +48,27 @@ fn parse_row(line: &str) -> core::result::Result<Pose, String> {
 pub fn read_csv_from(input: impl Read, source_name: &str) -> Result<Vec<Pose>> {
     let mut poses = Vec::new();
     let mut seen_content = false;
-    for (index, line) in BufReader::new(input).lines().enumerate() {
-        let line_no = index as u64 + 1;
+    let mut input = BufReader::new(input);
+    let mut bytes = Vec::new();
+    let mut line_no = 0u64;
+    loop {
+        line_no += 1;
         let fail = |kind| GroundTruthError::new(source_name, Location::Line(line_no), kind);
-        let line = line.map_err(|e| fail(GroundTruthErrorKind::Io(e)))?;
+        bytes.clear();
+        let got = (&mut input)
+            .take(MAX_CSV_LINE_BYTES as u64 + 1)
+            .read_until(b'\n', &mut bytes)
+            .map_err(|e| fail(GroundTruthErrorKind::Io(e)))?;
+        if got == 0 {
+            break;
+        }
+        if bytes.len() > MAX_CSV_LINE_BYTES {
+            return Err(fail(GroundTruthErrorKind::BadCsv(format!(
+                "line longer than the limit of {MAX_CSV_LINE_BYTES} bytes"
+            ))));
+        }
+        let line = core::str::from_utf8(&bytes)
+            .map_err(|_| fail(GroundTruthErrorKind::BadCsv("line is not UTF-8".into())))?;
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
             continue;
@@ -97,6 +119,14 @@ mod tests {
         );
         let e = read_csv_from(&b"1,2,3\nt,x,y\n"[..], "gt.csv").unwrap_err();
         assert!(e.to_string().starts_with("gt.csv: line 2: t = \"t\""));
+        let long = vec![b'1'; MAX_CSV_LINE_BYTES + 1];
+        let e = read_csv_from(&long[..], "gt.csv").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "gt.csv: line 1: line longer than the limit of 65536 bytes"
+        );
+        let e = read_csv_from(&b"1,2,3\n\xff,2,3\n"[..], "gt.csv").unwrap_err();
+        assert_eq!(e.to_string(), "gt.csv: line 2: line is not UTF-8");
         let e = read_csv("/nonexistent/gt.csv").unwrap_err();
         assert!(
             e.to_string()

@@ -7,7 +7,7 @@ mod error;
 pub mod rosbag;
 pub mod tf;
 
-pub use csv::{read_csv, read_csv_from};
+pub use csv::{MAX_CSV_LINE_BYTES, read_csv, read_csv_from};
 pub use error::{GroundTruthError, GroundTruthErrorKind, Location, Result};
 pub use tf::{TfFrames, TfPairing, TfStats, read_rosbag_poses, read_rosbag_poses_from};
 
