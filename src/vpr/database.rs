@@ -8,8 +8,8 @@
 //! | 0 | 8 | magic `FSVPRDB\0` |
 //! | 8 | 4 | version, u32 = 1 |
 //! | 12 | 4 | element type, u32: 1 = f32 |
-//! | 16 | 4 | descriptor length `dim`, u32 (> 0) |
-//! | 20 | 4 | reserved, u32 = 0 |
+//! | 16 | 4 | descriptor length `dim`, u32 (1 ..= [`MAX_DESCRIPTOR_LEN`]) |
+//! | 20 | 4 | reserved, u32 = 0 (a reader refuses other values) |
 //! | 24 | 8 | number of descriptors `count`, u64 |
 //! | 32 | count · dim · 4 | descriptors, row-major f32, unpadded |
 //!
@@ -300,6 +300,10 @@ impl Database {
         let element = u32_at(12);
         if element != ELEMENT_F32 {
             return Err(bad(12, "element type", element.into()));
+        }
+        let reserved = u32_at(20);
+        if reserved != 0 {
+            return Err(bad(20, "reserved field", reserved.into()));
         }
         let dim = u32_at(16) as usize;
         if dim == 0 || dim > MAX_DESCRIPTOR_LEN {
@@ -622,6 +626,12 @@ mod tests {
         assert_eq!(
             err(&v),
             "refs.fsdb: offset 56: row 1: non-finite descriptor value"
+        );
+        let mut v = good.clone();
+        v[22] = 3;
+        assert_eq!(
+            err(&v),
+            "refs.fsdb: offset 20: unsupported reserved field 196608"
         );
         let mut v = good.clone();
         v[16..20].copy_from_slice(&u32::MAX.to_le_bytes());
