@@ -56,7 +56,23 @@ pub enum MatchError {
         /// What disagrees.
         what: String,
     },
+    /// The distance matrix would have more entries than [`MAX_DISTANCE_ENTRIES`].
+    #[error(
+        "{n_ref} references × {n_query} queries exceed the distance-matrix limit of \
+         {MAX_DISTANCE_ENTRIES} entries"
+    )]
+    TooLarge {
+        /// Reference descriptors.
+        n_ref: usize,
+        /// Query descriptors.
+        n_query: usize,
+    },
 }
+
+/// Most entries of a [`distance_matrix_f64`] result (2²⁷ = 134,217,728 f64 values, 1 GiB).
+/// Two traversals of a few thousand places each need tens of millions; the bound stops a pair of
+/// small files with many short descriptors from demanding more memory than the machine has.
+pub const MAX_DISTANCE_ENTRIES: usize = 1 << 27;
 
 /// Matches queries against a [`Database`] with pre-allocated scratch (no allocation once the
 /// scratch has grown to the database size).
@@ -501,7 +517,11 @@ pub fn distance_matrix_f64(
         });
     }
     let (n_ref, n_query) = (refs.len() / dim, queries.len() / dim);
-    let mut values = vec![0.0; n_ref * n_query];
+    let entries = n_ref
+        .checked_mul(n_query)
+        .filter(|&n| n <= MAX_DISTANCE_ENTRIES)
+        .ok_or(MatchError::TooLarge { n_ref, n_query })?;
+    let mut values = vec![0.0; entries];
     // Blocks of 16 references (≈ 700 KiB) stay in L2 while every query passes over them.
     for (b, block) in refs.chunks(16 * dim).enumerate() {
         for (q, query) in queries.chunks_exact(dim).enumerate() {

@@ -252,3 +252,14 @@ fn f64_distance_matrix_matches_naive_and_layout() {
     assert_eq!((m.get(1, 0), m.get(0, 1)), (2.0, 3.0));
     assert_eq!(m.top1(1), Some((1, 0.5)));
 }
+
+#[test]
+fn distance_matrix_over_the_entry_limit_is_an_error() {
+    // 2^14 × 2^14 one-value descriptors: 2^28 entries, twice the limit, from 256 KiB of input.
+    let refs = vec![0.0f64; 1 << 14];
+    let e = distance_matrix_f64(Kernel::Scalar, &refs, &refs, 1).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "16384 references × 16384 queries exceed the distance-matrix limit of 134217728 entries"
+    );
+}
