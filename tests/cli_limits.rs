@@ -288,4 +288,20 @@ fn emulated_rate_above_the_sensor_maximum_is_refused() {
         &["--rate-hz 18446744073709551615 exceeds the limit of 12000000 events/s"],
     );
     assert!(!rec.exists());
+    let out = run(
+        &[
+            "record",
+            "--emulated",
+            "--seconds",
+            "1e300",
+            "--out",
+            s(&rec),
+        ],
+        None,
+    );
+    one_line_error(
+        &out,
+        &["--seconds must be a positive number of at most 31536000, got 1e300"],
+    );
+    assert!(!rec.exists());
 }

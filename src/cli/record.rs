@@ -46,7 +46,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= MAX_RECORD_SECONDS) {
         anyhow::bail!(
-            "--seconds must be a positive number of at most {MAX_RECORD_SECONDS}, got {}",
+            "--seconds must be a positive number of at most {MAX_RECORD_SECONDS}, got {:?}",
             args.seconds
         );
     }
