@@ -143,11 +143,14 @@ fn avx512_available() -> bool {
 /// Kernel::Avx512 ran the avx2 code instead)`. Where AVX-512 runs but VNNI is missing, the two-reference u8 kernel
 /// is named as not run.
 pub fn coverage_summary() -> String {
+    // Only x86-64 adds to the lists after this (the VNNI line).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(unused_mut))]
     let mut ran: Vec<String> = Kernel::ALL
         .into_iter()
         .filter(|k| k.is_native())
         .map(|k| k.name().to_string())
         .collect();
+    #[cfg_attr(not(target_arch = "x86_64"), allow(unused_mut))]
     let mut not_run: Vec<String> = Kernel::ALL
         .into_iter()
         .filter(|k| !k.is_native())
