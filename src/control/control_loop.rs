@@ -23,6 +23,23 @@ pub struct Decision {
     pub window: WindowReport,
     /// The writes the controller wants issued; not yet in the loop's device view.
     pub writes: BiasWrites,
+    /// The device view the controller decided on (before these writes).
+    pub device: BiasSet,
+}
+
+impl Decision {
+    /// The device view once this decision's writes land.
+    pub fn device_after(&self) -> BiasSet {
+        with_writes(self.device, &self.writes)
+    }
+}
+
+/// `device` with `writes` applied (illegal words are ignored: the device would refuse them too).
+fn with_writes(mut device: BiasSet, writes: &BiasWrites) -> BiasSet {
+    for &(bias, word) in writes {
+        let _ = device.set_word(bias, word);
+    }
+    device
 }
 
 /// A controller with its rate window, noise estimate and device view (see the module doc).
@@ -131,9 +148,7 @@ impl ControlLoop {
     /// Enters sent writes into the device view (illegal words are ignored: the device would
     /// refuse them too).
     pub fn commit(&mut self, writes: &BiasWrites) {
-        for &(bias, word) in writes {
-            let _ = self.device.set_word(bias, word);
-        }
+        self.device = with_writes(self.device, writes);
     }
 
     /// The controller's view of the biases on the device.
@@ -160,7 +175,11 @@ impl ControlLoop {
             window.noise_rate_hz = Some(rate_hz(noise.take_noise(), window.span_us));
         }
         let writes = self.controller.on_window(&window, &self.device);
-        let decision = Decision { window, writes };
+        let decision = Decision {
+            window,
+            writes,
+            device: self.device,
+        };
         if on_decision(&decision) {
             self.commit(&decision.writes);
         }
@@ -205,10 +224,14 @@ mod tests {
         let before = *sent.device();
         let ev = events(3_000, 0, 700_000);
         let mut writes = 0;
+        let mut last_after = None;
         sent.push(&ev, 0, |d| {
             writes += d.writes.len();
+            last_after = Some(d.device_after());
             true
         });
+        // The last decision's view once its writes land is the loop's view after committing.
+        assert_eq!(last_after, Some(*sent.device()));
         refused.push(&ev, 0, |_| false);
         assert!(writes > 0);
         assert_ne!(

@@ -414,30 +414,18 @@ impl<R: Read> BagReader<R> {
     }
 }
 
+/// The integration tests' bag builder, shared with the unit tests rather than copied.
+#[cfg(test)]
+#[allow(dead_code)]
+#[path = "../../tests/common/rosbag.rs"]
+mod test_bag;
+
 #[cfg(test)]
 mod tests {
     use std::io::Write;
 
     use super::*;
-
-    fn field(name: &str, value: &[u8]) -> Vec<u8> {
-        let mut f = ((name.len() + 1 + value.len()) as u32)
-            .to_le_bytes()
-            .to_vec();
-        f.extend_from_slice(name.as_bytes());
-        f.push(b'=');
-        f.extend_from_slice(value);
-        f
-    }
-
-    fn record(fields: &[Vec<u8>], data: &[u8]) -> Vec<u8> {
-        let header = fields.concat();
-        let mut r = (header.len() as u32).to_le_bytes().to_vec();
-        r.extend_from_slice(&header);
-        r.extend_from_slice(&(data.len() as u32).to_le_bytes());
-        r.extend_from_slice(data);
-        r
-    }
+    use test_bag::{field, record};
 
     /// A bag of one LZ4 chunk that decompresses to `zeros` zero bytes but declares `size`.
     fn lz4_bomb(zeros: usize, size: u32) -> Vec<u8> {

@@ -77,12 +77,10 @@ impl ControlStage {
             bias_tx,
             updates,
             counters,
-            device,
         };
         let start = lp.start();
         if out.enqueue(start, Instant::now(), false, &mut h) {
             lp.commit(&start);
-            out.device = *lp.device();
         }
         let host_us = |at: Instant| micros(at.saturating_duration_since(epoch));
         let mut windows = 0u64;
@@ -99,7 +97,6 @@ impl ControlStage {
                 let (start, _old) = lp.swap(next);
                 if out.enqueue(start, Instant::now(), false, &mut h) {
                     lp.commit(&start);
-                    out.device = *lp.device();
                 }
             }
             let Some(batch) = batches.pop() else {
@@ -136,13 +133,11 @@ struct Outbox {
     bias_tx: Producer<BiasCommand>,
     updates: Producer<ControlUpdate>,
     counters: Arc<Counters>,
-    /// The loop's device view, as of the last decision (what each update reports).
-    device: BiasSet,
 }
 
 impl Outbox {
-    /// Counts window `d`, queues its writes and its update; true when the writes were queued
-    /// (they then enter the loop's device view).
+    /// Counts window `d`, queues its writes and its update (with the device view once the
+    /// queued writes land); true when the writes were queued (they then enter the loop's view).
     fn decided(&mut self, d: &Decision, closed_at: Instant, h: &mut ControllerHistograms) -> bool {
         let r = &d.window;
         Counters::add(&self.counters.windows, 1);
@@ -153,14 +148,9 @@ impl Outbox {
             .last_rate_hz_bits
             .store(r.rate_hz.to_bits(), Ordering::Relaxed);
         let sent = self.enqueue(d.writes, closed_at, true, h);
-        if sent {
-            for &(b, w) in &d.writes {
-                let _ = self.device.set_word(b, w);
-            }
-        }
         let update = ControlUpdate {
             window: *r,
-            biases: self.device,
+            biases: if sent { d.device_after() } else { d.device },
             writes: d.writes.len(),
         };
         if self.updates.push(update).is_err() {

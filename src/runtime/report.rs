@@ -128,8 +128,8 @@ pub fn summary_markdown(r: &PipelineReport, ctx: &RunContext) -> String {
     let _ = writeln!(t, "- machine: {model}, {cores} cores visible");
     let _ = writeln!(
         t,
-        "- load: {}; load average (1/5/15 min) before {}, after {} (the machine is shared with \
-         other engineers' builds, so \"quiet\" is not idle)",
+        "- load: {}; load average (1/5/15 min) before {}, after {} (\"quiet\" adds no load; the \
+         load average counts every other process on the machine too)",
         ctx.load, ctx.loadavg_before, ctx.loadavg_after
     );
     for (name, p) in ["ingest", "controller", "matcher"]

@@ -144,7 +144,14 @@ impl PlaceRecognizer {
                     0
                 }
             ],
-            fast: vec![0.0; SEED_DESCRIPTOR_LEN],
+            fast: vec![
+                0.0;
+                if mode == DescriptorMode::Fast {
+                    SEED_DESCRIPTOR_LEN
+                } else {
+                    0
+                }
+            ],
             references: Database::new(SEED_DESCRIPTOR_LEN),
             room: 0,
             quantizer: None,
