@@ -305,3 +305,18 @@ fn emulated_rate_above_the_sensor_maximum_is_refused() {
     );
     assert!(!rec.exists());
 }
+
+#[test]
+fn run_and_eval_numbers_out_of_range_are_refused_before_any_work() {
+    let out = run(&["run", "--drop-leading", "100000000"], None);
+    one_line_error(
+        &out,
+        &["--drop-leading 100000000 leaves no places", "909 frames of 66 ms"],
+    );
+    let out = run(&["run", "--speed-mps", "0"], None);
+    one_line_error(&out, &["--speed-mps must be in (0, 20], got 0"]);
+    // A library error that quotes its cause is printed with that cause once.
+    let out = run(&["eval", "--quick", "--step-us", "0"], None);
+    let line = one_line_error(&out, &["step 0 µs is outside 100..=10000"]);
+    assert_eq!(line.matches("outside").count(), 1, "{line}");
+}

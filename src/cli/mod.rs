@@ -62,8 +62,56 @@ pub fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("fastslow: error: {e:#}");
+            eprintln!("fastslow: error: {}", one_line(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes on one line, `outer: cause: root`, each cause once: a library error
+/// that already quotes its source in its own message (`simulator: {0}`) does not repeat it.
+fn one_line(error: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if line.ends_with(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::one_line;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("simulator configuration: step 0 µs")]
+    struct Root;
+
+    #[derive(Debug, thiserror::Error)]
+    #[error("simulator: {0}")]
+    struct Quoting(#[from] Root);
+
+    #[test]
+    fn a_cause_quoted_by_its_wrapper_is_printed_once() {
+        let e = anyhow::Error::from(Quoting(Root)).context("evaluation");
+        assert_eq!(
+            one_line(&e),
+            "evaluation: simulator: simulator configuration: step 0 µs"
+        );
+    }
+
+    #[test]
+    fn causes_not_quoted_are_all_printed() {
+        let e = anyhow::anyhow!("reading x.npy").context("vpr descriptors");
+        assert_eq!(one_line(&e), "vpr descriptors: reading x.npy");
+        let io = std::io::Error::other("offset 12: truncated");
+        let e = anyhow::Error::from(io).context("reading x.npy");
+        assert_eq!(one_line(&e), "reading x.npy: offset 12: truncated");
     }
 }

@@ -159,6 +159,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.speed_mps.is_finite() && args.speed_mps > 0.0 && args.speed_mps <= 20.0) {
         anyhow::bail!("--speed-mps must be in (0, 20], got {}", args.speed_mps);
     }
+    let places = (route_m / args.speed_mps * 1e6 / DEFAULT_WINDOW_US as f64) as usize;
+    if drop >= places {
+        anyhow::bail!(
+            "--drop-leading {drop} leaves no places: a {route_m} m traversal at {} m/s has \
+             {places} frames of {} ms",
+            args.speed_mps,
+            DEFAULT_WINDOW_US / 1000
+        );
+    }
     let kinds = args
         .controllers
         .iter()
