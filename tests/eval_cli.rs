@@ -75,6 +75,12 @@ fn quick_evaluation_writes_every_table_and_figure() {
         assert!(n_query > 10, "{row}");
         let chance: f64 = cols[16].parse().unwrap();
         assert!((0.0..=1.0).contains(&chance), "{row}");
+        // The quick run's 1 m tolerance on its 5 m route puts chance near 0.4; a traversal
+        // matched against one in the same light must recognise its places far above that.
+        assert!(chance < 0.6, "{row}");
+        if cols[2] == cols[3] {
+            assert!(r1 >= chance + 0.4, "same-light pair at chance: {row}");
+        }
     }
     assert_eq!(
         rows.iter().filter(|r| r.contains("+noshot,")).count(),

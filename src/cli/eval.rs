@@ -85,8 +85,8 @@ pub struct Args {
     /// default_params, PxBw, RfPr, PxTh, Fast_Slow, constant, fast, slow, n2, n7, n10).
     #[arg(long, value_delimiter = ',', requires = "dataset")]
     dataset_experiments: Vec<String>,
-    /// With --dataset: ground-truth tolerance, metres (paper: 5).
-    #[arg(long, requires = "dataset")]
+    /// Ground-truth tolerance, metres (paper and standard run: 5; quick: 1).
+    #[arg(long)]
     tolerance_m: Option<f64>,
 }
 
@@ -260,6 +260,9 @@ fn config_of(args: &Args) -> anyhow::Result<EvalConfig> {
     }
     if let Some(v) = args.step_us {
         c.step_us = v;
+    }
+    if let Some(v) = args.tolerance_m {
+        c.tolerance_m = v;
     }
     if args.no_shot_noise {
         c.shot_noise = false;

@@ -390,13 +390,14 @@ impl EvalConfig {
 
     /// A reduced run for tests and smoke checks (two to three minutes on two cores): every
     /// experiment once, on a 5 m stretch at constant speed with a 5 ms simulator step; 10
-    /// leading places dropped, the standard's 200 places per 100 m scaled to the 5 m route.
-    /// Its numbers exercise the code, they do not estimate anything: the places of a 5 m route
-    /// all lie within the 5 m tolerance of each other, so the chance level is 1 and the
-    /// normalised recall undefined.
+    /// leading places dropped, the standard's 200 places per 100 m scaled to the 5 m route,
+    /// and a 1 m ground-truth tolerance (the paper's 5 m would put every place of a 5 m route
+    /// within tolerance of every other: chance 1). Its numbers exercise the code and show
+    /// matching above chance (about 0.4 with 1 m on 5 m); they estimate nothing of the paper's.
     pub fn quick() -> Self {
         let mut c = Self::standard();
         c.route_m = 5.0;
+        c.tolerance_m = 1.0;
         c.speed_profile = SpeedProfile::Constant;
         c.step_us = 5000;
         c.repetitions = 1;
