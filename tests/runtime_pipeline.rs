@@ -255,6 +255,10 @@ fn current_thread_scheduling() -> (i32, i32, Vec<usize>) {
     }
 }
 
+/// Set in the unprivileged child of [`sched_fifo_refused_gives_the_documented_fallback`]: the
+/// placement test must then see every stage refused SCHED_FIFO.
+const EXPECT_FALLBACK: &str = "FASTSLOW_TEST_EXPECT_RT_FALLBACK";
+
 #[test]
 fn default_placement_is_pinned_sched_fifo_or_says_why_not() {
     // Placements::default(): ingest core 0 FIFO 50, controller core 0 FIFO 60, matcher core 1
@@ -322,6 +326,12 @@ fn default_placement_is_pinned_sched_fifo_or_says_why_not() {
             usize::from(!outcome.realtime),
             "{stage}: {outcome:?}"
         );
+        if std::env::var_os(EXPECT_FALLBACK).is_some() {
+            assert!(
+                !outcome.realtime,
+                "{stage}: SCHED_FIFO granted unprivileged"
+            );
+        }
         assert_eq!(
             outcome.warnings.len(),
             pin_warning + fifo_warning,
@@ -344,4 +354,53 @@ fn default_placement_is_pinned_sched_fifo_or_says_why_not() {
         Some(core) => assert_eq!(cpus, [cores[core]]),
         None => assert_eq!(cpus, cores),
     }
+}
+
+#[test]
+fn sched_fifo_refused_gives_the_documented_fallback() {
+    // Root (as in CI) is granted SCHED_FIFO, so the fallback branch would go untested: the
+    // placement test runs again in a child process as user nobody (no CAP_SYS_NICE) with
+    // RLIMIT_RTPRIO 0, where every stage must be refused, warn, and still run pinned.
+    if std::env::var_os(EXPECT_FALLBACK).is_some() {
+        return; // the child runs only the placement test
+    }
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("SKIPPED: starting an unprivileged child needs root (this run is unprivileged)");
+        return;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let out = std::process::Command::new("prlimit")
+        .args([
+            "--rtprio=0",
+            "setpriv",
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+        ])
+        .arg(&exe)
+        .args([
+            "--exact",
+            "default_placement_is_pinned_sched_fifo_or_says_why_not",
+            "--nocapture",
+        ])
+        .env(EXPECT_FALLBACK, "1")
+        .output();
+    let out = match out {
+        Ok(out) => out,
+        Err(e) => {
+            eprintln!("SKIPPED: prlimit/setpriv (util-linux) not runnable: {e}");
+            return;
+        }
+    };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(stdout.contains("1 passed"), "{stdout}");
+    assert_eq!(
+        stderr.matches("running at normal priority").count(),
+        3,
+        "every stage warns: {stderr}"
+    );
+    eprintln!("ran the placement test unprivileged: {}", stderr.trim());
 }
