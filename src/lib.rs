@@ -44,12 +44,15 @@
 //!
 //! The core above needs no feature. `sim` adds the bias-aware DAVIS346 simulator, `plots` the
 //! PR-curve and trace plots, `groundtruth` the ROS1 bag and CSV ground-truth readers, `eval` the
-//! paper's evaluation (all three), and `cli` (the default) the `fastslow` command-line tool.
+//! paper's evaluation (all three), `cli` (a default) the `fastslow` command-line tool, and `capi`
+//! (a default) the C API ([`capi`]; the C libraries are built by the `fastslow-capi` crate).
 //! A robot depends on `fastslow = { version = "0.1", default-features = false }`.
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
 
 pub mod aedat;
+#[cfg(feature = "capi")]
+pub mod capi;
 pub mod control;
 pub mod davis346;
 #[cfg(feature = "eval")]
