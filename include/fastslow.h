@@ -409,7 +409,7 @@ extern "C" {
 enum FsStatus fs_bias_address(const char *name, uint32_t *out_address);
 
 /**
- * The name of the bias at parameter `address` (`"RefrBp"` for 8, …), or null when the DAVIS346
+ * The name of the bias at parameter `address` (`"RefrBp"` for 16, …), or null when the DAVIS346
  * has no bias there.
  *
  * Ownership: a static string owned by the library; never freed. Thread safety: any thread.

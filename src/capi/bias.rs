@@ -44,7 +44,7 @@ pub unsafe extern "C" fn fs_bias_address(name: *const c_char, out_address: *mut 
     })
 }
 
-/// The name of the bias at parameter `address` (`"RefrBp"` for 8, …), or null when the DAVIS346
+/// The name of the bias at parameter `address` (`"RefrBp"` for 16, …), or null when the DAVIS346
 /// has no bias there.
 ///
 /// Ownership: a static string owned by the library; never freed. Thread safety: any thread.
@@ -76,6 +76,9 @@ pub unsafe extern "C" fn fs_bias_current_amperes(
     out_amperes: *mut f64,
 ) -> FsStatus {
     guard(|| {
+        if out_amperes.is_null() {
+            return Err(CapiError::new(FsStatus::FsErrNull, "out_amperes is null"));
+        }
         let bias = u8::try_from(address)
             .ok()
             .and_then(BiasAddress::from_addr)
