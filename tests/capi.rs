@@ -535,3 +535,56 @@ fn the_simulator_drives_the_emulated_camera_through_the_c_api() {
     }
     assert!(stats.events > 0 && stats.windows >= 1, "{stats:?}");
 }
+
+#[test]
+fn a_recording_replays_through_the_c_api_and_the_state_says_when_it_is_played() {
+    let dir = temp_dir("rec");
+    let path = dir.join("bar.fsrec");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_fastslow"))
+        .args([
+            "record",
+            "--emulated",
+            "--seconds",
+            "0.5",
+            "--rate-hz",
+            "200000",
+            "--out",
+        ])
+        .arg(&path)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let c_path = c(path.to_str().unwrap());
+    let config = fs_config_new();
+    // SAFETY: live handle, NUL-terminated path.
+    unsafe {
+        assert_eq!(
+            fs_config_source_recording(config, c_path.as_ptr(), FS_PACING_AS_FAST_AS_POSSIBLE),
+            FsStatus::FsOk
+        );
+        assert_eq!(fs_config_set_unpinned(config, true), FsStatus::FsOk);
+    }
+    let p = start(config);
+    // SAFETY: `config` is live and no longer needed.
+    unsafe { fs_config_free(config) };
+    let t0 = Instant::now();
+    // SAFETY: `p` is live.
+    while unsafe { fs_pipeline_state(p) } == FsStatus::FsOk {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "the replay never finished"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(300)); // the last batches through the stages
+    let mut stats = FsStats::default();
+    // SAFETY: `p` is live and freed once.
+    unsafe {
+        assert_eq!(fs_pipeline_stop(p, &mut stats), FsStatus::FsOk);
+        fs_pipeline_free(p);
+    }
+    // 0.5 s at 200 k events/s, replayed once.
+    assert!((80_000..=110_000).contains(&stats.events), "{stats:?}");
+    assert!(stats.frames > 3, "{stats:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
