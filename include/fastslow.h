@@ -90,6 +90,11 @@
 #define FS_CLOSED_BY_FLUSH 3
 
 /**
+ * Longest wait a wait call honours, µs (about 11.6 days; longer timeouts are cut to it).
+ */
+#define FS_MAX_TIMEOUT_US 1000000000000
+
+/**
  * What a C API call did. Zero and the positive values are outcomes, the negative ones errors
  * (each with a message for [`fs_last_error`]).
  */
@@ -699,7 +704,8 @@ enum FsStatus fs_pipeline_start(const struct FsConfig *config, struct FsPipeline
 enum FsStatus fs_pipeline_poll_match(struct FsPipeline *pipeline, struct FsMatchResult *out);
 
 /**
- * Waits up to `timeout_us` µs for the next match result and writes it to `*out`. The wait
+ * Waits up to `timeout_us` µs (at most `FS_MAX_TIMEOUT_US`) for the next match result and
+ * writes it to `*out`. The wait
  * sleeps in 200 µs steps (for the caller's thread, not a real-time one); it ends early when
  * the pipeline stops.
  *
@@ -727,7 +733,8 @@ enum FsStatus fs_pipeline_wait_match(struct FsPipeline *pipeline,
 enum FsStatus fs_pipeline_poll_control(struct FsPipeline *pipeline, struct FsControlUpdate *out);
 
 /**
- * Waits up to `timeout_us` µs for the next controller update and writes it to `*out` (as
+ * Waits up to `timeout_us` µs (at most `FS_MAX_TIMEOUT_US`) for the next controller update
+ * and writes it to `*out` (as
  * [`fs_pipeline_wait_match`]).
  *
  * Returns `FS_OK`, `FS_NONE` (timed out), `FS_STOPPED`, `FS_ERR_NULL` or `FS_ERR_STATE`.

@@ -94,7 +94,13 @@ pub(crate) fn set_last_error(message: &str) {
         .map(|b| if b == 0 { b' ' } else { b })
         .collect();
     let text = CString::new(bytes).unwrap_or_default();
-    LAST_ERROR.with(|slot| *slot.borrow_mut() = text);
+    // During thread teardown the slot may be gone: the message is then dropped, never a panic
+    // (this runs outside the panic guard).
+    let _ = LAST_ERROR.try_with(|slot| {
+        if let Ok(mut slot) = slot.try_borrow_mut() {
+            *slot = text;
+        }
+    });
 }
 
 /// Runs `body`, turning an error into its status (and this thread's last error) and a panic
@@ -182,7 +188,11 @@ pub(crate) unsafe fn write_out<T>(out: *mut T, value: T, what: &str) -> Result<(
 /// the same thread. Copy it to keep it. Never returns null. Thread safety: per thread.
 #[unsafe(no_mangle)]
 pub extern "C" fn fs_last_error() -> *const c_char {
-    LAST_ERROR.with(|slot| slot.borrow().as_ptr())
+    LAST_ERROR
+        .try_with(|slot| slot.try_borrow().map(|s| s.as_ptr()).ok())
+        .ok()
+        .flatten()
+        .unwrap_or(c"".as_ptr())
 }
 
 /// A static name for a status code (`"FS_OK"`, `"FS_ERR_NULL"`, …; `"FS_UNKNOWN_STATUS"` for a

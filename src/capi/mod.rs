@@ -45,8 +45,8 @@ pub use database::{
 pub use error::{FsStatus, fs_last_error, fs_status_name, fs_version};
 pub use pipeline::{
     FS_BIAS_WORDS, FS_CLOSED_BY_CAMERA, FS_CLOSED_BY_DEADLINE, FS_CLOSED_BY_FLUSH,
-    FS_CLOSED_BY_GAP, FS_MAX_TOP_K, FsCandidate, FsControlUpdate, FsMatchResult, FsPipeline,
-    FsStats, fs_pipeline_free, fs_pipeline_poll_control, fs_pipeline_poll_match,
+    FS_CLOSED_BY_GAP, FS_MAX_TIMEOUT_US, FS_MAX_TOP_K, FsCandidate, FsControlUpdate, FsMatchResult,
+    FsPipeline, FsStats, fs_pipeline_free, fs_pipeline_poll_control, fs_pipeline_poll_match,
     fs_pipeline_set_mode, fs_pipeline_start, fs_pipeline_state, fs_pipeline_stats,
     fs_pipeline_stop, fs_pipeline_swap_controller, fs_pipeline_take_database,
     fs_pipeline_wait_control, fs_pipeline_wait_match,

@@ -346,6 +346,14 @@ pub unsafe extern "C" fn fs_pipeline_start(
     })
 }
 
+/// Longest wait a wait call honours, µs (about 11.6 days; longer timeouts are cut to it).
+pub const FS_MAX_TIMEOUT_US: u64 = 1_000_000_000_000;
+
+/// `timeout_us` as a duration, cut to [`FS_MAX_TIMEOUT_US`] so that no deadline overflows.
+fn timeout(timeout_us: u64) -> Duration {
+    Duration::from_micros(timeout_us.min(FS_MAX_TIMEOUT_US))
+}
+
 /// The status a poll returns when its queue is empty.
 fn empty(p: &Pipeline) -> FsStatus {
     if p.is_stopped() {
@@ -386,7 +394,8 @@ pub unsafe extern "C" fn fs_pipeline_poll_match(
     })
 }
 
-/// Waits up to `timeout_us` µs for the next match result and writes it to `*out`. The wait
+/// Waits up to `timeout_us` µs (at most `FS_MAX_TIMEOUT_US`) for the next match result and
+/// writes it to `*out`. The wait
 /// sleeps in 200 µs steps (for the caller's thread, not a real-time one); it ends early when
 /// the pipeline stops.
 ///
@@ -407,7 +416,7 @@ pub unsafe extern "C" fn fs_pipeline_wait_match(
         if out.is_null() {
             return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
         }
-        match p.recv_match_timeout(Duration::from_micros(timeout_us)) {
+        match p.recv_match_timeout(timeout(timeout_us)) {
             Some(m) => {
                 // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
                 unsafe { write_out(out, FsMatchResult::from(&m), "out") }?;
@@ -449,7 +458,8 @@ pub unsafe extern "C" fn fs_pipeline_poll_control(
     })
 }
 
-/// Waits up to `timeout_us` µs for the next controller update and writes it to `*out` (as
+/// Waits up to `timeout_us` µs (at most `FS_MAX_TIMEOUT_US`) for the next controller update
+/// and writes it to `*out` (as
 /// [`fs_pipeline_wait_match`]).
 ///
 /// Returns `FS_OK`, `FS_NONE` (timed out), `FS_STOPPED`, `FS_ERR_NULL` or `FS_ERR_STATE`.
@@ -468,7 +478,7 @@ pub unsafe extern "C" fn fs_pipeline_wait_control(
         if out.is_null() {
             return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
         }
-        match p.recv_control_timeout(Duration::from_micros(timeout_us)) {
+        match p.recv_control_timeout(timeout(timeout_us)) {
             Some(u) => {
                 // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
                 unsafe { write_out(out, FsControlUpdate::from(&u), "out") }?;
@@ -674,4 +684,62 @@ pub unsafe extern "C" fn fs_pipeline_free(pipeline: *mut FsPipeline) {
         }
         Ok(FsStatus::FsOk)
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_longest_timeout_makes_a_deadline_without_overflow() {
+        let deadline = std::time::Instant::now().checked_add(timeout(u64::MAX));
+        assert!(deadline.is_some());
+        assert_eq!(timeout(5), Duration::from_micros(5));
+    }
+
+    #[test]
+    fn stats_copy_every_counter() {
+        let s = PipelineStats {
+            transfers: 1,
+            events: 2,
+            controller_dropped_events: 3,
+            matcher_dropped_events: 4,
+            windows: 5,
+            undercounted_windows: 6,
+            bias_commands: 7,
+            bias_commands_dropped: 8,
+            bias_writes_acked: 9,
+            frames: 10,
+            frames_rejected: 11,
+            matches: 12,
+            references_stored: 13,
+            match_results_dropped: 14,
+            control_updates_dropped: 15,
+            last_rate_hz: 16.5,
+            device_time_us: 17,
+        };
+        let c = FsStats::from(s);
+        assert_eq!(
+            [
+                c.transfers,
+                c.events,
+                c.controller_dropped_events,
+                c.matcher_dropped_events,
+                c.windows,
+                c.undercounted_windows,
+                c.bias_commands,
+                c.bias_commands_dropped,
+                c.bias_writes_acked,
+                c.frames,
+                c.frames_rejected,
+                c.matches,
+                c.references_stored,
+                c.match_results_dropped,
+                c.control_updates_dropped,
+                c.device_time_us,
+            ],
+            [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 17]
+        );
+        assert_eq!(c.last_rate_hz, 16.5);
+    }
 }
