@@ -514,7 +514,11 @@ fn device_drop_counters_count_what_a_slow_consumer_lost() {
     let drops = driver.device_drops().unwrap();
     assert!(handle.dvs_dropped() > 0);
     assert_eq!(drops.mux_dvs_dropped, Some(handle.dvs_dropped()));
-    assert_eq!(drops.dvs_dropped, Some(handle.dvs_dropped()));
+    assert_eq!(
+        drops.dvs_dropped,
+        Some(0),
+        "the USB FIFO overflowed, not the DVS FIFO"
+    );
     assert_eq!(drops.extinput_dropped, Some(0));
 }
 

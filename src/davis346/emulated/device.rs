@@ -10,7 +10,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use super::{Pacing, Shared, Unplug};
+use super::{Faults, Pacing, Shared, Unplug};
 use crate::davis346::bias::BiasAddress;
 use crate::davis346::usb::{BulkSender, UsbError};
 use crate::davis346::wire::Encoder;
@@ -77,6 +77,10 @@ pub(super) struct Device {
     pending: VecDeque<(u64, BiasAddress, u16)>,
     /// Real-time anchor: (host instant, camera time) when the clock (re)started.
     anchor: Option<(Instant, u64)>,
+    /// [`Faults::drop_transfer_every`] (0: never).
+    drop_every: u64,
+    /// Transfers committed to the host so far.
+    committed: u64,
 }
 
 impl Device {
@@ -85,14 +89,14 @@ impl Device {
         source: Box<dyn EventSource>,
         rx: Receiver<Command>,
         pacing: Pacing,
-        unplug: Unplug,
+        faults: Faults,
     ) -> Self {
         Self {
             shared,
             source,
             rx,
             pacing,
-            unplug_at_us: match unplug {
+            unplug_at_us: match faults.unplug {
                 Unplug::Never => None,
                 Unplug::AtCameraTimeUs(t) => Some(t),
             },
@@ -104,6 +108,8 @@ impl Device {
             epoch_us: 0,
             pending: VecDeque::new(),
             anchor: None,
+            drop_every: faults.drop_transfer_every.unwrap_or(0),
+            committed: 0,
         }
     }
 
@@ -290,7 +296,13 @@ impl Device {
                 continue;
             }
             if let Some(chunk) = self.fifo.get(pos..end) {
-                sender.send(chunk);
+                // Stamped with camera time: what a real-time host's clock would read.
+                self.committed += 1;
+                if self.drop_every > 0 && self.committed.is_multiple_of(self.drop_every) {
+                    sender.discard(chunk);
+                } else {
+                    sender.send_at(chunk, self.now_us);
+                }
             }
             pos = end;
         }

@@ -11,7 +11,8 @@
 //!   timestamp-wrap words also when idle;
 //! - bias writes forwarded to the source with [`EventSource::apply_bias`] at the camera time the
 //!   write lands: camera time at the request plus [`EmulatorConfig::control_latency`];
-//! - fault injection ([`Faults`]): unplug at a camera time, stall on the K-th request, and any
+//! - fault injection ([`Faults`]): unplug at a camera time, stall on the K-th request, lose
+//!   every N-th bulk transfer at the host, and any
 //!   firmware/logic version through [`EmulatorConfig`];
 //! - pacing ([`Pacing`]): camera time follows the host clock, or runs as fast as the consumer
 //!   takes data (lossless: the device waits for free buffers instead of dropping).
@@ -52,7 +53,7 @@ use crate::source::EventSource;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Pacing {
     /// Camera time advances with the host clock while the timestamp generator runs; a consumer
-    /// that falls behind makes the device drop events (counted in the MUX/DVS drop statistics).
+    /// that falls behind makes the device drop events (counted in the MUX DVS-drop statistic, as a full USB FIFO is on a real camera).
     #[default]
     RealTime,
     /// Camera time advances only while data is streaming, as fast as the consumer takes it; the
@@ -78,6 +79,11 @@ pub struct Faults {
     /// Stall the request with this index in the [`RequestLog`] (0-based, counting every
     /// request, clear-halt included).
     pub stall_request: Option<usize>,
+    /// Lose every N-th committed bulk transfer at the host, as when the consumer has no free
+    /// buffer: counted in the bulk stream's drop counters and reported to the consumer with the
+    /// next delivered transfer ([`crate::davis346::usb::BulkBuffer::lost_before`]). `None` or
+    /// `Some(0)`: never.
+    pub drop_transfer_every: Option<u64>,
 }
 
 /// Everything configurable about the emulated camera.

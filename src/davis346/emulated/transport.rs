@@ -51,7 +51,7 @@ impl EmulatedTransport {
             source,
             rx,
             config.pacing,
-            config.faults.unplug,
+            config.faults,
         );
         let handle = thread::Builder::new()
             .name("davis346-emulated".into())
@@ -169,9 +169,11 @@ impl EmulatedTransport {
     fn refresh_statistics(&mut self) {
         let dropped = self.shared.dvs_dropped.load(Ordering::Acquire);
         let events = self.shared.dvs_events.load(Ordering::Acquire);
+        // The emulated device loses events only where the USB FIFO is full, which the MUX
+        // counts; the DVS module's own FIFO never overflows here.
         for (m, p, v) in [
             (module::MUX, mux::STATISTICS_DVS_DROPPED, dropped),
-            (module::DVS, dvs::STATISTICS_EVENTS_DROPPED, dropped),
+            (module::DVS, dvs::STATISTICS_EVENTS_DROPPED, 0),
             (module::DVS, dvs::STATISTICS_EVENTS_COLUMN, events),
         ] {
             self.registers.set_statistic(m, p, (v >> 32) as u32);

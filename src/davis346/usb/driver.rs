@@ -25,7 +25,7 @@ use crate::davis346::config::{
     self, ConfigError, ConfigWrite, MAX_MULTI_PAYLOAD_BYTES, MAX_MULTI_RECORDS, dvs, module, mux,
     sysinfo,
 };
-use crate::davis346::wire::{DecodeStats, Decoder, DecoderConfig, ImuType, Sideband};
+use crate::davis346::wire::{DecodeStats, Decoder, DecoderConfig, ImuType, Sideband, StreamGap};
 use crate::events::Event;
 
 /// The sleeps of the §6.3 start sequence. The defaults are the specification's; shorten them
@@ -208,10 +208,11 @@ pub struct DeviceDrops {
     pub dvs_dropped: Option<u64>,
 }
 
-/// One received bulk transfer. Read its [`bytes`](Transfer::bytes), then
-/// [`decode`](Transfer::decode) it (or drop it); the buffer goes back to the ring on drop.
+/// One received bulk transfer. Read its [`bytes`](Transfer::bytes) and [`gap`](Transfer::gap),
+/// then [`decode`](Transfer::decode) it (or drop it); the buffer goes back to the ring on drop.
 pub struct Transfer<'a> {
     buf: Option<BulkBuffer>,
+    gap: Option<StreamGap>,
     rx: &'a mut BulkReceiver,
     decoder: &'a mut Decoder,
 }
@@ -222,9 +223,26 @@ impl Transfer<'_> {
         self.buf.as_ref().map_or(&[], |b| b.bytes())
     }
 
+    /// What the host lost just before this transfer (transfers it had no free buffer for),
+    /// with the arrival-time difference across the gap; `None` when nothing was lost.
+    pub fn gap(&self) -> Option<StreamGap> {
+        self.gap
+    }
+
+    /// When the transfer completed, µs on the transport's clock (see
+    /// [`BulkBuffer::arrival_us`]).
+    pub fn arrival_us(&self) -> u64 {
+        self.buf.as_ref().map_or(0, |b| b.arrival_us())
+    }
+
     /// Decodes the transfer with the driver's decoder (state carries across transfers): events
-    /// are appended to `events`, everything else to `side`. Returns the events appended.
+    /// are appended to `events`, everything else to `side`. Returns the events appended. After
+    /// a [`gap`](Transfer::gap) the decoder first resynchronises its time base
+    /// ([`Decoder::note_loss`]).
     pub fn decode(mut self, events: &mut Vec<Event>, side: &mut Sideband) -> usize {
+        if let Some(gap) = self.gap.take() {
+            self.decoder.note_loss(gap);
+        }
         match self.buf.take() {
             Some(buf) => {
                 let n = self.decoder.decode(buf.bytes(), events, side);
@@ -238,6 +256,15 @@ impl Transfer<'_> {
 
 impl Drop for Transfer<'_> {
     fn drop(&mut self) {
+        // A transfer dropped undecoded is a gap for the decoder too.
+        if let Some(buf) = self.buf.as_ref() {
+            let mut gap = self.gap.take().unwrap_or_default();
+            gap.transfers += 1;
+            gap.bytes += buf.bytes().len() as u64;
+            self.decoder.note_loss(gap);
+        } else if let Some(gap) = self.gap.take() {
+            self.decoder.note_loss(gap);
+        }
         if let Some(buf) = self.buf.take() {
             self.rx.recycle(buf);
         }
@@ -252,6 +279,8 @@ pub struct Driver<T: Transport> {
     biases: Option<BiasSet>,
     stream: Option<BulkReceiver>,
     decoder: Decoder,
+    /// Arrival time of the latest received transfer, µs (for the gap estimate after a loss).
+    last_arrival_us: u64,
     journal: Vec<BiasWritten>,
     /// Scratch for batched writes, allocated once.
     multi_writes: Vec<ConfigWrite>,
@@ -316,6 +345,7 @@ impl<T: Transport> Driver<T> {
             biases: None,
             stream: None,
             decoder,
+            last_arrival_us: 0,
             journal: Vec::with_capacity(if options.journal_bias_writes { 1024 } else { 0 }),
             multi_writes: Vec::with_capacity(MAX_MULTI_RECORDS),
             multi_payload: vec![0u8; MAX_MULTI_PAYLOAD_BYTES],
@@ -421,6 +451,7 @@ impl<T: Transport> Driver<T> {
         sleep(self.options.sleeps.drain);
         self.transport.clear_halt(self.options.bulk.endpoint)?;
         self.stream = Some(self.transport.start_bulk(&self.options.bulk)?);
+        self.last_arrival_us = 0;
         // From here a failure must take the transfers back down.
         let result = self.start_producing();
         if result.is_err() {
@@ -482,11 +513,20 @@ impl<T: Transport> Driver<T> {
     ) -> Result<Option<Transfer<'_>>, DriverError> {
         let rx = self.stream.as_mut().ok_or(DriverError::NotStreaming)?;
         match rx.recv(timeout) {
-            Ok(Some(buf)) => Ok(Some(Transfer {
-                buf: Some(buf),
-                rx,
-                decoder: &mut self.decoder,
-            })),
+            Ok(Some(buf)) => {
+                let arrival = buf.arrival_us();
+                let gap = buf.lost_before().map(|g| StreamGap {
+                    elapsed_us: Some(arrival.saturating_sub(self.last_arrival_us)),
+                    ..g
+                });
+                self.last_arrival_us = arrival;
+                Ok(Some(Transfer {
+                    buf: Some(buf),
+                    gap,
+                    rx,
+                    decoder: &mut self.decoder,
+                }))
+            }
             Ok(None) => Ok(None),
             Err(e) => Err(DriverError::StreamEnded(e)),
         }

@@ -8,6 +8,11 @@
 //! the consumer falls behind and no free buffer is left, the USB side drops that transfer and
 //! counts it ([`BulkStats::dropped_transfers`]) instead of waiting.
 //!
+//! No loss is silent to the consumer either: every delivered [`BulkBuffer`] carries the
+//! transfers and bytes lost since the previous delivered one ([`BulkBuffer::lost_before`]) and
+//! the time it completed ([`BulkBuffer::arrival_us`]), so the decoder can resynchronise its time
+//! base across the gap ([`crate::davis346::wire::Decoder::note_loss`]).
+//!
 //! The end of the stream (unplug, stall, transfer error, or a host stop) is published once through
 //! [`BulkSender::end`]; the consumer sees it as a typed [`UsbError`] after it has drained every
 //! buffer delivered before the end, so no data is lost at the tail.
@@ -16,6 +21,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::davis346::wire::StreamGap;
+
 use super::error::UsbError;
 use crate::recycle::{self, Drainer, Filler};
 
@@ -23,11 +30,14 @@ use crate::recycle::{self, Drainer, Filler};
 /// period (8 KiB at 12 M events/s ≈ 300 µs), long enough not to spin.
 pub const RECV_POLL_US: u64 = 100;
 
-/// One pre-allocated bulk buffer: the bytes of one USB transfer.
+/// One pre-allocated bulk buffer: the bytes of one USB transfer, with what was lost before it.
 #[derive(Debug)]
 pub struct BulkBuffer {
     data: Box<[u8]>,
     len: usize,
+    lost_transfers: u64,
+    lost_bytes: u64,
+    arrival_us: u64,
 }
 
 impl BulkBuffer {
@@ -36,7 +46,30 @@ impl BulkBuffer {
         Self {
             data: vec![0u8; capacity].into_boxed_slice(),
             len: 0,
+            lost_transfers: 0,
+            lost_bytes: 0,
+            arrival_us: 0,
         }
+    }
+
+    /// What the stream lost between the previous delivered buffer and this one (transfers the
+    /// consumer had no free buffer for, bytes cut from oversized transfers): `None` when nothing
+    /// was lost. `elapsed_us` is left `None`; the driver fills it in from arrival times.
+    #[inline]
+    pub fn lost_before(&self) -> Option<StreamGap> {
+        (self.lost_transfers > 0 || self.lost_bytes > 0).then_some(StreamGap {
+            transfers: self.lost_transfers,
+            bytes: self.lost_bytes,
+            elapsed_us: None,
+        })
+    }
+
+    /// When the transfer completed, µs on the sender's clock: host time since the stream was
+    /// created for a real camera, camera time for the emulated one. Only differences between
+    /// buffers of one stream mean anything.
+    #[inline]
+    pub fn arrival_us(&self) -> u64 {
+        self.arrival_us
     }
 
     /// The transfer's bytes.
@@ -76,8 +109,10 @@ pub struct BulkStats {
     pub dropped_bytes: u64,
 }
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Shared {
+    /// Start of the stream's host clock ([`BulkBuffer::arrival_us`]).
+    created: Instant,
     ended: AtomicBool,
     /// Written once when the stream ends; only touched off the steady-state path.
     end: Mutex<Option<UsbError>>,
@@ -103,6 +138,9 @@ impl Shared {
 pub struct BulkSender {
     ring: Filler<BulkBuffer>,
     shared: Arc<Shared>,
+    /// Losses not yet reported to the consumer (attached to the next delivered buffer).
+    pending_lost_transfers: u64,
+    pending_lost_bytes: u64,
 }
 
 /// The consumer side of a bulk stream.
@@ -116,11 +154,21 @@ pub struct BulkReceiver {
 pub fn bulk_channel(buffers: usize, transfer_bytes: usize) -> (BulkSender, BulkReceiver) {
     let buffer = || BulkBuffer::with_capacity(transfer_bytes.max(2));
     let (filler, drainer) = recycle::channel((0..buffers).map(|_| buffer()).collect(), buffer);
-    let shared = Arc::new(Shared::default());
+    let shared = Arc::new(Shared {
+        created: Instant::now(),
+        ended: AtomicBool::new(false),
+        end: Mutex::new(None),
+        delivered_transfers: AtomicU64::new(0),
+        delivered_bytes: AtomicU64::new(0),
+        dropped_transfers: AtomicU64::new(0),
+        dropped_bytes: AtomicU64::new(0),
+    });
     (
         BulkSender {
             ring: filler,
             shared: Arc::clone(&shared),
+            pending_lost_transfers: 0,
+            pending_lost_bytes: 0,
         },
         BulkReceiver {
             ring: drainer,
@@ -130,19 +178,28 @@ pub fn bulk_channel(buffers: usize, transfer_bytes: usize) -> (BulkSender, BulkR
 }
 
 impl BulkSender {
-    /// Delivers one completed transfer: copies `bytes` into a free buffer and publishes it.
-    /// Returns `false`, counting a drop, when the consumer has no free buffer left. Wait-free,
-    /// no allocation.
+    /// Delivers one completed transfer: copies `bytes` into a free buffer and publishes it,
+    /// stamped with the host time since the stream was created. Returns `false`, counting a
+    /// drop, when the consumer has no free buffer left. Wait-free, no allocation.
     #[inline]
     pub fn send(&mut self, bytes: &[u8]) -> bool {
+        let now = micros_since(self.shared.created);
+        self.send_at(bytes, now)
+    }
+
+    /// [`BulkSender::send`] with the completion time given, µs on the sender's own clock (the
+    /// emulated camera passes camera time, so that a consumer's loss recovery sees the times a
+    /// real-time host would).
+    #[inline]
+    pub fn send_at(&mut self, bytes: &[u8], arrival_us: u64) -> bool {
         let Some(mut buf) = self.ring.take_free() else {
-            self.count_drop(bytes.len());
+            self.count_drop(1, bytes.len());
             return false;
         };
         let lost = buf.fill_from(bytes);
-        if lost > 0 {
-            self.count_drop(lost);
-        }
+        buf.lost_transfers = core::mem::take(&mut self.pending_lost_transfers);
+        buf.lost_bytes = core::mem::take(&mut self.pending_lost_bytes);
+        buf.arrival_us = arrival_us;
         let len = buf.len;
         match self.ring.submit(buf) {
             Ok(()) => {
@@ -152,20 +209,35 @@ impl BulkSender {
                 self.shared
                     .delivered_bytes
                     .fetch_add(len as u64, Ordering::Relaxed);
+                if lost > 0 {
+                    // The cut tail was lost after this buffer: reported with the next one.
+                    self.count_drop(1, lost);
+                }
                 true
             }
             // Cannot happen (the ring holds every buffer); counted rather than lost silently.
-            Err(_) => {
-                self.count_drop(len);
+            Err(b) => {
+                self.pending_lost_transfers += b.lost_transfers;
+                self.pending_lost_bytes += b.lost_bytes;
+                self.count_drop(1, bytes.len());
                 false
             }
         }
     }
 
-    fn count_drop(&self, bytes: usize) {
+    /// Counts a completed transfer as lost without delivering it, as [`BulkSender::send`] does
+    /// when no buffer is free: for fault injection (the emulated camera's
+    /// [`crate::davis346::emulated::Faults::drop_transfer_every`]).
+    pub fn discard(&mut self, bytes: &[u8]) {
+        self.count_drop(1, bytes.len());
+    }
+
+    fn count_drop(&mut self, transfers: u64, bytes: usize) {
+        self.pending_lost_transfers += transfers;
+        self.pending_lost_bytes += bytes as u64;
         self.shared
             .dropped_transfers
-            .fetch_add(1, Ordering::Relaxed);
+            .fetch_add(transfers, Ordering::Relaxed);
         self.shared
             .dropped_bytes
             .fetch_add(bytes as u64, Ordering::Relaxed);
@@ -197,6 +269,12 @@ impl BulkSender {
     pub fn stats(&self) -> BulkStats {
         self.shared.stats()
     }
+}
+
+/// Whole µs since `t0`, saturating.
+#[inline]
+fn micros_since(t0: Instant) -> u64 {
+    u64::try_from(t0.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 
 impl Drop for BulkSender {
@@ -280,9 +358,40 @@ mod tests {
         assert_eq!(s.delivered_transfers, 3);
         assert_eq!(s.dropped_transfers, 2);
         assert_eq!(s.dropped_bytes, 2 + 2);
-        assert_eq!(rx.recv(Duration::ZERO).unwrap().unwrap().bytes(), &[4]);
-        assert_eq!(rx.recv(Duration::ZERO).unwrap().unwrap().bytes(), &[7; 8]);
+        let b = rx.recv(Duration::ZERO).unwrap().unwrap();
+        assert_eq!((b.bytes(), b.lost_before()), (&[4u8][..], None));
+        rx.recycle(b);
+        let b = rx.recv(Duration::ZERO).unwrap().unwrap();
+        assert_eq!(b.bytes(), &[7; 8]);
+        // The consumer learns of the dropped transfer with the next buffer it gets.
+        let gap = b.lost_before().unwrap();
+        assert_eq!((gap.transfers, gap.bytes), (1, 2));
         assert!(rx.recv(Duration::from_millis(1)).unwrap().is_none());
+        rx.recycle(b);
+        // The truncated tail of [7; 10] is reported with the buffer after it.
+        assert!(tx.send_at(&[8], 1234));
+        let b = rx.recv(Duration::ZERO).unwrap().unwrap();
+        let gap = b.lost_before().unwrap();
+        assert_eq!((gap.transfers, gap.bytes, b.arrival_us()), (1, 2, 1234));
+    }
+
+    #[test]
+    fn discarded_transfers_are_counted_and_reported_in_order() {
+        let (mut tx, mut rx) = bulk_channel(4, 8);
+        assert!(tx.send_at(&[1, 1], 10));
+        tx.discard(&[2, 2, 2, 2]);
+        tx.discard(&[3, 3]);
+        assert!(tx.send_at(&[4, 4], 40));
+        let a = rx.recv(Duration::ZERO).unwrap().unwrap();
+        assert_eq!((a.lost_before(), a.arrival_us()), (None, 10));
+        let b = rx.recv(Duration::ZERO).unwrap().unwrap();
+        let gap = b.lost_before().unwrap();
+        assert_eq!((gap.transfers, gap.bytes, b.arrival_us()), (2, 6, 40));
+        let s = rx.stats();
+        assert_eq!(
+            (s.delivered_transfers, s.dropped_transfers, s.dropped_bytes),
+            (2, 2, 6)
+        );
     }
 
     #[test]

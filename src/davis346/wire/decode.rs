@@ -23,6 +23,27 @@
 //! In both bases the [`SpecialKind::TimestampReset`] event carries the time just before the
 //! reset, which in monotonic time is also the new `epoch_us`.
 //!
+//! # Loss and resynchronisation
+//!
+//! The stream has no loss marker (protocol reference §5.7) and its time is cumulative: a lost
+//! transfer that held a wrap word would shift every later timestamp back by 32.768 ms for good,
+//! and X words at the start of the next transfer belong to a row word that was lost. A carrier
+//! that knows it lost data (the USB ring had no free buffer, a recording's gap record) says so
+//! with [`Decoder::note_loss`] before decoding the next transfer. The decoder then cuts open
+//! IMU/APS assemblies and **discards words until both time and row are certain again**:
+//!
+//! - time: at the first timestamp or wrap word, the number of whole 2^15 µs wraps is chosen so
+//!   that the time is nearest to the time before the gap plus [`StreamGap::elapsed_us`] (the
+//!   carrier's arrival-time difference) and never earlier than the time before the gap. Without
+//!   an elapsed time, the earliest such time is taken and the resynchronisation is counted as
+//!   uncertain ([`DecodeStats::resync_uncertain`]), as it is when the chosen time is more than
+//!   [`RESYNC_TOLERANCE_US`] from the estimate;
+//! - row: the next valid Y word.
+//!
+//! Until then X words are counted in [`DecodeStats::resync_discarded_events`] and every other
+//! word except Y in [`DecodeStats::resync_discarded_words`]; from then on decoding is exact again.
+//! A stream without gaps decodes exactly as before: none of this runs.
+//!
 //! # Addressing
 //!
 //! A Y word (code 1) sets the row for the X words (codes 2/3, polarity = code & 1) that follow.
@@ -47,6 +68,34 @@ use super::stats::DecodeStats;
 use super::words::{DATA_MASK, TIMESTAMP_MASK, WRAP_US, misc8, misc10, special_id};
 use crate::events::{Event, EventBatch, Polarity};
 use core::mem::MaybeUninit;
+
+/// Largest distance between the time a resynchronisation chooses and the arrival-time estimate
+/// that still counts as certain, µs: a quarter of the 2^15 µs wrap period, so the wrap chosen
+/// is unambiguous with a margin of as much again.
+pub const RESYNC_TOLERANCE_US: u64 = WRAP_US / 4;
+
+/// Data lost from the stream before the next transfer (see [`Decoder::note_loss`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct StreamGap {
+    /// Transfers lost.
+    pub transfers: u64,
+    /// Bytes lost.
+    pub bytes: u64,
+    /// Time from the arrival of the last transfer decoded before the gap to the arrival of the
+    /// first one after it, µs (host or camera clock); `None` when unknown.
+    pub elapsed_us: Option<u64>,
+}
+
+/// A resynchronisation in progress.
+#[derive(Debug, Clone, Copy)]
+struct Resync {
+    /// Device time before the gap, µs.
+    before_us: u64,
+    /// Device time the gap's elapsed time points to, µs.
+    estimate_us: Option<u64>,
+    time_known: bool,
+    row_known: bool,
+}
 
 /// Everything a transfer yields besides polarity events. Reuse one across transfers (`clear`).
 #[derive(Debug, Clone, Default)]
@@ -107,6 +156,7 @@ pub struct Decoder {
     imu: ImuAssembler,
     aps: ApsAssembler,
     stats: DecodeStats,
+    resync: Option<Resync>,
 }
 
 impl Default for Decoder {
@@ -128,7 +178,42 @@ impl Decoder {
             imu: ImuAssembler::default(),
             aps: ApsAssembler::default(),
             stats: DecodeStats::default(),
+            resync: None,
         }
+    }
+
+    /// Tells the decoder that `gap` was lost from the stream just before the next transfer:
+    /// open IMU samples and APS frames are dropped (counted), and the next words are decoded in
+    /// resynchronisation mode (module documentation, "Loss and resynchronisation"). Several
+    /// gaps before a transfer add up; the time estimate uses the latest elapsed time, counted
+    /// from the time before the first gap.
+    pub fn note_loss(&mut self, gap: StreamGap) {
+        self.stats.gaps += 1;
+        self.stats.lost_transfers = self.stats.lost_transfers.saturating_add(gap.transfers);
+        self.stats.lost_bytes = self.stats.lost_bytes.saturating_add(gap.bytes);
+        self.imu.reset(&mut self.stats);
+        self.aps.reset(&mut self.stats);
+        let before_us = match self.resync {
+            Some(r) if !r.time_known => r.before_us,
+            _ => self.device_us,
+        };
+        let estimate_us = match (self.resync, gap.elapsed_us) {
+            (Some(r), Some(e)) if !r.time_known => {
+                Some(r.estimate_us.unwrap_or(before_us).saturating_add(e))
+            }
+            (_, e) => e.map(|e| before_us.saturating_add(e)),
+        };
+        self.resync = Some(Resync {
+            before_us,
+            estimate_us,
+            time_known: false,
+            row_known: false,
+        });
+    }
+
+    /// True while the decoder is discarding words after a gap (time or row not yet certain).
+    pub fn is_resynchronising(&self) -> bool {
+        self.resync.is_some()
     }
 
     /// The configuration in use.
@@ -182,8 +267,12 @@ impl Decoder {
     ) -> usize {
         self.stats.transfers += 1;
         self.stats.bytes += transfer.len() as u64;
-        let (words, odd) = transfer.split_at(transfer.len() & !1);
+        let (mut words, odd) = transfer.split_at(transfer.len() & !1);
         self.stats.odd_bytes += odd.len() as u64;
+        if self.resync.is_some() {
+            let used = self.resync_prefix(words, side);
+            words = words.get(used..).unwrap_or(&[]);
+        }
         if self.config.dvs_invert_xy {
             self.decode_words::<true>(words, events, side)
         } else {
@@ -367,6 +456,98 @@ impl Decoder {
         }
     }
 
+    /// Decodes words in resynchronisation mode until time and row are certain (or the words
+    /// run out); returns the bytes consumed. Only runs after [`Decoder::note_loss`].
+    #[inline(never)]
+    fn resync_prefix(&mut self, words: &[u8], side: &mut Sideband) -> usize {
+        let epoch = self.epoch_us;
+        let mut r = Regs {
+            epoch,
+            base: epoch.wrapping_add(self.wrap_add_us),
+            now: epoch.wrapping_add(self.device_us),
+            last_y: self.last_y,
+            written: 0,
+            on: 0,
+            slow_words: 0,
+            ts_words: 0,
+            regressions: 0,
+            invalid_y: 0,
+        };
+        let mut used = 0;
+        for pair in words.chunks_exact(2) {
+            let Some(mut rs) = self.resync else {
+                break;
+            };
+            used += 2;
+            let w = u16::from_le_bytes([pair[0], pair[1]]);
+            if w & 0xE000 == 0x2000 {
+                // An X word whose time or row is not certain.
+                self.stats.resync_discarded_words += 1;
+                self.stats.resync_discarded_events += 1;
+                continue;
+            }
+            let code = w >> 12;
+            if code == 1 {
+                let data = w & DATA_MASK;
+                if data < self.config.dvs_size_y {
+                    r.last_y = data;
+                    rs.row_known = true;
+                } else {
+                    r.invalid_y += 1;
+                }
+            } else if !rs.time_known {
+                if w & 0x8000 != 0 {
+                    self.resolve_time(&mut rs, &mut r, (w & TIMESTAMP_MASK) as u64);
+                    r.ts_words += 1;
+                } else if code == 7 {
+                    self.resolve_time(&mut rs, &mut r, 0);
+                    self.stats.wraps += 1;
+                } else if code == 0 && w & DATA_MASK == special_id::TIMESTAMP_RESET {
+                    // Device time restarts at 0: certain from here on. Monotonic output time
+                    // continues from the best estimate of the time reached.
+                    let t = rs.estimate_us.unwrap_or(rs.before_us).max(rs.before_us);
+                    r.now = epoch.wrapping_add(t);
+                    self.timestamp_reset(&mut r, side);
+                    rs.time_known = true;
+                } else {
+                    self.stats.resync_discarded_words += 1;
+                }
+            } else {
+                // Time is certain: everything but X words decodes as usual.
+                self.step::<false>(w, &mut r, &mut [], side);
+            }
+            self.resync = (!(rs.time_known && rs.row_known)).then_some(rs);
+        }
+        self.epoch_us = r.epoch;
+        self.wrap_add_us = r.base.wrapping_sub(r.epoch);
+        self.device_us = r.now.wrapping_sub(r.epoch);
+        self.last_y = r.last_y;
+        self.stats.timestamp_words += r.ts_words;
+        self.stats.time_regressions += r.regressions;
+        self.stats.invalid_y += r.invalid_y;
+        used
+    }
+
+    /// Chooses the device time of the first timestamp (low 15 bits `low`) or wrap word (`low` =
+    /// 0) after a gap: whole wraps nearest the estimate, never before the time before the gap.
+    fn resolve_time(&mut self, rs: &mut Resync, r: &mut Regs, low: u64) {
+        let target = rs.estimate_us.unwrap_or(rs.before_us).max(rs.before_us);
+        let wraps = (target.saturating_sub(low) + WRAP_US / 2) / WRAP_US;
+        let mut t = wraps.saturating_mul(WRAP_US).saturating_add(low);
+        while t < rs.before_us {
+            t = t.saturating_add(WRAP_US);
+        }
+        let certain = rs
+            .estimate_us
+            .is_some_and(|e| t.abs_diff(e) <= RESYNC_TOLERANCE_US);
+        if !certain {
+            self.stats.resync_uncertain += 1;
+        }
+        r.base = r.epoch.wrapping_add(t.saturating_sub(low));
+        r.now = r.epoch.wrapping_add(t);
+        rs.time_known = true;
+    }
+
     /// Special 1: report it at the time before the reset, cut open IMU/APS assemblies, restart
     /// device time at 0 (output time continues from here in [`TimeBase::Monotonic`]).
     #[inline(never)]
@@ -447,5 +628,142 @@ impl Decoder {
             }
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::davis346::wire::Encoder;
+    use std::collections::HashSet;
+
+    /// A stream over `span_us` µs (several wraps): one event every `step_us`, rows changing,
+    /// encoded and cut into transfers each committed at a known camera time (its last event's).
+    fn stream(span_us: u64, step_us: u64) -> (Vec<Event>, Vec<(Vec<u8>, u64)>) {
+        let events: Vec<Event> = (0..span_us / step_us)
+            .map(|i| {
+                let t = 5 + i * step_us;
+                Event::new(
+                    t,
+                    (i % 346) as u16,
+                    ((i / 7) % 260) as u16,
+                    Polarity::from_bit((i & 1) as u8),
+                )
+            })
+            .collect();
+        let mut enc = Encoder::default();
+        let mut transfers = Vec::new();
+        for chunk in events.chunks(97) {
+            let mut bytes = Vec::new();
+            enc.encode_events(chunk, &mut bytes).unwrap();
+            transfers.push((bytes, chunk.last().unwrap().t_us));
+        }
+        (events, transfers)
+    }
+
+    /// Decodes `transfers`, skipping those whose index satisfies `lost`, telling the decoder of
+    /// each gap with the arrival-time difference when `with_elapsed`.
+    fn decode_with_losses(
+        transfers: &[(Vec<u8>, u64)],
+        lost: impl Fn(usize) -> bool,
+        with_elapsed: bool,
+    ) -> (Vec<Event>, DecodeStats) {
+        let mut d = Decoder::default();
+        let (mut out, mut side) = (Vec::new(), Sideband::default());
+        let (mut gap, mut last_arrival) = (StreamGap::default(), 0);
+        for (i, (bytes, arrival)) in transfers.iter().enumerate() {
+            if lost(i) {
+                gap.transfers += 1;
+                gap.bytes += bytes.len() as u64;
+                continue;
+            }
+            if gap.transfers > 0 {
+                gap.elapsed_us = with_elapsed.then_some(arrival - last_arrival);
+                d.note_loss(core::mem::take(&mut gap));
+            }
+            last_arrival = *arrival;
+            d.decode(bytes, &mut out, &mut side);
+        }
+        (out, *d.stats())
+    }
+
+    #[test]
+    fn without_a_loss_notice_a_lost_wrap_shifts_time_for_good() {
+        let (truth, transfers) = stream(200_000, 40);
+        // Find a transfer holding a wrap word and lose it without telling the decoder.
+        let mut probe = Decoder::default();
+        let (mut sink, mut side) = (Vec::new(), Sideband::default());
+        let with_wrap = transfers
+            .iter()
+            .position(|(b, _)| {
+                let before = probe.stats().wraps;
+                probe.decode(b, &mut sink, &mut side);
+                probe.stats().wraps > before
+            })
+            .unwrap();
+        let mut d = Decoder::default();
+        let mut out = Vec::new();
+        for (i, (b, _)) in transfers.iter().enumerate() {
+            if i != with_wrap {
+                d.decode(b, &mut out, &mut side);
+            }
+        }
+        let truth: HashSet<_> = truth.iter().map(|e| (e.t_us, e.x, e.y)).collect();
+        let wrong = out
+            .iter()
+            .filter(|e| !truth.contains(&(e.t_us, e.x, e.y)))
+            .count();
+        assert!(wrong > out.len() / 2, "{wrong} of {} wrong", out.len());
+    }
+
+    #[test]
+    fn after_a_noted_loss_every_event_matches_ground_truth() {
+        let (truth, transfers) = stream(400_000, 40);
+        let truth_set: HashSet<Event> = truth.iter().copied().collect();
+        // Lose every 5th transfer, and a run of 12 (≈ 47 ms, more than a wrap) in the middle.
+        // (The last transfer is kept: a loss is reported with the next delivered transfer.)
+        let n = transfers.len();
+        let lost = |i: usize| i + 1 < n && (i % 5 == 3 || (40..52).contains(&i));
+        let (out, stats) = decode_with_losses(&transfers, lost, true);
+        assert!(
+            out.iter().all(|e| truth_set.contains(e)),
+            "an event off ground truth"
+        );
+        assert!(out.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+        let lost_transfers = (0..transfers.len()).filter(|&i| lost(i)).count() as u64;
+        assert_eq!(stats.lost_transfers, lost_transfers);
+        assert_eq!(stats.resync_uncertain, 0);
+        // What was delivered is decoded, less what the resynchronisation had to discard.
+        let delivered: u64 = (0..transfers.len())
+            .filter(|&i| !lost(i))
+            .map(|i| truth.chunks(97).nth(i).map_or(0, |c| c.len() as u64))
+            .sum();
+        assert_eq!(stats.events + stats.resync_discarded_events, delivered);
+        assert!(stats.resync_discarded_events > 0);
+    }
+
+    #[test]
+    fn without_elapsed_time_the_resync_is_counted_uncertain_and_stays_monotonic() {
+        let (_, transfers) = stream(200_000, 40);
+        let (out, stats) = decode_with_losses(&transfers, |i| i % 9 == 4, false);
+        assert!(stats.gaps > 0);
+        assert_eq!(stats.resync_uncertain, stats.gaps);
+        assert!(out.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+    }
+
+    #[test]
+    fn hostile_gaps_never_panic() {
+        let (_, transfers) = stream(100_000, 40);
+        let mut d = Decoder::default();
+        let (mut out, mut side) = (Vec::new(), Sideband::default());
+        for (i, (b, _)) in transfers.iter().enumerate() {
+            d.note_loss(StreamGap {
+                transfers: u64::MAX,
+                bytes: u64::MAX,
+                elapsed_us: Some(if i % 2 == 0 { u64::MAX } else { 0 }),
+            });
+            d.decode(b, &mut out, &mut side);
+        }
+        assert!(d.stats().gaps > 0);
     }
 }

@@ -36,7 +36,7 @@ pub mod words;
 
 pub use aps::{ApsFrame, ApsRoi, pixel_value};
 pub use config::{DecoderConfig, ImuType, TimeBase};
-pub use decode::{Decoder, Sideband};
+pub use decode::{Decoder, RESYNC_TOLERANCE_US, Sideband, StreamGap};
 pub use encode::Encoder;
 pub use error::WireError;
 pub use imu::{

@@ -50,6 +50,22 @@ pub struct DecodeStats {
     /// IMU/APS words that arrived outside a started IMU sample or APS frame (at stream start or
     /// after a reset, until the next start event), ignored.
     pub orphan_words: u64,
+    /// Losses before the decoder reported with [`super::Decoder::note_loss`] (one per gap in
+    /// the stream, however many transfers it spans).
+    pub gaps: u64,
+    /// Transfers lost in those gaps.
+    pub lost_transfers: u64,
+    /// Bytes lost in those gaps.
+    pub lost_bytes: u64,
+    /// Words discarded while resynchronising after a gap (their time or row was unknown);
+    /// X words among them would have been events.
+    pub resync_discarded_words: u64,
+    /// Of those, X (event) words.
+    pub resync_discarded_events: u64,
+    /// Resynchronisations whose time base was guessed rather than known: no arrival time was
+    /// given, or the first timestamp after the gap lay more than
+    /// [`super::RESYNC_TOLERANCE_US`] from the arrival-time estimate.
+    pub resync_uncertain: u64,
 }
 
 impl DecodeStats {
@@ -64,6 +80,7 @@ impl DecodeStats {
             + self.aps_frames_dropped
             + self.aps_samples_ignored
             + self.orphan_words
+            + self.resync_discarded_words
     }
 }
 
@@ -75,7 +92,8 @@ impl core::fmt::Display for DecodeStats {
             "transfers={} bytes={} events={} on={} off={} specials={} imu_samples={} aps_frames={} \
              timestamp_words={} wraps={} resets={} time_regressions={} invalid_x={} invalid_y={} \
              odd_bytes={} unknown_specials={} unknown_misc={} imu_dropped={} aps_frames_dropped={} \
-             aps_samples_ignored={} orphan_words={}",
+             aps_samples_ignored={} orphan_words={} gaps={} lost_transfers={} lost_bytes={} \
+             resync_discarded_words={} resync_discarded_events={} resync_uncertain={}",
             self.transfers,
             self.bytes,
             self.events,
@@ -97,6 +115,12 @@ impl core::fmt::Display for DecodeStats {
             self.aps_frames_dropped,
             self.aps_samples_ignored,
             self.orphan_words,
+            self.gaps,
+            self.lost_transfers,
+            self.lost_bytes,
+            self.resync_discarded_words,
+            self.resync_discarded_events,
+            self.resync_uncertain,
         )
     }
 }

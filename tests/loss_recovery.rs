@@ -1,0 +1,113 @@
+//! Losses between the camera and the decoder, injected in the emulated DAVIS346 and checked
+//! against the emulator's ground truth: every lost transfer is counted, and after each loss the
+//! decoder resynchronises so that every event it emits has exactly the time, address and
+//! polarity the camera produced.
+
+use std::collections::HashSet;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use fastslow::davis346::bias::BiasAddress;
+use fastslow::davis346::emulated::{
+    EmulatorConfig, Faults, Pacing, SyntheticConfig, SyntheticSource, emulate,
+};
+use fastslow::davis346::usb::{Driver, DriverOptions, StartSleeps};
+use fastslow::davis346::wire::Sideband;
+use fastslow::events::Event;
+use fastslow::source::EventSource;
+
+/// Wraps a source and records everything it produced: the ground truth.
+pub struct Tee {
+    inner: SyntheticSource,
+    events: Arc<Mutex<Vec<Event>>>,
+}
+
+impl EventSource for Tee {
+    fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool {
+        let start = out.len();
+        let more = self.inner.produce(until_us, out);
+        self.events.lock().unwrap().extend_from_slice(&out[start..]);
+        more
+    }
+    fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
+        self.inner.apply_bias(t_us, bias, word);
+    }
+}
+
+fn tee(rate_hz: u64) -> (Box<Tee>, Arc<Mutex<Vec<Event>>>) {
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let src = Tee {
+        inner: SyntheticSource::new(SyntheticConfig {
+            rate_hz,
+            ..Default::default()
+        }),
+        events: Arc::clone(&events),
+    };
+    (Box::new(src), events)
+}
+
+fn lossy(every: u64) -> EmulatorConfig {
+    EmulatorConfig {
+        pacing: Pacing::AsFastAsPossible,
+        faults: Faults {
+            drop_transfer_every: Some(every),
+            ..Faults::default()
+        },
+        ..EmulatorConfig::default()
+    }
+}
+
+#[test]
+fn injected_host_losses_are_counted_and_time_matches_ground_truth_after_resync() {
+    // 300 k events/s: an 8 KiB transfer spans a few ms, so over 2 s of camera time many of the
+    // lost transfers hold a timestamp wrap.
+    let (source, truth) = tee(300_000);
+    let (transport, _handle) = emulate(lossy(7), source);
+    let options = DriverOptions {
+        sleeps: StartSleeps::NONE,
+        ..DriverOptions::default()
+    };
+    let mut driver = Driver::open(transport, options).unwrap();
+    driver.send_default_config().unwrap();
+    driver.start().unwrap();
+    let (mut events, mut side) = (Vec::new(), Sideband::default());
+    let (mut gaps, mut gap_transfers) = (0u64, 0u64);
+    while driver.device_time_us() < 2_000_000 {
+        let Some(t) = driver.next_transfer(Duration::from_secs(5)).unwrap() else {
+            panic!("no transfer within 5 s");
+        };
+        if let Some(g) = t.gap() {
+            gaps += 1;
+            gap_transfers += g.transfers;
+            assert!(g.elapsed_us.is_some());
+        }
+        t.decode(&mut events, &mut side);
+    }
+    let host = driver.bulk_stats().unwrap();
+    driver.stop().unwrap();
+    let stats = *driver.decode_stats();
+    assert!(gaps > 50, "{gaps} gaps");
+    assert_eq!(stats.gaps, gaps);
+    assert_eq!(stats.lost_transfers, gap_transfers);
+    // Every lost transfer was counted by the host ring (more than were reported: the camera
+    // ran on ahead of the reader, into the ring, and lost some of those transfers too).
+    assert!(host.dropped_transfers >= gap_transfers, "{host:?}");
+    let ratio =
+        host.dropped_transfers as f64 / (host.dropped_transfers + host.delivered_transfers) as f64;
+    assert!((ratio - 1.0 / 7.0).abs() < 0.01, "{host:?}");
+    assert_eq!(stats.resync_uncertain, 0, "{stats}");
+    let truth: HashSet<Event> = truth.lock().unwrap().iter().copied().collect();
+    let off = events.iter().filter(|e| !truth.contains(e)).count();
+    assert_eq!(off, 0, "{off} of {} events off ground truth", events.len());
+    assert!(events.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+    // The wraps lost with the transfers did not pull time back: the last event is near the end.
+    let last = events.last().unwrap().t_us;
+    assert!(last > 1_990_000, "last event at {last} µs");
+    // About one in seven transfers lost, a little more discarded while resynchronising.
+    let decoded = stats.events as f64;
+    let produced = truth.len() as f64;
+    assert!(
+        decoded > 0.75 * produced && decoded < 0.9 * produced,
+        "{decoded} of {produced}"
+    );
+}
