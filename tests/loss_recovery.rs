@@ -11,9 +11,10 @@ use fastslow::davis346::bias::BiasAddress;
 use fastslow::davis346::emulated::{
     EmulatorConfig, Faults, Pacing, SyntheticConfig, SyntheticSource, emulate,
 };
-use fastslow::davis346::usb::{Driver, DriverOptions, StartSleeps};
+use fastslow::davis346::usb::{BulkConfig, Driver, DriverOptions, StartSleeps};
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
+use fastslow::runtime::{Pipeline, Placements};
 use fastslow::source::EventSource;
 
 /// Wraps a source and records everything it produced: the ground truth.
@@ -110,4 +111,106 @@ fn injected_host_losses_are_counted_and_time_matches_ground_truth_after_resync()
         decoded > 0.75 * produced && decoded < 0.9 * produced,
         "{decoded} of {produced}"
     );
+}
+
+#[test]
+fn host_losses_reach_the_embedder_mark_windows_undercounted_and_frames_incomplete() {
+    // Real-time pacing: every 7th 1 ms transfer is lost, so every 300 ms window and every 66 ms
+    // frame loses some of its events.
+    let config = EmulatorConfig {
+        pacing: Pacing::RealTime,
+        ..lossy(7)
+    };
+    let mut p = Pipeline::builder()
+        .emulated(config, tee(1_000_000).0)
+        .placements(Placements::unpinned())
+        .start()
+        .unwrap();
+    let (mut results, mut incomplete) = (0, 0);
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_millis(1500) {
+        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
+            results += 1;
+            incomplete += m.incomplete as u64;
+        }
+    }
+    let live = p.stats();
+    assert!(live.host_dropped_transfers > 0, "readable live: {live:?}");
+    let s = p.shutdown().unwrap().stats;
+    assert!(s.lost_any());
+    assert!(
+        s.host_dropped_transfers > 50 && s.host_dropped_bytes > 0,
+        "{s:?}"
+    );
+    assert!(s.decoder_resyncs > 50, "{s:?}");
+    assert_eq!(s.decoder_uncertain_resyncs, 0, "{s:?}");
+    assert!(s.windows >= 3, "{s:?}");
+    assert_eq!(s.undercounted_windows, s.windows, "{s:?}");
+    assert!(
+        s.incomplete_frames > 0 && s.incomplete_frames <= s.frames,
+        "{s:?}"
+    );
+    assert!(
+        results > 0 && incomplete == results,
+        "{incomplete} of {results} flagged"
+    );
+    assert_eq!(
+        s.controller_dropped_events + s.matcher_dropped_events,
+        0,
+        "{s:?}"
+    );
+}
+
+#[test]
+fn a_lossless_run_reports_no_loss() {
+    let mut p = Pipeline::builder()
+        .emulated(EmulatorConfig::default(), tee(1_000_000).0)
+        .placements(Placements::unpinned())
+        .start()
+        .unwrap();
+    let mut flagged = 0;
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_millis(1000) {
+        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
+            flagged += m.incomplete as u64;
+        }
+    }
+    let s = p.shutdown().unwrap().stats;
+    assert!(!s.lost_any(), "{s:?}");
+    assert!(s.device_stats_reads >= 2, "{s:?}");
+    assert_eq!(
+        (s.undercounted_windows, s.incomplete_frames, flagged),
+        (0, 0, 0),
+        "{s:?}"
+    );
+}
+
+#[test]
+fn device_fifo_overflow_is_read_from_the_camera_and_undercounts_windows() {
+    // A ring of four 4 KiB buffers holds ≈ 1 ms at 4 M events/s: while ingest reads the
+    // camera's statistics (nine control transfers of 250 µs) the camera's FIFO overflows.
+    let (transport, handle) = emulate(EmulatorConfig::default(), tee(4_000_000).0);
+    let options = DriverOptions {
+        sleeps: StartSleeps::NONE,
+        bulk: BulkConfig {
+            transfers: 4,
+            transfer_bytes: 4096,
+            ring_buffers: 4,
+            ..BulkConfig::default()
+        },
+        ..DriverOptions::default()
+    };
+    let p = Pipeline::builder()
+        .transport(Box::new(transport), options)
+        .placements(Placements::unpinned())
+        .device_drops_period(Some(Duration::from_millis(20)))
+        .start()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1200));
+    let s = p.shutdown().unwrap().stats;
+    assert!(handle.dvs_dropped() > 0, "the emulated FIFO overflowed");
+    assert!(s.device_dropped_events > 0, "{s:?}");
+    assert!(s.device_dropped_events <= handle.dvs_dropped(), "{s:?}");
+    assert!(s.lost_any());
+    assert!(s.undercounted_windows > 0, "{s:?}");
 }

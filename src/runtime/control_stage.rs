@@ -3,8 +3,10 @@
 //! wait-free queue.
 //!
 //! The loop keeps the controller's view of the device's bias words, updated when a write is
-//! queued. Events the ingest thread had to drop for this stage are added to the open window with
-//! [`ControlLoop::note_dropped`], so the controller sees the window as undercounted.
+//! queued. Events lost before this stage — dropped by the ingest thread for this stage's queue,
+//! or lost upstream (the camera's FIFO, the host's USB ring, the decoder) — are added to the
+//! open window with [`ControlLoop::note_dropped`], so the controller sees the window as
+//! undercounted.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -112,8 +114,12 @@ impl ControlStage {
                 continue;
             };
             h.queue_wait.record_us(micros(batch.decoded_at.elapsed()));
-            if batch.dropped_before > 0 {
-                lp.note_dropped(batch.dropped_before);
+            if batch.follows_loss() {
+                lp.note_dropped(
+                    batch
+                        .dropped_before
+                        .saturating_add(batch.upstream_lost_before),
+                );
             }
             lp.push(batch.events.as_slice(), host_us(batch.decoded_at), |d| {
                 windows += 1;

@@ -6,6 +6,13 @@
 //! (grown by the first query), and in build mode the database and its frame-time list
 //! (reserved for [`MatcherSettings::max_references`]; past that, frames are counted as rejected
 //! instead of growing the database on the real-time path).
+//!
+//! A batch that follows a loss ([`super::pool::Batch::follows_loss`]: events dropped for this
+//! queue, or lost upstream in the camera, the USB ring or the decoder) marks the camera-time
+//! span between the last event before it and its first event as lost. Every frame overlapping
+//! such a span is still described and matched, and its result is **flagged**
+//! ([`MatchResult::incomplete`], counted in
+//! [`crate::runtime::PipelineStats::incomplete_frames`]); it is not skipped.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -129,6 +136,11 @@ struct Work {
     error: Option<PipelineError>,
     queries: Database,
     query_times_us: Vec<u64>,
+    /// Camera time of the last event pushed, µs.
+    last_t_us: u64,
+    /// Camera-time span `[from, to]` (µs) in which events were lost and no frame after it has
+    /// closed yet.
+    loss: Option<(u64, u64)>,
 }
 
 impl MatchStage {
@@ -173,6 +185,8 @@ impl MatchStage {
             error: None,
             queries,
             query_times_us,
+            last_t_us: 0,
+            loss: None,
         };
         self.ready.store(true, Ordering::Release);
         let mut steady = false;
@@ -194,6 +208,18 @@ impl MatchStage {
                 continue;
             };
             w.decoded_at = batch.decoded_at;
+            if batch.follows_loss() {
+                let to = batch
+                    .events
+                    .as_slice()
+                    .first()
+                    .map_or(w.last_t_us, |e| e.t_us);
+                let from = w.loss.map_or(w.last_t_us, |(f, _)| f.min(w.last_t_us));
+                w.loss = Some((from, to.max(from)));
+            }
+            if let Some(e) = batch.events.as_slice().last() {
+                w.last_t_us = e.t_us;
+            }
             let Work {
                 places,
                 frames_done,
@@ -201,6 +227,8 @@ impl MatchStage {
                 error,
                 queries,
                 query_times_us,
+                loss,
+                ..
             } = &mut w;
             let mut out = Outputs {
                 stage: &mut self,
@@ -209,6 +237,7 @@ impl MatchStage {
                 decoded_at: *decoded_at,
                 frames_done,
                 error,
+                loss,
                 h: &mut h,
             };
             let pushed = places.push_events(batch.events.as_slice(), |p| out.on_place(p));
@@ -253,6 +282,7 @@ struct Outputs<'a> {
     decoded_at: Instant,
     frames_done: &'a mut u64,
     error: &'a mut Option<PipelineError>,
+    loss: &'a mut Option<(u64, u64)>,
     h: &'a mut MatcherHistograms,
 }
 
@@ -265,11 +295,27 @@ impl Outputs<'_> {
         self.h
             .decode_to_frame_close
             .record_us(micros(closed_at.saturating_duration_since(self.decoded_at)));
+        let start = p.frame.start_us;
+        let end = start.saturating_add(p.frame.window_us);
+        let incomplete = match *self.loss {
+            Some((from, to)) => {
+                if start > to {
+                    // This frame and every later one begin after the lost span.
+                    *self.loss = None;
+                }
+                end > from && start <= to
+            }
+            None => false,
+        };
+        if incomplete {
+            Counters::add(&c.incomplete_frames, 1);
+        }
         if self.error.is_some() {
             Counters::add(&c.frames_rejected, 1);
             return;
         }
         let mut result = MatchResult {
+            incomplete,
             frame_start_us: p.frame.start_us,
             frame_events: p.frame.events,
             closed_at,

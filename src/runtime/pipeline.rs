@@ -51,7 +51,7 @@ use crate::vpr::database::Database;
 
 use super::SteadyHook;
 use super::control_stage::{ControlStage, ControllerHistograms};
-use super::ingest::{Ingest, IngestHistograms};
+use super::ingest::{DEVICE_DROPS_PERIOD, Ingest, IngestHistograms};
 use super::match_stage::{
     MatchCallback, MatchStage, MatcherHistograms, MatcherMode, MatcherOutput, MatcherSettings,
 };
@@ -124,6 +124,7 @@ pub struct PipelineBuilder {
     callback: Option<MatchCallback>,
     hook: Option<SteadyHook>,
     warmup: Duration,
+    device_drops_period: Option<Duration>,
 }
 
 /// Per-path latency histograms of a run (µs, queue depths in batches).
@@ -190,6 +191,7 @@ impl Default for PipelineBuilder {
             callback: None,
             hook: None,
             warmup: Duration::from_millis(500),
+            device_drops_period: Some(DEVICE_DROPS_PERIOD),
         }
     }
 }
@@ -280,6 +282,13 @@ impl PipelineBuilder {
     pub fn queues(mut self, batch_events: usize, batches: usize) -> Self {
         self.batch_events = batch_events.max(64);
         self.batches = batches.max(2);
+        self
+    }
+
+    /// How often the camera's own drop statistics are read (default [`DEVICE_DROPS_PERIOD`]);
+    /// `None` never reads them, so [`PipelineStats::device_dropped_events`] stays 0.
+    pub fn device_drops_period(mut self, period: Option<Duration>) -> Self {
+        self.device_drops_period = period.filter(|p| !p.is_zero());
         self
     }
 
@@ -380,6 +389,7 @@ impl PipelineBuilder {
             hook: self.hook.clone(),
             warmup: self.warmup,
             scratch_events,
+            device_drops_period: self.device_drops_period,
         };
         let control = ControlStage {
             controller,

@@ -20,12 +20,24 @@ pub struct Batch {
     pub decoded_at: Instant,
     /// Events this consumer lost to backpressure since the previous delivered batch.
     pub dropped_before: u64,
+    /// Events lost before ingest could hand them on (the camera's FIFO, the host's USB ring,
+    /// the decoder), since the previous delivered batch. For raw transfers lost whole the count
+    /// is an upper bound: one event per lost 16-bit word.
+    pub upstream_lost_before: u64,
+}
+
+impl Batch {
+    /// True when events were lost just before this batch, anywhere upstream of the consumer.
+    pub fn follows_loss(&self) -> bool {
+        self.dropped_before > 0 || self.upstream_lost_before > 0
+    }
 }
 
 /// The ingest side of a consumer's pair of rings.
 pub struct BatchSender {
     ring: Filler<Batch>,
     pending_dropped: u64,
+    pending_upstream: u64,
     dropped_events: u64,
     dropped_batches: u64,
 }
@@ -42,12 +54,14 @@ pub fn batch_channel(batches: usize, batch_events: usize) -> (BatchSender, Batch
         events: EventBatch::with_capacity(batch_events),
         decoded_at: now,
         dropped_before: 0,
+        upstream_lost_before: 0,
     };
     let (filler, drainer) = recycle::channel((0..batches).map(|_| batch()).collect(), batch);
     (
         BatchSender {
             ring: filler,
             pending_dropped: 0,
+            pending_upstream: 0,
             dropped_events: 0,
             dropped_batches: 0,
         },
@@ -74,16 +88,24 @@ impl BatchSender {
             events = tail;
             batch.decoded_at = decoded_at;
             batch.dropped_before = core::mem::take(&mut self.pending_dropped);
+            batch.upstream_lost_before = core::mem::take(&mut self.pending_upstream);
             if let Err(b) = self.ring.submit(batch) {
                 // Unreachable while every batch is in one of the two rings; kept lossless anyway.
                 dropped += b.events.len() as u64;
                 self.pending_dropped += b.dropped_before;
+                self.pending_upstream += b.upstream_lost_before;
                 drop(b);
             }
         }
         self.pending_dropped += dropped;
         self.dropped_events += dropped;
         dropped
+    }
+
+    /// Records `events` lost upstream of this queue (camera, USB ring, decoder); the count is
+    /// attached to the next batch that is sent ([`Batch::upstream_lost_before`]).
+    pub fn note_upstream_loss(&mut self, events: u64) {
+        self.pending_upstream = self.pending_upstream.saturating_add(events);
     }
 
     /// Events dropped because the consumer had no free batch, since creation.
@@ -160,6 +182,25 @@ mod tests {
         assert_eq!(
             b.dropped_before, 7,
             "the drop is reported with the next batch"
+        );
+        assert!(b.follows_loss() && b.upstream_lost_before == 0);
+    }
+
+    #[test]
+    fn upstream_losses_ride_on_the_next_batch_sent() {
+        let (mut tx, mut rx) = batch_channel(4, 10);
+        tx.note_upstream_loss(5);
+        assert_eq!(tx.send(&[], Instant::now()), 0); // nothing to send: the note waits
+        tx.note_upstream_loss(2);
+        assert_eq!(tx.send(&events(12), Instant::now()), 0);
+        let a = rx.pop().unwrap();
+        let b = rx.pop().unwrap();
+        assert_eq!((a.upstream_lost_before, a.dropped_before), (7, 0));
+        assert!(a.follows_loss() && !b.follows_loss());
+        assert_eq!(
+            tx.dropped_events(),
+            0,
+            "upstream losses are not queue drops"
         );
     }
 }

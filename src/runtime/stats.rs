@@ -109,6 +109,16 @@ pub(crate) struct Counters {
     pub control_updates_dropped: AtomicU64,
     pub last_rate_hz_bits: AtomicU64,
     pub device_time_us: AtomicU64,
+    pub host_dropped_transfers: AtomicU64,
+    pub host_dropped_bytes: AtomicU64,
+    pub device_dropped_events: AtomicU64,
+    pub device_extinput_dropped: AtomicU64,
+    pub device_stats_reads: AtomicU64,
+    pub device_stats_failures: AtomicU64,
+    pub decoder_dropped_events: AtomicU64,
+    pub decoder_resyncs: AtomicU64,
+    pub decoder_uncertain_resyncs: AtomicU64,
+    pub incomplete_frames: AtomicU64,
 }
 
 impl Counters {
@@ -137,11 +147,28 @@ impl Counters {
             control_updates_dropped: g(&self.control_updates_dropped),
             last_rate_hz: f64::from_bits(g(&self.last_rate_hz_bits)),
             device_time_us: g(&self.device_time_us),
+            host_dropped_transfers: g(&self.host_dropped_transfers),
+            host_dropped_bytes: g(&self.host_dropped_bytes),
+            device_dropped_events: g(&self.device_dropped_events),
+            device_extinput_dropped: g(&self.device_extinput_dropped),
+            device_stats_reads: g(&self.device_stats_reads),
+            device_stats_failures: g(&self.device_stats_failures),
+            decoder_dropped_events: g(&self.decoder_dropped_events),
+            decoder_resyncs: g(&self.decoder_resyncs),
+            decoder_uncertain_resyncs: g(&self.decoder_uncertain_resyncs),
+            incomplete_frames: g(&self.incomplete_frames),
         }
     }
 }
 
-/// A snapshot of the pipeline's counters. Every drop is here, per stage.
+/// A snapshot of the pipeline's counters. Every loss is here, where it happened: the camera's
+/// own FIFOs (`device_*`, read every [`crate::runtime::DEVICE_DROPS_PERIOD`] by default), the
+/// host's USB ring (`host_*`), the decoder (`decoder_*`), the queues between stages
+/// (`controller_dropped_events`, `matcher_dropped_events`, `bias_commands_dropped`) and the
+/// queues to the embedder. Each loss before the stages also marks the rate window open when it
+/// is noticed as undercounted (`undercounted_windows`) and every frame it overlaps as
+/// incomplete (`incomplete_frames`, [`MatchResult::incomplete`]). [`PipelineStats::lost_any`]
+/// tells whether anything was lost at all.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PipelineStats {
     /// Bulk transfers received.
@@ -178,6 +205,46 @@ pub struct PipelineStats {
     pub last_rate_hz: f64,
     /// Device time of the latest decoded data, µs.
     pub device_time_us: u64,
+    /// Bulk transfers the host's USB ring could not take (no free buffer): whole transfers of
+    /// raw bytes lost before decoding.
+    pub host_dropped_transfers: u64,
+    /// Bytes of those transfers (at most one event per 2 bytes).
+    pub host_dropped_bytes: u64,
+    /// DVS events the camera dropped itself on full FIFOs since the pipeline started (its MUX
+    /// and DVS drop statistics, §2.5, summed), as of the latest read.
+    pub device_dropped_events: u64,
+    /// External-input events the camera dropped (MUX statistic 81), as of the latest read.
+    pub device_extinput_dropped: u64,
+    /// Reads of the camera's drop statistics made.
+    pub device_stats_reads: u64,
+    /// Reads of the camera's drop statistics that failed (the run goes on; the next read
+    /// catches up, as the counters are cumulative).
+    pub device_stats_failures: u64,
+    /// Events the decoder dropped: X words out of range, and X words discarded while it
+    /// resynchronised after a loss (their time or row was unknown).
+    pub decoder_dropped_events: u64,
+    /// Resynchronisations of the decoder's time base after a host-side loss.
+    pub decoder_resyncs: u64,
+    /// Of those, the ones whose wrap count was a guess (see
+    /// [`crate::davis346::wire::DecodeStats::resync_uncertain`]).
+    pub decoder_uncertain_resyncs: u64,
+    /// Frames that overlapped a loss anywhere before the matcher (camera, host ring, decoder,
+    /// matcher queue): matched anyway, with [`MatchResult::incomplete`] set.
+    pub incomplete_frames: u64,
+}
+
+impl PipelineStats {
+    /// True when any data was lost before or between the stages (camera, host ring, decoder,
+    /// stage queues, bias commands); the embedder's own queues are not counted.
+    pub fn lost_any(&self) -> bool {
+        self.host_dropped_transfers > 0
+            || self.device_dropped_events > 0
+            || self.device_extinput_dropped > 0
+            || self.decoder_dropped_events > 0
+            || self.controller_dropped_events > 0
+            || self.matcher_dropped_events > 0
+            || self.bias_commands_dropped > 0
+    }
 }
 
 /// The controller's state after one window: sent to the embedder.
@@ -206,6 +273,11 @@ pub struct MatchResult {
     pub top: [Match; MAX_TOP_K],
     /// Valid entries of `top`.
     pub len: usize,
+    /// True when events of this frame were lost before the matcher (the camera's FIFO, the
+    /// host's USB ring, the decoder's resynchronisation or the matcher's queue): the frame was
+    /// still described and matched, but from part of its events. An embedder that wants only
+    /// complete frames skips these results.
+    pub incomplete: bool,
 }
 
 impl MatchResult {
