@@ -7,7 +7,7 @@ use std::process::Command;
 
 use fastslow::aedat::Aedat2Writer;
 use fastslow::davis346::bias::BiasAddress;
-use fastslow::davis346::wire::{DecoderConfig, Encoder};
+use fastslow::davis346::wire::{DecoderConfig, Encoder, StreamGap};
 use fastslow::events::{Event, Polarity};
 use fastslow::recording::RecordingWriter;
 
@@ -103,6 +103,62 @@ fn recording_decodes_like_its_raw_transfers_and_lists_bias_writes() {
         err.contains("--transfer-sizes applies to raw bulk bytes"),
         "{err}"
     );
+}
+
+#[test]
+fn recording_gaps_are_reported_and_time_resynchronises_after_them() {
+    // pattern() spans several 2^15 µs wraps. Cut it into transfers of 925 µs (a real camera
+    // commits at least every early-packet interval, 1 ms), lose a run of 41 of them (38 ms, more
+    // than a wrap) and one more at the "host", and keep a gap record (with the arrival-time
+    // difference: the transfers' end times) for each loss.
+    let events = pattern();
+    let mut encoder = Encoder::new(DecoderConfig::default());
+    let mut writer = RecordingWriter::new(Vec::new()).unwrap();
+    let mut kept = Vec::new();
+    let (mut lost, mut lost_bytes, mut last_arrival) = (0u64, 0u64, 0u64);
+    for (i, chunk) in events.chunks(25).enumerate() {
+        let mut transfer = Vec::new();
+        encoder.encode_events(chunk, &mut transfer).unwrap();
+        let arrival = chunk.last().unwrap().t_us;
+        if (50..91).contains(&i) || i == 120 {
+            lost += 1;
+            lost_bytes += transfer.len() as u64;
+            continue;
+        }
+        if lost > 0 {
+            writer
+                .write_gap(StreamGap {
+                    transfers: lost,
+                    bytes: lost_bytes,
+                    elapsed_us: Some(arrival - last_arrival),
+                })
+                .unwrap();
+            lost = 0;
+            lost_bytes = 0;
+        }
+        last_arrival = arrival;
+        writer.write_transfer(&transfer).unwrap();
+        kept.push(chunk);
+    }
+    let path = temp("gaps.fsrec");
+    std::fs::write(&path, writer.finish().unwrap()).unwrap();
+    let (ok, csv, err) = decode(&[path.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("recording version 2: 2 gaps (42 transfers, ")
+            && err.contains("0 resynchronisations uncertain"),
+        "{err}"
+    );
+    // Every event printed is one that was recorded, with its exact time: no wrap was lost.
+    let truth: std::collections::HashSet<String> =
+        csv_of(&events).lines().map(str::to_owned).collect();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(
+        lines.iter().all(|l| truth.contains(*l)),
+        "an event off the recorded truth"
+    );
+    let recorded: usize = kept.iter().map(|c| c.len()).sum();
+    assert!(lines.len() > recorded * 9 / 10 && lines.len() <= recorded + 1);
 }
 
 #[test]

@@ -6,8 +6,9 @@
 use std::path::PathBuf;
 
 use fastslow::aedat::{Aedat2Reader, Aedat4Reader};
+use fastslow::davis346::wire::{Decoder, Sideband};
 use fastslow::groundtruth::{TfFrames, read_csv_from, read_rosbag_poses_from};
-use fastslow::recording::RecordingReader;
+use fastslow::recording::{RecordRef, RecordingReader};
 use fastslow::vpr::database::Database;
 use fastslow::vpr::npy::read_npy_from;
 
@@ -52,9 +53,22 @@ fn npy_inputs() {
 #[test]
 fn recording_inputs() {
     for (_, bytes) in inputs("recording") {
+        // As the fuzz target: transfers through the decoder, gaps through its resync.
         if let Ok(mut r) = RecordingReader::new(&bytes[..]) {
             let mut buf = Vec::new();
-            while let Ok(Some(_)) = r.next_into(&mut buf) {}
+            let mut decoder = Decoder::default();
+            let (mut events, mut side) = (Vec::new(), Sideband::default());
+            while let Ok(Some(record)) = r.next_into(&mut buf) {
+                match record {
+                    RecordRef::Transfer(b) => {
+                        events.clear();
+                        decoder.decode(b, &mut events, &mut side);
+                        assert!(events.iter().all(|e| e.x < 346 && e.y < 260));
+                    }
+                    RecordRef::Gap(g) => decoder.note_loss(g),
+                    RecordRef::BiasWrite { .. } => {}
+                }
+            }
         }
     }
 }

@@ -14,6 +14,7 @@ use fastslow::davis346::emulated::{
 use fastslow::davis346::usb::{BulkConfig, Driver, DriverOptions, StartSleeps};
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
+use fastslow::runtime::report::{RunContext, summary_markdown};
 use fastslow::runtime::{Pipeline, Placements};
 use fastslow::source::EventSource;
 
@@ -136,7 +137,16 @@ fn host_losses_reach_the_embedder_mark_windows_undercounted_and_frames_incomplet
     }
     let live = p.stats();
     assert!(live.host_dropped_transfers > 0, "readable live: {live:?}");
-    let s = p.shutdown().unwrap().stats;
+    let report = p.shutdown().unwrap();
+    let s = report.stats;
+    let summary = summary_markdown(&report, &RunContext::default());
+    let line = format!(
+        "host USB ring {} transfers ({} bytes)",
+        s.host_dropped_transfers, s.host_dropped_bytes
+    );
+    assert!(summary.contains(&line), "{summary}");
+    let line = format!("{} undercounted windows of {}", s.windows, s.windows);
+    assert!(summary.contains(&line), "{summary}");
     assert!(s.lost_any());
     assert!(
         s.host_dropped_transfers > 50 && s.host_dropped_bytes > 0,

@@ -64,6 +64,7 @@ fn recorded_stream_decodes_to_the_live_events() {
                 decoder.decode(&b, &mut replayed, &mut side);
             }
             Record::BiasWrite { t_us, bias, word } => biases.push((t_us, bias, word)),
+            Record::Gap(g) => decoder.note_loss(g),
         }
     }
     assert_eq!(replayed, live);
@@ -99,6 +100,7 @@ fn record_cli_writes_a_readable_file() {
                 decoder.decode(&b, &mut events, &mut side);
             }
             Record::BiasWrite { .. } => bias_writes += 1,
+            Record::Gap(g) => panic!("the emulated camera lost nothing, yet {g:?}"),
         }
     }
     assert_eq!(bias_writes, 28, "the default configuration's biases");

@@ -5,7 +5,7 @@
 use fastslow::davis346::wire::words::{code, data_word};
 use fastslow::davis346::wire::{
     DecodeStats, Decoder, DecoderConfig, Encoder, ImuRaw, ImuSample, Sideband, SpecialEvent,
-    SpecialKind, TimeBase,
+    SpecialKind, StreamGap, TimeBase,
 };
 use fastslow::events::{Event, Polarity};
 use proptest::prelude::*;
@@ -300,5 +300,65 @@ proptest! {
         d.decode(&bytes, &mut events, &mut side);
         prop_assert_eq!(side.frames.len(), 2);
         prop_assert_eq!(&side.frames[1].pixels, &frame.pixels);
+    }
+}
+
+/// Dense streams (≤ 200 µs between events) cut into transfers of up to 20 events (≤ 4 ms each,
+/// as a camera's early-packet commit keeps them short), with any subset of transfers lost.
+fn lossy_stream() -> impl Strategy<Value = (Vec<Event>, usize, Vec<bool>)> {
+    (
+        prop::collection::vec((0u64..200, 0u16..346, 0u16..260, any::<bool>()), 1..3000),
+        1usize..20,
+        prop::collection::vec(prop::bool::weighted(0.3), 1..400),
+    )
+        .prop_map(|(raw, per, lost)| {
+            let mut t = 0;
+            let events = raw
+                .into_iter()
+                .map(|(dt, x, y, on)| {
+                    t += dt;
+                    Event::new(t, x, y, if on { Polarity::On } else { Polarity::Off })
+                })
+                .collect();
+            (events, per, lost)
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// After any pattern of lost transfers, told with the arrival-time difference, every event
+    /// decoded is one that was sent, with its exact time: no lost wrap shifts the time base.
+    #[test]
+    fn resynchronised_time_equals_ground_truth((events, per, lost) in lossy_stream()) {
+        let mut enc = Encoder::default();
+        let mut d = Decoder::default();
+        let (mut out, mut side) = (Vec::new(), Sideband::default());
+        let (mut gap_transfers, mut gap_bytes, mut last_arrival) = (0u64, 0u64, 0u64);
+        for (i, chunk) in events.chunks(per).enumerate() {
+            let mut bytes = Vec::new();
+            enc.encode_events(chunk, &mut bytes).unwrap();
+            let arrival = chunk.last().map_or(0, |e| e.t_us);
+            if lost.get(i % lost.len()).copied().unwrap_or(false) {
+                gap_transfers += 1;
+                gap_bytes += bytes.len() as u64;
+                continue;
+            }
+            if gap_transfers > 0 {
+                d.note_loss(StreamGap {
+                    transfers: gap_transfers,
+                    bytes: gap_bytes,
+                    elapsed_us: Some(arrival - last_arrival),
+                });
+                gap_transfers = 0;
+                gap_bytes = 0;
+            }
+            last_arrival = arrival;
+            d.decode(&bytes, &mut out, &mut side);
+        }
+        let truth: std::collections::HashSet<Event> = events.iter().copied().collect();
+        prop_assert!(out.iter().all(|e| truth.contains(e)));
+        prop_assert!(out.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+        prop_assert_eq!(d.stats().resync_uncertain, 0);
     }
 }

@@ -8,7 +8,9 @@
 //! unknown signature is refused with an error naming the signatures expected.
 //!
 //! Polarity events go to stdout as `t_us,x,y,p` (p = 1 ON, 0 OFF); special events to
-//! `--special-out` as `t_us,kind`; IMU samples to `--imu-out`; one summary line to stderr.
+//! `--special-out` as `t_us,kind`; IMU samples to `--imu-out`; one summary line to stderr. For
+//! a fastslow recording the summary also reports its gap records (data the host lost while
+//! recording); the decoder resynchronises its time base at each, as the live driver did.
 //!
 //! Transfer splitting matters only for odd-length transfers (their last byte is dropped, as the
 //! live decoder does); state carries across transfers. `--transfer-sizes` names a file with one
@@ -505,9 +507,22 @@ fn decode_recording<W: Write>(
                 bias_writes += 1;
                 out.write_bias(t_us, bias, word)?;
             }
+            // The host lost data here while recording: resynchronise as the live driver did.
+            RecordRef::Gap(gap) => decoder.note_loss(gap),
         }
     }
-    Ok(format!("{}, bias writes {bias_writes}", decoder.stats()))
+    let s = decoder.stats();
+    Ok(format!(
+        "{s}, bias writes {bias_writes}; recording version {}: {} gaps ({} transfers, {} bytes \
+         lost while recording; {} events discarded resynchronising, {} resynchronisations \
+         uncertain)",
+        reader.version(),
+        s.gaps,
+        s.lost_transfers,
+        s.lost_bytes,
+        s.resync_discarded_events,
+        s.resync_uncertain
+    ))
 }
 
 #[cfg(test)]

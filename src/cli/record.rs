@@ -21,8 +21,9 @@ use fastslow::recording::RecordingWriter;
 /// that the deadline it sets cannot overflow the clock.
 pub const MAX_RECORD_SECONDS: f64 = 365.0 * 24.0 * 3600.0;
 
-/// Records the raw bulk stream (transfer boundaries kept) and every bias write with its device
-/// time, in fastslow's recording format (see `fastslow::recording`).
+/// Records the raw bulk stream (transfer boundaries kept), every bias write with its device
+/// time, and a gap record for every transfer the host could not take, in fastslow's recording
+/// format (see `fastslow::recording`).
 #[derive(Debug, Parser)]
 pub struct Args {
     /// Output file.
@@ -83,10 +84,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut journal: Vec<BiasWritten> = Vec::with_capacity(64);
     let mut events = Vec::with_capacity(1 << 16);
     let mut side = Sideband::default();
-    let (mut transfers, mut decoded) = (0u64, 0u64);
+    let (mut transfers, mut decoded, mut gaps) = (0u64, 0u64, 0u64);
     let deadline = Instant::now() + Duration::from_secs_f64(args.seconds);
     while Instant::now() < deadline {
         if let Some(t) = driver.next_transfer(Duration::from_millis(50))? {
+            if let Some(gap) = t.gap() {
+                writer.write_gap(gap)?;
+                gaps += 1;
+            }
             writer.write_transfer(t.bytes())?;
             decoded += t.decode(&mut events, &mut side) as u64;
             transfers += 1;
@@ -105,10 +110,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "recorded {transfers} transfers ({bytes} bytes, {decoded} events) to {}",
         args.out.display()
     );
+    let device_dvs = match (device.mux_dvs_dropped, device.dvs_dropped) {
+        (None, None) => "?".into(),
+        (a, b) => (a.unwrap_or(0) + b.unwrap_or(0)).to_string(),
+    };
     println!(
-        "dropped: host {} transfers, device {} DVS events",
+        "dropped: host {} transfers ({gaps} gap records), device {device_dvs} DVS events",
         host.dropped_transfers,
-        device.dvs_dropped.map_or("?".into(), |d| d.to_string())
     );
     Ok(())
 }

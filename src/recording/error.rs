@@ -10,13 +10,15 @@ pub enum RecordingError {
     BadMagic,
     /// A version this build does not read.
     #[error(
-        "recording version {found} at offset 8 is not supported (this build reads {supported})"
+        "recording version {found} at offset 8 is not supported (this build reads {oldest} to {supported})"
     )]
     UnsupportedVersion {
         /// Version in the file.
         found: u16,
-        /// Version this build reads.
+        /// Newest version this build reads.
         supported: u16,
+        /// Oldest version this build reads.
+        oldest: u16,
     },
     /// Reserved header flags set.
     #[error("recording header flags {flags:#06x} at offset 10 are not supported")]
@@ -39,6 +41,18 @@ pub enum RecordingError {
         kind: u8,
         /// Offset of the record.
         offset: u64,
+    },
+    /// A record kind that the file's version does not have.
+    #[error("unknown record kind {kind} at offset {offset} ({name} records need version {needs})")]
+    KindNeedsVersion {
+        /// The kind byte.
+        kind: u8,
+        /// Offset of the record.
+        offset: u64,
+        /// What the kind is in newer versions.
+        name: &'static str,
+        /// The version that introduced it.
+        needs: u16,
     },
     /// A record whose length does not fit its kind or the limit.
     #[error("record at offset {offset} has length {length}: {reason}")]

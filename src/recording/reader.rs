@@ -3,10 +3,12 @@
 use std::io::{ErrorKind, Read};
 
 use super::{
-    BIAS_WRITE_BYTES, HEADER_BYTES, KIND_BIAS_WRITE, KIND_TRANSFER, MAGIC, MAX_RECORD_BYTES,
-    RECORD_HEADER_BYTES, RecordingError, VERSION,
+    BIAS_WRITE_BYTES, GAP_BYTES, GAP_ELAPSED_UNKNOWN, HEADER_BYTES, KIND_BIAS_WRITE, KIND_GAP,
+    KIND_TRANSFER, MAGIC, MAX_RECORD_BYTES, MIN_VERSION, RECORD_HEADER_BYTES, RecordingError,
+    VERSION,
 };
 use crate::davis346::bias::BiasAddress;
+use crate::davis346::wire::StreamGap;
 
 /// One record, owned (what the iterator yields).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -22,6 +24,8 @@ pub enum Record {
         /// The word written.
         word: u16,
     },
+    /// The host lost this much just before the next transfer (version 2).
+    Gap(StreamGap),
 }
 
 /// One record read into a caller's buffer (no allocation per record).
@@ -38,6 +42,8 @@ pub enum RecordRef<'a> {
         /// The word written.
         word: u16,
     },
+    /// The host lost this much just before the next transfer (version 2).
+    Gap(StreamGap),
 }
 
 /// Reads a recording from any [`Read`] (wrap files in a `BufReader`).
@@ -47,6 +53,7 @@ pub struct RecordingReader<R: Read> {
     offset: u64,
     buf: Vec<u8>,
     failed: bool,
+    version: u16,
 }
 
 /// Reads exactly `buf.len()` bytes; `Ok(n)` with `n < len` only at end of input.
@@ -79,10 +86,11 @@ impl<R: Read> RecordingReader<R> {
             });
         }
         let version = u16::from_le_bytes([h[8], h[9]]);
-        if version != VERSION {
+        if !(MIN_VERSION..=VERSION).contains(&version) {
             return Err(RecordingError::UnsupportedVersion {
                 found: version,
                 supported: VERSION,
+                oldest: MIN_VERSION,
             });
         }
         let flags = u16::from_le_bytes([h[10], h[11]]);
@@ -94,7 +102,13 @@ impl<R: Read> RecordingReader<R> {
             offset: HEADER_BYTES as u64,
             buf: Vec::new(),
             failed: false,
+            version,
         })
+    }
+
+    /// The file's format version ([`MIN_VERSION`] ..= [`VERSION`]).
+    pub fn version(&self) -> u16 {
+        self.version
     }
 
     /// Offset of the next record, bytes from the start of the file.
@@ -125,6 +139,15 @@ impl<R: Read> RecordingReader<R> {
         let name = match kind {
             KIND_TRANSFER => "transfer",
             KIND_BIAS_WRITE => "bias-write",
+            KIND_GAP if self.version >= 2 => "gap",
+            KIND_GAP => {
+                return Err(RecordingError::KindNeedsVersion {
+                    kind,
+                    offset: at,
+                    name: "gap",
+                    needs: 2,
+                });
+            }
             _ => return Err(RecordingError::UnknownKind { kind, offset: at }),
         };
         if length > MAX_RECORD_BYTES {
@@ -141,6 +164,13 @@ impl<R: Read> RecordingReader<R> {
                 reason: "a bias-write record has 11 payload bytes",
             });
         }
+        if kind == KIND_GAP && length as usize != GAP_BYTES {
+            return Err(RecordingError::BadLength {
+                offset: at,
+                length,
+                reason: "a gap record has 24 payload bytes",
+            });
+        }
         buf.clear();
         buf.resize(length as usize, 0);
         let got = read_full(&mut self.input, buf).map_err(io)?;
@@ -153,6 +183,21 @@ impl<R: Read> RecordingReader<R> {
         self.offset += (RECORD_HEADER_BYTES + length as usize) as u64;
         if kind == KIND_TRANSFER {
             return Ok(Some(RecordRef::Transfer(buf)));
+        }
+        let u64_at = |i: usize| {
+            let mut b = [0u8; 8];
+            if let Some(s) = buf.get(i..i + 8) {
+                b.copy_from_slice(s);
+            }
+            u64::from_le_bytes(b)
+        };
+        if kind == KIND_GAP {
+            let elapsed = u64_at(16);
+            return Ok(Some(RecordRef::Gap(StreamGap {
+                transfers: u64_at(0),
+                bytes: u64_at(8),
+                elapsed_us: (elapsed != GAP_ELAPSED_UNKNOWN).then_some(elapsed),
+            })));
         }
         let mut t = [0u8; 8];
         t.copy_from_slice(buf.get(..8).unwrap_or(&[0; 8]));
@@ -188,6 +233,7 @@ impl<R: Read> Iterator for RecordingReader<R> {
             Ok(Some(RecordRef::BiasWrite { t_us, bias, word })) => {
                 Some(Ok(Record::BiasWrite { t_us, bias, word }))
             }
+            Ok(Some(RecordRef::Gap(g))) => Some(Ok(Record::Gap(g))),
             Err(e) => {
                 self.failed = true;
                 Some(Err(e))

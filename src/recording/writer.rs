@@ -3,10 +3,11 @@
 use std::io::Write;
 
 use super::{
-    BIAS_WRITE_BYTES, HEADER_BYTES, KIND_BIAS_WRITE, KIND_TRANSFER, MAGIC, MAX_RECORD_BYTES,
-    RECORD_HEADER_BYTES, RecordingError, VERSION,
+    BIAS_WRITE_BYTES, GAP_BYTES, GAP_ELAPSED_UNKNOWN, HEADER_BYTES, KIND_BIAS_WRITE, KIND_GAP,
+    KIND_TRANSFER, MAGIC, MAX_RECORD_BYTES, RECORD_HEADER_BYTES, RecordingError, VERSION,
 };
 use crate::davis346::bias::BiasAddress;
+use crate::davis346::wire::StreamGap;
 
 /// Writes a recording to any [`Write`] (wrap files in a `BufWriter`).
 #[derive(Debug)]
@@ -70,6 +71,17 @@ impl<W: Write> RecordingWriter<W> {
         p[8] = bias.addr();
         p[9..11].copy_from_slice(&word.to_le_bytes());
         self.record(KIND_BIAS_WRITE, &p)
+    }
+
+    /// Appends a gap record: `gap` was lost by the host just before the next transfer. An
+    /// elapsed time of [`GAP_ELAPSED_UNKNOWN`] is stored as unknown.
+    pub fn write_gap(&mut self, gap: StreamGap) -> Result<(), RecordingError> {
+        let mut p = [0u8; GAP_BYTES];
+        p[..8].copy_from_slice(&gap.transfers.to_le_bytes());
+        p[8..16].copy_from_slice(&gap.bytes.to_le_bytes());
+        let elapsed = gap.elapsed_us.unwrap_or(GAP_ELAPSED_UNKNOWN);
+        p[16..24].copy_from_slice(&elapsed.to_le_bytes());
+        self.record(KIND_GAP, &p)
     }
 
     /// Bytes written so far.

@@ -123,9 +123,14 @@ impl BatchReader for FastslowBatches {
                 None => break,
                 Some(RecordRef::Transfer(bytes)) => {
                     self.decoder.decode(bytes, out, &mut self.sideband);
+                    for frame in self.sideband.frames.drain(..) {
+                        self.decoder.recycle_frame(frame);
+                    }
                     self.sideband.clear();
                 }
-                Some(_) => {}
+                // Data lost while recording: resynchronise as the live driver did.
+                Some(RecordRef::Gap(gap)) => self.decoder.note_loss(gap),
+                Some(RecordRef::BiasWrite { .. }) => {}
             }
         }
         Ok(out.len() - before)

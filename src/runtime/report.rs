@@ -154,17 +154,41 @@ pub fn summary_markdown(r: &PipelineReport, ctx: &RunContext) -> String {
     );
     let _ = writeln!(
         t,
-        "- drops: device {} events; controller queue {} events ({} undercounted windows of {}); \
-         matcher queue {} events; bias commands {}; match results {}; controller updates {}",
-        ctx.device_dropped_events
-            .map_or("unknown".into(), |d| d.to_string()),
+        "- losses before the stages: camera FIFO {} DVS events read from the camera ({} \
+         external-input events; {} statistics reads, {} failed){}; host USB ring {} transfers \
+         ({} bytes); decoder {} events ({} resynchronisations, {} uncertain)",
+        s.device_dropped_events,
+        s.device_extinput_dropped,
+        s.device_stats_reads,
+        s.device_stats_failures,
+        ctx.device_dropped_events.map_or(String::new(), |d| format!(
+            ", {d} by the emulator's own count"
+        )),
+        s.host_dropped_transfers,
+        s.host_dropped_bytes,
+        s.decoder_dropped_events,
+        s.decoder_resyncs,
+        s.decoder_uncertain_resyncs,
+    );
+    let _ = writeln!(
+        t,
+        "- losses between stages: controller queue {} events; matcher queue {} events; bias \
+         commands {}; to the embedder: match results {}, controller updates {}",
         s.controller_dropped_events,
-        s.undercounted_windows,
-        s.windows,
         s.matcher_dropped_events,
         s.bias_commands_dropped,
         s.match_results_dropped,
         s.control_updates_dropped
+    );
+    let _ = writeln!(
+        t,
+        "- marked: {} undercounted windows of {}; {} incomplete frames of {} (matched and \
+         flagged); anything lost: {}",
+        s.undercounted_windows,
+        s.windows,
+        s.incomplete_frames,
+        s.frames,
+        if s.lost_any() { "yes" } else { "no" },
     );
     let _ = writeln!(
         t,
