@@ -2,7 +2,8 @@
 //! allocation made on a stage thread while that thread has declared itself in steady state
 //! (through the pipeline's steady-state hook), and the test asserts zero per stage — after
 //! checking that each stage really did its work (windows closed, bias writes acknowledged by
-//! the emulated camera, frames matched) during the counted period.
+//! the emulated camera, frames matched) during the counted period — once DVS-only, once with
+//! the camera's APS frames and IMU samples on.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -13,9 +14,10 @@ use fastslow::control::ControllerKind;
 use fastslow::davis346::config::ControlSetup;
 use fastslow::davis346::emulated::{EmulatorConfig, SyntheticConfig, SyntheticSource, emulate};
 use fastslow::davis346::usb::{
-    BulkConfig, BulkReceiver, DeviceIdentity, DriverOptions, StartSleeps, Transport, UsbError,
+    BulkConfig, BulkReceiver, DeviceIdentity, DriverOptions, Producers, StartSleeps, Transport,
+    UsbError,
 };
-use fastslow::runtime::{Pipeline, Placements, Stage};
+use fastslow::runtime::{Pipeline, PipelineStats, Placements, Stage};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::database::Database;
 
@@ -122,8 +124,14 @@ impl<T: Transport> Transport for DeviceSideExempt<T> {
     }
 }
 
-#[test]
-fn stage_loops_do_not_allocate_after_warm_up() {
+/// Runs the pipeline on the emulated camera `config` with `producers` on, and checks that no
+/// stage allocated in its steady state; returns the counters at the start and end of the
+/// counted period.
+fn run_counted(config: EmulatorConfig, producers: Producers) -> (PipelineStats, PipelineStats) {
+    for i in 0..4 {
+        ALLOCS[i].store(0, Ordering::Relaxed);
+        ARMED[i].store(0, Ordering::Relaxed);
+    }
     // References: pseudo-random descriptors (their content does not matter for allocation).
     let mut db = Database::new(SEED_DESCRIPTOR_LEN);
     for r in 0..64u32 {
@@ -140,9 +148,10 @@ fn stage_loops_do_not_allocate_after_warm_up() {
         rate_hz: 3_000_000,
         ..SyntheticConfig::default()
     });
-    let (transport, _device) = emulate(EmulatorConfig::default(), Box::new(source));
+    let (transport, _device) = emulate(config, Box::new(source));
     let options = DriverOptions {
         sleeps: StartSleeps::NONE,
+        producers,
         ..DriverOptions::default()
     };
     let mut pipeline = Pipeline::builder()
@@ -196,4 +205,28 @@ fn stage_loops_do_not_allocate_after_warm_up() {
             "{name} allocated in its steady state"
         );
     }
+    (before, after)
+}
+
+#[test]
+fn stage_loops_do_not_allocate_after_warm_up() {
+    // One test, two runs in turn: the allocation counters are global.
+    let (before, after) = run_counted(EmulatorConfig::default(), Producers::DVS_ONLY);
+    assert_eq!((after.aps_frames, after.imu_samples), (0, 0), "{before:?}");
+    // A camera with APS frames (25 per second, 180 k pixels each) and IMU samples (1 kHz) on:
+    // the ingest thread decodes and recycles them without allocating.
+    let with_aps = EmulatorConfig {
+        aps_frame_interval: Some(Duration::from_millis(40)),
+        imu_sample_interval: Some(Duration::from_millis(1)),
+        ..EmulatorConfig::default()
+    };
+    let (before, after) = run_counted(with_aps, Producers::default());
+    assert!(
+        after.aps_frames >= before.aps_frames + 10,
+        "{before:?} → {after:?}"
+    );
+    assert!(
+        after.imu_samples >= before.imu_samples + 500,
+        "{before:?} → {after:?}"
+    );
 }

@@ -11,6 +11,7 @@ use fastslow::control::ControllerKind;
 use fastslow::davis346::emulated::{
     EmulatorConfig, Faults, SyntheticConfig, SyntheticSource, Unplug,
 };
+use fastslow::davis346::usb::Producers;
 use fastslow::runtime::{
     MatchResult, MatcherMode, MatcherSettings, Pipeline, PipelineError, Placements, Stage,
 };
@@ -344,4 +345,25 @@ fn default_placement_is_pinned_sched_fifo_or_says_why_not() {
         Some(core) => assert_eq!(cpus, [cores[core]]),
         None => assert_eq!(cpus, cores),
     }
+}
+
+#[test]
+fn the_pipeline_is_dvs_only_unless_aps_and_imu_are_asked_for() {
+    let camera = || EmulatorConfig {
+        aps_frame_interval: Some(Duration::from_millis(40)),
+        imu_sample_interval: Some(Duration::from_millis(1)),
+        ..EmulatorConfig::default()
+    };
+    let run = |builder: fastslow::runtime::PipelineBuilder| {
+        let p = builder.placements(Placements::unpinned()).start().unwrap();
+        std::thread::sleep(Duration::from_millis(600));
+        p.shutdown().unwrap().stats
+    };
+    let s = run(Pipeline::builder().emulated(camera(), synthetic(500_000)));
+    assert_eq!((s.aps_frames, s.imu_samples), (0, 0), "{s:?}");
+    assert!(s.events > 0);
+    let s = run(Pipeline::builder()
+        .emulated(camera(), synthetic(500_000))
+        .producers(Producers::default()));
+    assert!(s.aps_frames >= 5 && s.imu_samples >= 200, "{s:?}");
 }

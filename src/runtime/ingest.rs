@@ -110,6 +110,8 @@ impl Ingest {
         let mut h = IngestHistograms::new();
         let mut events: Vec<Event> = Vec::with_capacity(self.scratch_events);
         let mut side = Sideband::with_capacity(4096, 4096);
+        // Room for the APS frames of one transfer (a frame spans many transfers).
+        side.frames.reserve(4);
         let started = Instant::now();
         let mut steady = false;
         let mut acked_any = false;
@@ -154,6 +156,12 @@ impl Ingest {
             match received {
                 Ok(Some(gap)) => {
                     let decoded_at = Instant::now();
+                    Counters::add(&self.counters.imu_samples, side.imu.len() as u64);
+                    Counters::add(&self.counters.aps_frames, side.frames.len() as u64);
+                    // The pipeline does not use frames: their pixel buffers go straight back.
+                    for frame in side.frames.drain(..) {
+                        self.driver.recycle_frame(frame);
+                    }
                     self.account_transfer(gap, &mut losses);
                     self.fan_out(&events, decoded_at, &mut h);
                 }

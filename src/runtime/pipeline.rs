@@ -43,7 +43,8 @@ use crate::control::{Controller, ControllerKind};
 use crate::davis346::bias::BiasSet;
 use crate::davis346::emulated::{EmulatorConfig, EmulatorHandle, Pacing, emulate};
 use crate::davis346::usb::{
-    CameraFilter, Driver, DriverOptions, RusbOptions, StartSleeps, Transport, open_camera,
+    CameraFilter, Driver, DriverOptions, Producers, RusbOptions, StartSleeps, Transport,
+    open_camera,
 };
 use crate::source::EventSource;
 use crate::vpr::SEED_DESCRIPTOR_LEN;
@@ -125,6 +126,7 @@ pub struct PipelineBuilder {
     hook: Option<SteadyHook>,
     warmup: Duration,
     device_drops_period: Option<Duration>,
+    producers: Producers,
 }
 
 /// Per-path latency histograms of a run (µs, queue depths in batches).
@@ -192,6 +194,7 @@ impl Default for PipelineBuilder {
             hook: None,
             warmup: Duration::from_millis(500),
             device_drops_period: Some(DEVICE_DROPS_PERIOD),
+            producers: Producers::DVS_ONLY,
         }
     }
 }
@@ -285,6 +288,18 @@ impl PipelineBuilder {
         self
     }
 
+    /// Which of the camera's producers to switch on (default [`Producers::DVS_ONLY`]: the
+    /// pipeline uses DVS events only, and APS frames and IMU samples would cost USB bandwidth
+    /// and ingest time for nothing). Applies to [`PipelineBuilder::camera`],
+    /// [`PipelineBuilder::emulated`] and recordings; [`PipelineBuilder::transport`] uses the
+    /// producers of the options it is given. APS frames and IMU samples that arrive are decoded
+    /// and recycled on the ingest thread without allocating, and counted
+    /// ([`PipelineStats::aps_frames`], [`PipelineStats::imu_samples`]).
+    pub fn producers(mut self, producers: Producers) -> Self {
+        self.producers = producers;
+        self
+    }
+
     /// How often the camera's own drop statistics are read (default [`DEVICE_DROPS_PERIOD`]);
     /// `None` never reads them, so [`PipelineStats::device_dropped_events`] stays 0.
     pub fn device_drops_period(mut self, period: Option<Duration>) -> Self {
@@ -311,13 +326,24 @@ impl PipelineBuilder {
             PipelineError::Config("no event source (camera, emulated or recording)".into())
         })?;
         let mut replay_status = None;
+        let producers = self.producers;
         let (transport, options, emulator, deadline) = match source {
-            SourceSpec::Transport(t, o, h, rt) => (t, o, h, rt),
+            SourceSpec::Transport(t, mut o, h, rt) => {
+                // The emulated camera (the one with a handle) follows the builder's producers;
+                // a caller's own transport keeps the options it came with.
+                if h.is_some() {
+                    o.producers = producers;
+                }
+                (t, o, h, rt)
+            }
             SourceSpec::Camera(filter) => {
                 let t = open_camera(&filter, RusbOptions::default())?;
                 (
                     Box::new(t) as Box<dyn Transport>,
-                    DriverOptions::default(),
+                    DriverOptions {
+                        producers,
+                        ..DriverOptions::default()
+                    },
                     None,
                     true,
                 )
@@ -333,6 +359,7 @@ impl PipelineBuilder {
                 let (t, h) = emulate(config, Box::new(replay));
                 let o = DriverOptions {
                     sleeps: StartSleeps::NONE,
+                    producers,
                     ..DriverOptions::default()
                 };
                 (Box::new(t) as Box<dyn Transport>, o, Some(h), true)

@@ -119,6 +119,8 @@ pub(crate) struct Counters {
     pub decoder_resyncs: AtomicU64,
     pub decoder_uncertain_resyncs: AtomicU64,
     pub incomplete_frames: AtomicU64,
+    pub aps_frames: AtomicU64,
+    pub imu_samples: AtomicU64,
 }
 
 impl Counters {
@@ -157,6 +159,8 @@ impl Counters {
             decoder_resyncs: g(&self.decoder_resyncs),
             decoder_uncertain_resyncs: g(&self.decoder_uncertain_resyncs),
             incomplete_frames: g(&self.incomplete_frames),
+            aps_frames: g(&self.aps_frames),
+            imu_samples: g(&self.imu_samples),
         }
     }
 }
@@ -231,6 +235,11 @@ pub struct PipelineStats {
     /// Frames that overlapped a loss anywhere before the matcher (camera, host ring, decoder,
     /// matcher queue): matched anyway, with [`MatchResult::incomplete`] set.
     pub incomplete_frames: u64,
+    /// APS frames decoded (only with APS on, see
+    /// [`crate::runtime::PipelineBuilder::producers`]; recycled, not passed on).
+    pub aps_frames: u64,
+    /// IMU samples decoded (only with the IMU on; not passed on).
+    pub imu_samples: u64,
 }
 
 impl PipelineStats {

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use super::{Faults, Pacing, Shared, Unplug};
 use crate::davis346::bias::BiasAddress;
 use crate::davis346::usb::{BulkSender, UsbError};
-use crate::davis346::wire::Encoder;
+use crate::davis346::wire::{ApsFrame, ApsRoi, DecoderConfig, Encoder, ImuRaw};
 use crate::events::Event;
 use crate::source::EventSource;
 
@@ -29,6 +29,10 @@ pub(super) mod run_flags {
     pub const CHIP_RUN: u64 = 8;
     /// DVS RUN (1/3).
     pub const DVS_RUN: u64 = 16;
+    /// APS RUN (2/4).
+    pub const APS_RUN: u64 = 32;
+    /// IMU accelerometer RUN (3/2).
+    pub const IMU_RUN: u64 = 64;
     /// All of them: DVS data flows.
     pub const STREAMING: u64 = MUX_RUN | TIMESTAMP_RUN | USB_RUN | CHIP_RUN | DVS_RUN;
     /// The timestamp counter runs.
@@ -77,10 +81,35 @@ pub(super) struct Device {
     pending: VecDeque<(u64, BiasAddress, u16)>,
     /// Real-time anchor: (host instant, camera time) when the clock (re)started.
     anchor: Option<(Instant, u64)>,
+    /// Run flags at the latest step.
+    flags: u64,
     /// [`Faults::drop_transfer_every`] (0: never).
     drop_every: u64,
     /// Transfers committed to the host so far.
     committed: u64,
+    /// APS frame period and the frame sent (built once), with the camera time of the next one.
+    aps: Option<(u64, ApsFrame)>,
+    next_aps_us: u64,
+    /// IMU sample period, µs, and the camera time of the next one.
+    imu_us: Option<u64>,
+    next_imu_us: u64,
+}
+
+/// The frame the emulated camera sends: the full array, a grey ramp along x.
+fn ramp_frame() -> ApsFrame {
+    let config = DecoderConfig::default();
+    let roi = ApsRoi::full(&config);
+    let (w, h) = (config.aps_size_x, config.aps_size_y);
+    ApsFrame {
+        roi,
+        width: w,
+        height: h,
+        global_shutter: true,
+        pixels: (0..w as usize * h as usize)
+            .map(|i| ((i % w as usize) as u16 * 2) << 6)
+            .collect(),
+        ..ApsFrame::default()
+    }
 }
 
 impl Device {
@@ -90,7 +119,9 @@ impl Device {
         rx: Receiver<Command>,
         pacing: Pacing,
         faults: Faults,
+        (aps_interval, imu_interval): (Option<Duration>, Option<Duration>),
     ) -> Self {
+        let us = |d: Duration| (d.as_micros() as u64).max(1);
         Self {
             shared,
             source,
@@ -110,6 +141,11 @@ impl Device {
             anchor: None,
             drop_every: faults.drop_transfer_every.unwrap_or(0),
             committed: 0,
+            aps: aps_interval.map(|d| (us(d), ramp_frame())),
+            next_aps_us: 0,
+            imu_us: imu_interval.map(us),
+            next_imu_us: 0,
+            flags: 0,
         }
     }
 
@@ -144,6 +180,7 @@ impl Device {
                     thread::sleep(due - now);
                 }
             }
+            self.flags = flags;
             self.advance_to(target, streaming);
             if streaming {
                 self.flush();
@@ -224,6 +261,9 @@ impl Device {
             }
             self.now_us = seg_end;
             self.shared.camera_us.store(seg_end, Ordering::Release);
+            if streaming {
+                self.encode_aps_imu();
+            }
             if streaming && seg_end == wrap_at {
                 // The counter overflows even without events: the device sends the wrap word.
                 let _ = self
@@ -232,6 +272,43 @@ impl Device {
             }
         }
         self.apply_due_biases();
+    }
+
+    /// Sends the APS frame and IMU sample that are due at the current camera time, if those
+    /// producers run and the emulated camera has them; a frame that would not fit the host's
+    /// free buffers (real-time pacing) is skipped.
+    fn encode_aps_imu(&mut self) {
+        let device_now = self.now_us - self.epoch_us;
+        if let Some(period) = self.imu_us
+            && self.flags & run_flags::IMU_RUN != 0
+            && self.now_us >= self.next_imu_us
+        {
+            self.next_imu_us = self.now_us + period;
+            let raw = ImuRaw {
+                accel: [0, 0, 16384],
+                temp: 0,
+                gyro: [0, 0, 0],
+                accel_scale: 0,
+                gyro_scale: 0,
+            };
+            let _ = self.encoder.encode_imu(device_now, &raw, &mut self.fifo);
+        }
+        let Some((period, frame)) = self.aps.as_mut() else {
+            return;
+        };
+        if self.flags & run_flags::APS_RUN == 0 || self.now_us < self.next_aps_us {
+            return;
+        }
+        self.next_aps_us = self.now_us + *period;
+        if self.pacing == Pacing::RealTime
+            && let Some((sender, transfer_bytes)) = self.bulk.as_ref()
+            && sender.free_buffers() * transfer_bytes < self.fifo.len() + frame.pixels.len() * 5
+        {
+            return;
+        }
+        frame.start_us = device_now;
+        frame.end_us = device_now;
+        let _ = self.encoder.encode_aps_frame(frame, &mut self.fifo);
     }
 
     fn apply_due_biases(&mut self) {

@@ -14,6 +14,8 @@
 //! - fault injection ([`Faults`]): unplug at a camera time, stall on the K-th request, lose
 //!   every N-th bulk transfer at the host, and any
 //!   firmware/logic version through [`EmulatorConfig`];
+//! - APS frames and IMU samples on request ([`EmulatorConfig::aps_frame_interval`],
+//!   [`EmulatorConfig::imu_sample_interval`]) while APS RUN / the accelerometer are on;
 //! - pacing ([`Pacing`]): camera time follows the host clock, or runs as fast as the consumer
 //!   takes data (lossless: the device waits for free buffers instead of dropping).
 //!
@@ -100,6 +102,12 @@ pub struct EmulatorConfig {
     pub pacing: Pacing,
     /// Faults to inject.
     pub faults: Faults,
+    /// Emit a full-array APS frame (a fixed grey ramp) this often while APS RUN is on; `None`
+    /// (default): the emulated camera has no APS data.
+    pub aps_frame_interval: Option<Duration>,
+    /// Emit an IMU sample (fixed readings) this often while the accelerometer runs; `None`
+    /// (default): no IMU data.
+    pub imu_sample_interval: Option<Duration>,
 }
 
 impl Default for EmulatorConfig {
@@ -119,6 +127,8 @@ impl Default for EmulatorConfig {
             control_latency: Duration::from_micros(250),
             pacing: Pacing::RealTime,
             faults: Faults::default(),
+            aps_frame_interval: None,
+            imu_sample_interval: None,
         }
     }
 }

@@ -14,7 +14,7 @@ use super::{EmulatorConfig, EmulatorHandle, Pacing, Shared};
 use crate::davis346::bias::BiasAddress;
 use crate::davis346::config::{
     self, ControlSetup, MAX_MULTI_RECORDS, REQUEST_TYPE_VENDOR_IN, REQUEST_TYPE_VENDOR_OUT,
-    VR_FPGA_CONFIG, VR_FPGA_CONFIG_MULTIPLE, dvs, module, mux, usb,
+    VR_FPGA_CONFIG, VR_FPGA_CONFIG_MULTIPLE, aps, dvs, imu, module, mux, usb,
 };
 use crate::davis346::usb::{
     BulkConfig, BulkReceiver, DeviceIdentity, Transport, UsbError, bulk_channel, clear_halt_setup,
@@ -52,6 +52,7 @@ impl EmulatedTransport {
             rx,
             config.pacing,
             config.faults,
+            (config.aps_frame_interval, config.imu_sample_interval),
         );
         let handle = thread::Builder::new()
             .name("davis346-emulated".into())
@@ -149,6 +150,8 @@ impl EmulatedTransport {
             (run_flags::USB_RUN, module::USB, usb::RUN),
             (run_flags::CHIP_RUN, module::MUX, mux::RUN_CHIP),
             (run_flags::DVS_RUN, module::DVS, dvs::RUN),
+            (run_flags::APS_RUN, module::APS, aps::RUN),
+            (run_flags::IMU_RUN, module::IMU, imu::RUN_ACCELEROMETER),
         ] {
             if on(m, p) {
                 flags |= bit;

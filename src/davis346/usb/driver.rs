@@ -632,6 +632,12 @@ impl<T: Transport> Driver<T> {
         self.stream.as_ref().map(|s| s.stats())
     }
 
+    /// Hands a decoded APS frame's pixel buffer back to the decoder, so that the next frame is
+    /// assembled without allocating.
+    pub fn recycle_frame(&mut self, frame: crate::davis346::wire::ApsFrame) {
+        self.decoder.recycle_frame(frame);
+    }
+
     /// The decoder's counters (events, invalid words, wraps …).
     pub fn decode_stats(&self) -> &DecodeStats {
         self.decoder.stats()
