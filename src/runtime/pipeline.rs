@@ -148,6 +148,8 @@ pub struct PipelineReport {
     pub histograms: PipelineHistograms,
     /// The placement each thread actually got: ingest, controller, matcher.
     pub placements: [PlacementOutcome; 3],
+    /// The placement the camera's USB event thread got (a real camera only).
+    pub usb_event_thread: Option<PlacementOutcome>,
     /// The reference database (with anything built) and reference frame times.
     pub matcher: MatcherOutput,
     /// The controller in force at the end.
@@ -177,6 +179,7 @@ pub struct Pipeline {
     matcher: Option<StageHandle<(MatcherHistograms, MatcherOutput)>>,
     emulator: Option<EmulatorHandle>,
     replay: Option<Arc<ReplayStatus>>,
+    usb_event_thread: Option<PlacementOutcome>,
     started: Instant,
 }
 
@@ -379,6 +382,7 @@ impl PipelineBuilder {
             )));
         }
         let scratch_events = options.bulk.transfer_bytes / 2 + 64;
+        let usb_event_thread = transport.event_thread_placement().cloned();
         let mut driver =
             Driver::open(transport, options).map_err(|source| PipelineError::Driver {
                 stage: Stage::Ingest,
@@ -461,6 +465,7 @@ impl PipelineBuilder {
             matcher: None,
             emulator,
             replay: replay_status,
+            usb_event_thread,
             started: epoch,
         };
         pipeline.controller = Some(spawn(Stage::Controller, p.controller, move || {
@@ -574,6 +579,12 @@ impl Pipeline {
         self.replay.as_deref()
     }
 
+    /// The placement the camera's USB event thread got (pinned, `SCHED_FIFO`, or why not):
+    /// `None` unless the source is a real camera.
+    pub fn usb_event_thread_placement(&self) -> Option<&PlacementOutcome> {
+        self.usb_event_thread.as_ref()
+    }
+
     /// The emulated camera's handle, when the source is emulated.
     pub fn emulator(&self) -> Option<&EmulatorHandle> {
         self.emulator.as_ref()
@@ -607,6 +618,7 @@ impl Pipeline {
                 matcher: mh,
             },
             placements: [ip, cp, mp],
+            usb_event_thread: self.usb_event_thread.clone(),
             matcher: mo,
             controller: ctrl,
             elapsed: self.started.elapsed(),

@@ -132,9 +132,9 @@ pub fn summary_markdown(r: &PipelineReport, ctx: &RunContext) -> String {
          load average counts every other process on the machine too)",
         ctx.load, ctx.loadavg_before, ctx.loadavg_after
     );
-    for (name, p) in ["ingest", "controller", "matcher"]
+    for (name, p) in ["ingest", "controller", "matcher", "USB event"]
         .iter()
-        .zip(&r.placements)
+        .zip(r.placements.iter().chain(&r.usb_event_thread))
     {
         let _ = write!(t, "- {name} thread: {p}");
         if !p.warnings.is_empty() {

@@ -31,10 +31,12 @@ pub use info::{
     DeviceInfo, INFO_READS, REQUIRED_FIRMWARE_FX2, REQUIRED_FIRMWARE_FX3, REQUIRED_LOGIC_PATCH,
     REQUIRED_LOGIC_VERSION, cycles,
 };
-pub use rusb_transport::{CANCEL_TIMEOUT, EVENT_PUMP_TIMEOUT, RusbOptions, RusbTransport};
+pub use rusb_transport::{
+    CANCEL_TIMEOUT, EVENT_PUMP_TIMEOUT, EVENT_THREAD_PLACEMENT, RusbOptions, RusbTransport,
+};
 pub use sequences::{CHIP_ON, Producers, RUN_ON, SHUTDOWN, default_config, producers_on};
 pub use stream::{BulkBuffer, BulkReceiver, BulkSender, BulkStats, RECV_POLL_US, bulk_channel};
 pub use transport::{
     BulkConfig, DATA_ENDPOINT, DeviceIdentity, LinkSpeed, PRODUCT_ID_FX2, PRODUCT_ID_FX3,
-    Transport, VENDOR_ID, clear_halt_setup,
+    SIZING_BYTES_PER_EVENT, SIZING_RATE_HZ, SIZING_STALL, Transport, VENDOR_ID, clear_halt_setup,
 };

@@ -5,6 +5,13 @@
 //! bulk data uses libusb's asynchronous transfers ([`super::ffi`]), and one pump thread calls
 //! `libusb_handle_events_timeout` with a 10 ms timeout for as long as the device is open (§1.3).
 //!
+//! The pump thread completes and resubmits every bulk transfer and completes the control
+//! transfers too, so it runs where the pipeline's stages cannot starve it:
+//! [`RusbOptions::event_thread`] pins it and raises it to `SCHED_FIFO` above the pipeline's
+//! stages (default: core 0, priority 70, above the controller's 60 and ingest's 50), with the
+//! pipeline's fallback — unpinned or normal priority where refused, with the reason in
+//! [`Transport::event_thread_placement`].
+//!
 //! Section numbers (§) are those of the protocol reference, `docs/reference/davis346-protocol.md`.
 
 use std::sync::Arc;
@@ -13,6 +20,8 @@ use std::thread::{self, JoinHandle};
 use std::time::Duration;
 
 use rusb::{Context, DeviceHandle, UsbContext};
+
+use crate::runtime::{PlacementOutcome, ThreadPlacement, apply_to_current_thread};
 
 use super::error::UsbError;
 use super::ffi::BulkTransfers;
@@ -26,18 +35,27 @@ pub const EVENT_PUMP_TIMEOUT: Duration = Duration::from_millis(10);
 /// them rather than freeing memory libusb may still use).
 pub const CANCEL_TIMEOUT: Duration = Duration::from_secs(2);
 
+/// Placement of the libusb event thread by default: core 0 (with ingest and the controller),
+/// `SCHED_FIFO` 70, above every pipeline stage, so that a transfer is always resubmitted and a
+/// control transfer always completed however busy the stages are.
+pub const EVENT_THREAD_PLACEMENT: ThreadPlacement = ThreadPlacement::realtime(0, 70);
+
 /// Options of the hardware transport.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct RusbOptions {
     /// Timeout of every control transfer (libcaer waits forever; a robot must not).
     pub control_timeout: Duration,
+    /// Where the libusb event (pump) thread runs ([`EVENT_THREAD_PLACEMENT`] by default;
+    /// [`ThreadPlacement::unpinned`] for a shared machine).
+    pub event_thread: ThreadPlacement,
 }
 
 impl Default for RusbOptions {
-    /// 500 ms control timeout.
+    /// 500 ms control timeout, event thread at [`EVENT_THREAD_PLACEMENT`].
     fn default() -> Self {
         Self {
             control_timeout: Duration::from_millis(500),
+            event_thread: EVENT_THREAD_PLACEMENT,
         }
     }
 }
@@ -45,15 +63,21 @@ impl Default for RusbOptions {
 struct EventPump {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
+    placement: PlacementOutcome,
 }
 
+/// Longest wait for the event thread to report its placement.
+const PLACEMENT_REPORT_TIMEOUT: Duration = Duration::from_secs(1);
+
 impl EventPump {
-    fn start(context: Context) -> Result<Self, UsbError> {
+    fn start(context: Context, placement: ThreadPlacement) -> Result<Self, UsbError> {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
+        let (report_tx, report_rx) = std::sync::mpsc::sync_channel(1);
         let thread = thread::Builder::new()
             .name("davis346-usb".into())
             .spawn(move || {
+                let _ = report_tx.send(apply_to_current_thread(placement));
                 while !flag.load(Ordering::Acquire) {
                     if context.handle_events(Some(EVENT_PUMP_TIMEOUT)).is_err() {
                         // Interrupted or a transient error: do not spin on it.
@@ -62,9 +86,17 @@ impl EventPump {
                 }
             })
             .map_err(|e| UsbError::Other(format!("cannot start the USB event thread: {e}")))?;
+        let placement = report_rx
+            .recv_timeout(PLACEMENT_REPORT_TIMEOUT)
+            .unwrap_or_else(|_| PlacementOutcome {
+                pinned_core: None,
+                realtime: false,
+                warnings: vec!["the USB event thread did not report its placement".into()],
+            });
         Ok(Self {
             stop,
             thread: Some(thread),
+            placement,
         })
     }
 }
@@ -101,7 +133,7 @@ impl RusbTransport {
             handle.set_active_configuration(1)?;
         }
         handle.claim_interface(0)?;
-        let pump = EventPump::start(handle.context().clone())?;
+        let pump = EventPump::start(handle.context().clone(), options.event_thread)?;
         Ok(Self {
             bulk: None,
             pump: Some(pump),
@@ -124,6 +156,12 @@ impl RusbTransport {
 impl Transport for RusbTransport {
     fn identity(&self) -> &DeviceIdentity {
         &self.identity
+    }
+
+    /// The placement the libusb event thread got (pinned core, `SCHED_FIFO` or not, and why
+    /// not).
+    fn event_thread_placement(&self) -> Option<&PlacementOutcome> {
+        self.pump.as_ref().map(|p| &p.placement)
     }
 
     fn control_out(&mut self, setup: &ControlSetup, data: &[u8]) -> Result<(), UsbError> {

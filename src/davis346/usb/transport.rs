@@ -6,6 +6,7 @@
 //! [`crate::davis346::emulated::EmulatedTransport`] (the emulated camera).
 
 use core::fmt;
+use std::time::Duration;
 
 use super::error::UsbError;
 use super::stream::BulkReceiver;
@@ -91,20 +92,51 @@ pub struct BulkConfig {
     pub ring_buffers: usize,
 }
 
+/// The event rate the default buffering is sized for: the DAVIS346's maximum, events/s.
+pub const SIZING_RATE_HZ: u64 = 12_000_000;
+/// Bytes per event of a dense DVS stream the default buffering is sized for (an X word per
+/// event, row and timestamp words shared by a few events).
+pub const SIZING_BYTES_PER_EVENT: f64 = 4.2;
+/// The shortest stall the default buffering rides out at [`SIZING_RATE_HZ`], on either side: a
+/// host that stops resubmitting (transfers in flight) or a consumer that stops reading (ring):
+/// longer than a matcher query plus a bias write.
+pub const SIZING_STALL: Duration = Duration::from_millis(10);
+
 impl Default for BulkConfig {
-    /// libcaer's 8 × 8 KiB transfers, with 64 buffers (512 KiB, ≈ 20 ms at 12 M events/s) of
-    /// slack for the consumer.
+    /// 16 transfers of 32 KiB in flight (512 KiB: 10.4 ms at 12 M events/s and 4.2 B/event,
+    /// against libcaer's 8 × 8 KiB, 1.3 ms) and a ring of 64 buffers (2 MiB, 41.6 ms) for the
+    /// consumer.
     fn default() -> Self {
         Self {
             endpoint: DATA_ENDPOINT,
-            transfers: 8,
-            transfer_bytes: 8192,
+            transfers: 16,
+            transfer_bytes: 32 * 1024,
             ring_buffers: 64,
         }
     }
 }
 
 impl BulkConfig {
+    /// How long the transfers in flight hold the stream at `rate_hz` events/s and
+    /// `bytes_per_event`: what the camera can send while the host does not resubmit.
+    pub fn in_flight_duration(&self, rate_hz: u64, bytes_per_event: f64) -> Duration {
+        bytes_duration(
+            self.transfers * self.transfer_bytes,
+            rate_hz,
+            bytes_per_event,
+        )
+    }
+
+    /// How long the ring holds the stream at `rate_hz` and `bytes_per_event`: how long the
+    /// consumer may stop reading before transfers are dropped.
+    pub fn ring_duration(&self, rate_hz: u64, bytes_per_event: f64) -> Duration {
+        bytes_duration(
+            self.ring_buffers * self.transfer_bytes,
+            rate_hz,
+            bytes_per_event,
+        )
+    }
+
     /// Checks the sizes: ≥ 1 transfer, transfer size a non-zero multiple of 512 bytes, at least
     /// as many ring buffers as transfers.
     pub fn validate(&self) -> Result<(), UsbError> {
@@ -128,6 +160,14 @@ impl BulkConfig {
         }
         Ok(())
     }
+}
+
+fn bytes_duration(bytes: usize, rate_hz: u64, bytes_per_event: f64) -> Duration {
+    let per_s = rate_hz as f64 * bytes_per_event;
+    if per_s <= 0.0 {
+        return Duration::MAX;
+    }
+    Duration::try_from_secs_f64(bytes as f64 / per_s).unwrap_or(Duration::MAX)
 }
 
 /// What the driver needs from USB.
@@ -156,6 +196,12 @@ pub trait Transport: Send {
     /// Stops the bulk stream: cancels every transfer and returns once all have come back. A
     /// no-op when not streaming.
     fn stop_bulk(&mut self) -> Result<(), UsbError>;
+
+    /// Where the transport's own USB event thread runs, if it has one (the hardware
+    /// transport's libusb pump); `None` by default.
+    fn event_thread_placement(&self) -> Option<&crate::runtime::PlacementOutcome> {
+        None
+    }
 }
 
 impl<T: Transport + ?Sized> Transport for Box<T> {
@@ -177,6 +223,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     fn stop_bulk(&mut self) -> Result<(), UsbError> {
         (**self).stop_bulk()
     }
+    fn event_thread_placement(&self) -> Option<&crate::runtime::PlacementOutcome> {
+        (**self).event_thread_placement()
+    }
 }
 
 /// The 8 setup bytes of the standard CLEAR_FEATURE(ENDPOINT_HALT) request on `endpoint`
@@ -189,6 +238,23 @@ pub const fn clear_halt_setup(endpoint: u8) -> [u8; 8] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn default_buffering_rides_out_ten_ms_at_the_maximum_rate() {
+        let c = BulkConfig::default();
+        let in_flight = c.in_flight_duration(SIZING_RATE_HZ, SIZING_BYTES_PER_EVENT);
+        let ring = c.ring_duration(SIZING_RATE_HZ, SIZING_BYTES_PER_EVENT);
+        assert!(in_flight >= SIZING_STALL, "{in_flight:?}");
+        assert!(ring >= SIZING_STALL && ring >= in_flight, "{ring:?}");
+        // libcaer's 8 × 8 KiB would not.
+        let libcaer = BulkConfig {
+            transfers: 8,
+            transfer_bytes: 8192,
+            ..c
+        };
+        let t = libcaer.in_flight_duration(SIZING_RATE_HZ, SIZING_BYTES_PER_EVENT);
+        assert!(t < Duration::from_millis(2), "{t:?}");
+    }
 
     #[test]
     fn bulk_config_validation() {
