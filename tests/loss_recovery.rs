@@ -173,8 +173,14 @@ fn host_losses_reach_the_embedder_mark_windows_undercounted_and_frames_incomplet
 
 #[test]
 fn a_lossless_run_reports_no_loss() {
+    // Lossless pacing (the camera waits for the host), so that a loaded test machine cannot
+    // cause real losses.
+    let config = EmulatorConfig {
+        pacing: Pacing::AsFastAsPossible,
+        ..EmulatorConfig::default()
+    };
     let mut p = Pipeline::builder()
-        .emulated(EmulatorConfig::default(), tee(1_000_000).0)
+        .emulated(config, tee(1_000_000).0)
         .placements(Placements::unpinned())
         .start()
         .unwrap();
