@@ -43,7 +43,8 @@ use crate::control::{Controller, ControllerKind};
 use crate::davis346::bias::BiasSet;
 use crate::davis346::emulated::{EmulatorConfig, EmulatorHandle, Pacing, emulate};
 use crate::davis346::usb::{
-    CameraFilter, Driver, DriverOptions, RusbOptions, StartSleeps, Transport, open_camera,
+    CameraFilter, Driver, DriverOptions, Producers, RusbOptions, StartSleeps, Transport,
+    open_camera,
 };
 use crate::source::EventSource;
 use crate::vpr::SEED_DESCRIPTOR_LEN;
@@ -51,7 +52,7 @@ use crate::vpr::database::Database;
 
 use super::SteadyHook;
 use super::control_stage::{ControlStage, ControllerHistograms};
-use super::ingest::{Ingest, IngestHistograms};
+use super::ingest::{DEVICE_DROPS_PERIOD, Ingest, IngestHistograms};
 use super::match_stage::{
     MatchCallback, MatchStage, MatcherHistograms, MatcherMode, MatcherOutput, MatcherSettings,
 };
@@ -124,6 +125,8 @@ pub struct PipelineBuilder {
     callback: Option<MatchCallback>,
     hook: Option<SteadyHook>,
     warmup: Duration,
+    device_drops_period: Option<Duration>,
+    producers: Producers,
 }
 
 /// Per-path latency histograms of a run (µs, queue depths in batches).
@@ -145,6 +148,8 @@ pub struct PipelineReport {
     pub histograms: PipelineHistograms,
     /// The placement each thread actually got: ingest, controller, matcher.
     pub placements: [PlacementOutcome; 3],
+    /// The placement the camera's USB event thread got (a real camera only).
+    pub usb_event_thread: Option<PlacementOutcome>,
     /// The reference database (with anything built) and reference frame times.
     pub matcher: MatcherOutput,
     /// The controller in force at the end.
@@ -174,6 +179,7 @@ pub struct Pipeline {
     matcher: Option<StageHandle<(MatcherHistograms, MatcherOutput)>>,
     emulator: Option<EmulatorHandle>,
     replay: Option<Arc<ReplayStatus>>,
+    usb_event_thread: Option<PlacementOutcome>,
     started: Instant,
 }
 
@@ -190,6 +196,8 @@ impl Default for PipelineBuilder {
             callback: None,
             hook: None,
             warmup: Duration::from_millis(500),
+            device_drops_period: Some(DEVICE_DROPS_PERIOD),
+            producers: Producers::DVS_ONLY,
         }
     }
 }
@@ -283,6 +291,25 @@ impl PipelineBuilder {
         self
     }
 
+    /// Which of the camera's producers to switch on (default [`Producers::DVS_ONLY`]: the
+    /// pipeline uses DVS events only, and APS frames and IMU samples would cost USB bandwidth
+    /// and ingest time for nothing). Applies to [`PipelineBuilder::camera`],
+    /// [`PipelineBuilder::emulated`] and recordings; [`PipelineBuilder::transport`] uses the
+    /// producers of the options it is given. APS frames and IMU samples that arrive are decoded
+    /// and recycled on the ingest thread without allocating, and counted
+    /// ([`PipelineStats::aps_frames`], [`PipelineStats::imu_samples`]).
+    pub fn producers(mut self, producers: Producers) -> Self {
+        self.producers = producers;
+        self
+    }
+
+    /// How often the camera's own drop statistics are read (default [`DEVICE_DROPS_PERIOD`]);
+    /// `None` never reads them, so [`PipelineStats::device_dropped_events`] stays 0.
+    pub fn device_drops_period(mut self, period: Option<Duration>) -> Self {
+        self.device_drops_period = period.filter(|p| !p.is_zero());
+        self
+    }
+
     /// Instrumentation: `hook(stage, true)` is called on each stage's thread when it enters its
     /// steady state (after `warmup`, a first bias write / window / matched frame), and
     /// `hook(stage, false)` when it leaves its loop. Used by the no-allocation test.
@@ -302,13 +329,24 @@ impl PipelineBuilder {
             PipelineError::Config("no event source (camera, emulated or recording)".into())
         })?;
         let mut replay_status = None;
+        let producers = self.producers;
         let (transport, options, emulator, deadline) = match source {
-            SourceSpec::Transport(t, o, h, rt) => (t, o, h, rt),
+            SourceSpec::Transport(t, mut o, h, rt) => {
+                // The emulated camera (the one with a handle) follows the builder's producers;
+                // a caller's own transport keeps the options it came with.
+                if h.is_some() {
+                    o.producers = producers;
+                }
+                (t, o, h, rt)
+            }
             SourceSpec::Camera(filter) => {
                 let t = open_camera(&filter, RusbOptions::default())?;
                 (
                     Box::new(t) as Box<dyn Transport>,
-                    DriverOptions::default(),
+                    DriverOptions {
+                        producers,
+                        ..DriverOptions::default()
+                    },
                     None,
                     true,
                 )
@@ -324,6 +362,7 @@ impl PipelineBuilder {
                 let (t, h) = emulate(config, Box::new(replay));
                 let o = DriverOptions {
                     sleeps: StartSleeps::NONE,
+                    producers,
                     ..DriverOptions::default()
                 };
                 (Box::new(t) as Box<dyn Transport>, o, Some(h), true)
@@ -343,6 +382,7 @@ impl PipelineBuilder {
             )));
         }
         let scratch_events = options.bulk.transfer_bytes / 2 + 64;
+        let usb_event_thread = transport.event_thread_placement().cloned();
         let mut driver =
             Driver::open(transport, options).map_err(|source| PipelineError::Driver {
                 stage: Stage::Ingest,
@@ -380,6 +420,7 @@ impl PipelineBuilder {
             hook: self.hook.clone(),
             warmup: self.warmup,
             scratch_events,
+            device_drops_period: self.device_drops_period,
         };
         let control = ControlStage {
             controller,
@@ -424,6 +465,7 @@ impl PipelineBuilder {
             matcher: None,
             emulator,
             replay: replay_status,
+            usb_event_thread,
             started: epoch,
         };
         pipeline.controller = Some(spawn(Stage::Controller, p.controller, move || {
@@ -537,6 +579,12 @@ impl Pipeline {
         self.replay.as_deref()
     }
 
+    /// The placement the camera's USB event thread got (pinned, `SCHED_FIFO`, or why not):
+    /// `None` unless the source is a real camera.
+    pub fn usb_event_thread_placement(&self) -> Option<&PlacementOutcome> {
+        self.usb_event_thread.as_ref()
+    }
+
     /// The emulated camera's handle, when the source is emulated.
     pub fn emulator(&self) -> Option<&EmulatorHandle> {
         self.emulator.as_ref()
@@ -570,6 +618,7 @@ impl Pipeline {
                 matcher: mh,
             },
             placements: [ip, cp, mp],
+            usb_event_thread: self.usb_event_thread.clone(),
             matcher: mo,
             controller: ctrl,
             elapsed: self.started.elapsed(),

@@ -14,7 +14,7 @@ use super::{EmulatorConfig, EmulatorHandle, Pacing, Shared};
 use crate::davis346::bias::BiasAddress;
 use crate::davis346::config::{
     self, ControlSetup, MAX_MULTI_RECORDS, REQUEST_TYPE_VENDOR_IN, REQUEST_TYPE_VENDOR_OUT,
-    VR_FPGA_CONFIG, VR_FPGA_CONFIG_MULTIPLE, dvs, module, mux, usb,
+    VR_FPGA_CONFIG, VR_FPGA_CONFIG_MULTIPLE, aps, dvs, imu, module, mux, usb,
 };
 use crate::davis346::usb::{
     BulkConfig, BulkReceiver, DeviceIdentity, Transport, UsbError, bulk_channel, clear_halt_setup,
@@ -51,7 +51,8 @@ impl EmulatedTransport {
             source,
             rx,
             config.pacing,
-            config.faults.unplug,
+            config.faults,
+            (config.aps_frame_interval, config.imu_sample_interval),
         );
         let handle = thread::Builder::new()
             .name("davis346-emulated".into())
@@ -149,6 +150,8 @@ impl EmulatedTransport {
             (run_flags::USB_RUN, module::USB, usb::RUN),
             (run_flags::CHIP_RUN, module::MUX, mux::RUN_CHIP),
             (run_flags::DVS_RUN, module::DVS, dvs::RUN),
+            (run_flags::APS_RUN, module::APS, aps::RUN),
+            (run_flags::IMU_RUN, module::IMU, imu::RUN_ACCELEROMETER),
         ] {
             if on(m, p) {
                 flags |= bit;
@@ -169,9 +172,11 @@ impl EmulatedTransport {
     fn refresh_statistics(&mut self) {
         let dropped = self.shared.dvs_dropped.load(Ordering::Acquire);
         let events = self.shared.dvs_events.load(Ordering::Acquire);
+        // The emulated device loses events only where the USB FIFO is full, which the MUX
+        // counts; the DVS module's own FIFO never overflows here.
         for (m, p, v) in [
             (module::MUX, mux::STATISTICS_DVS_DROPPED, dropped),
-            (module::DVS, dvs::STATISTICS_EVENTS_DROPPED, dropped),
+            (module::DVS, dvs::STATISTICS_EVENTS_DROPPED, 0),
             (module::DVS, dvs::STATISTICS_EVENTS_COLUMN, events),
         ] {
             self.registers.set_statistic(m, p, (v >> 32) as u32);
