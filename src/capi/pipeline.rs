@@ -54,6 +54,10 @@ pub struct FsMatchResult {
     pub stored_as: i64,
     /// Valid entries of `top` (0 in build mode and against an empty database).
     pub len: u32,
+    /// True when the frame overlapped a loss before the matcher (camera FIFO, host ring,
+    /// decoder resync or matcher queue): matched from part of its events. A caller that wants
+    /// only complete frames skips these results.
+    pub incomplete: bool,
     /// The closest references, closest first (`top[0..len]`).
     pub top: [FsCandidate; FS_MAX_TOP_K],
 }
@@ -125,6 +129,32 @@ pub struct FsStats {
     pub last_rate_hz: f64,
     /// Camera time of the latest decoded data, µs.
     pub device_time_us: u64,
+    /// Bulk transfers the host's USB ring could not take (no free buffer): raw bytes lost before
+    /// decoding.
+    pub host_dropped_transfers: u64,
+    /// Bytes of those transfers.
+    pub host_dropped_bytes: u64,
+    /// DVS events the camera dropped itself on full FIFOs, as of the latest read of its counters.
+    pub device_dropped_events: u64,
+    /// External-input events the camera dropped, as of the latest read.
+    pub device_extinput_dropped: u64,
+    /// Reads of the camera's drop counters made.
+    pub device_stats_reads: u64,
+    /// Reads of the camera's drop counters that failed (the next read catches up).
+    pub device_stats_failures: u64,
+    /// Events the decoder dropped (out-of-range X words, words discarded while resynchronising).
+    pub decoder_dropped_events: u64,
+    /// Resynchronisations of the decoder's time base after a host-side loss.
+    pub decoder_resyncs: u64,
+    /// Of those, the ones whose timestamp-wrap count was a guess.
+    pub decoder_uncertain_resyncs: u64,
+    /// Frames that overlapped a loss before the matcher: matched anyway and flagged
+    /// (`FsMatchResult::incomplete`).
+    pub incomplete_frames: u64,
+    /// APS frames decoded (only with APS on).
+    pub aps_frames: u64,
+    /// IMU samples decoded (only with the IMU on).
+    pub imu_samples: u64,
 }
 
 impl From<PipelineStats> for FsStats {
@@ -148,6 +178,18 @@ impl From<PipelineStats> for FsStats {
             control_updates_dropped,
             last_rate_hz,
             device_time_us,
+            host_dropped_transfers,
+            host_dropped_bytes,
+            device_dropped_events,
+            device_extinput_dropped,
+            device_stats_reads,
+            device_stats_failures,
+            decoder_dropped_events,
+            decoder_resyncs,
+            decoder_uncertain_resyncs,
+            incomplete_frames,
+            aps_frames,
+            imu_samples,
         } = s;
         Self {
             transfers,
@@ -167,6 +209,18 @@ impl From<PipelineStats> for FsStats {
             control_updates_dropped,
             last_rate_hz,
             device_time_us,
+            host_dropped_transfers,
+            host_dropped_bytes,
+            device_dropped_events,
+            device_extinput_dropped,
+            device_stats_reads,
+            device_stats_failures,
+            decoder_dropped_events,
+            decoder_resyncs,
+            decoder_uncertain_resyncs,
+            incomplete_frames,
+            aps_frames,
+            imu_samples,
         }
     }
 }
@@ -187,6 +241,7 @@ impl From<&MatchResult> for FsMatchResult {
             age_us: u64::try_from(m.closed_at.elapsed().as_micros()).unwrap_or(u64::MAX),
             stored_as: m.stored_as.map_or(-1, |i| i as i64),
             len: found.len() as u32,
+            incomplete: m.incomplete,
             top,
         }
     }
@@ -717,6 +772,18 @@ mod tests {
             control_updates_dropped: 15,
             last_rate_hz: 16.5,
             device_time_us: 17,
+            host_dropped_transfers: 18,
+            host_dropped_bytes: 19,
+            device_dropped_events: 20,
+            device_extinput_dropped: 21,
+            device_stats_reads: 22,
+            device_stats_failures: 23,
+            decoder_dropped_events: 24,
+            decoder_resyncs: 25,
+            decoder_uncertain_resyncs: 26,
+            incomplete_frames: 27,
+            aps_frames: 28,
+            imu_samples: 29,
         };
         let c = FsStats::from(s);
         assert_eq!(
@@ -737,8 +804,23 @@ mod tests {
                 c.match_results_dropped,
                 c.control_updates_dropped,
                 c.device_time_us,
+                c.host_dropped_transfers,
+                c.host_dropped_bytes,
+                c.device_dropped_events,
+                c.device_extinput_dropped,
+                c.device_stats_reads,
+                c.device_stats_failures,
+                c.decoder_dropped_events,
+                c.decoder_resyncs,
+                c.decoder_uncertain_resyncs,
+                c.incomplete_frames,
+                c.aps_frames,
+                c.imu_samples,
             ],
-            [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 17]
+            [
+                1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 17, 18, 19, 20, 21, 22, 23, 24,
+                25, 26, 27, 28, 29
+            ]
         );
         assert_eq!(c.last_rate_hz, 16.5);
     }
