@@ -486,6 +486,12 @@ impl DistanceMatrix {
         &self.values
     }
 
+    /// All values, row-major by reference, handed over without a copy (e.g. to become a NumPy
+    /// array's buffer).
+    pub fn into_values(self) -> Vec<f64> {
+        self.values
+    }
+
     /// Best reference of query `q` and its distance (first on ties), `None` without references.
     pub fn top1(&self, q: usize) -> Option<(usize, f64)> {
         let mut best: Option<(usize, f64)> = None;
