@@ -107,7 +107,14 @@ fn recording_decodes_like_its_raw_transfers_and_lists_bias_writes() {
 
 #[test]
 fn aedat2_prints_the_same_csv() {
-    let events = pattern();
+    // Stamps as stored: a file whose first event is not at 0 keeps its offset.
+    let events: Vec<Event> = pattern()
+        .into_iter()
+        .map(|mut e| {
+            e.t_us += 1_234;
+            e
+        })
+        .collect();
     let mut writer = Aedat2Writer::new(Vec::new(), 1_700_000_000_000).unwrap();
     for e in &events {
         writer.write_event(e).unwrap();

@@ -376,13 +376,14 @@ pub fn run(args: Args) -> Result<()> {
         InputFormat::Aedat2 => {
             let mut reader = Aedat2Reader::with_options(input, &name, Aedat2Options::default())?;
             // AEDAT 2.0 stamps are the camera's µs; print them as stored (unwrapped to 64 bit).
-            let offset = reader.first_raw_timestamp_us().unwrap_or(0) as u64;
+            // The reader's events start at 0; the first raw stamp is known once a batch is read.
             let mut events = Vec::with_capacity(1 << 16);
             loop {
                 events.clear();
                 if reader.read_batch(&mut events)? == 0 {
                     break;
                 }
+                let offset = u64::from(reader.first_raw_timestamp_us().unwrap_or(0));
                 for e in &mut events {
                     e.t_us += offset;
                 }
