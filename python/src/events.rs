@@ -141,9 +141,10 @@ fn read_all(path: &PathBuf, format: &str) -> Result<Recording, String> {
         "aedat2" => {
             let mut reader = Aedat2Reader::with_options(stream, &name, Aedat2Options::default())
                 .map_err(|e| e.to_string())?;
-            // As `fastslow decode`: the stamps as stored, unwrapped to 64 bit.
-            let offset = u64::from(reader.first_raw_timestamp_us().unwrap_or(0));
+            // As `fastslow decode`: the stamps as stored, unwrapped to 64 bit (the reader's
+            // start at 0; the first raw stamp is known once a record has been read).
             while reader.read_batch(&mut events).map_err(|e| e.to_string())? > 0 {}
+            let offset = u64::from(reader.first_raw_timestamp_us().unwrap_or(0));
             for e in &mut events {
                 e.t_us += offset;
             }

@@ -3,7 +3,7 @@
 //! controller updates are drained from Python.
 
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use fastslow::control::ControllerKind;
 use fastslow::davis346::emulated::{EmulatorConfig, Pacing, SyntheticConfig, SyntheticSource};
@@ -61,6 +61,13 @@ impl From<&MatchResult> for Match {
         }
     }
 }
+
+/// One wait of the iterator between checks for the end of a run.
+const ITER_SLICE: Duration = Duration::from_millis(100);
+
+/// A replay whose file has been read to the end is over once its matcher has closed no new
+/// frame for this long.
+const REPLAY_GRACE: Duration = Duration::from_secs(1);
 
 fn parse_mode(mode: &str) -> PyResult<MatcherMode> {
     match mode {
@@ -232,10 +239,35 @@ impl Pipeline {
     /// The next match; iteration ends when the pipeline has stopped (a recording ended, an
     /// error) or nothing came for `iter_timeout` s.
     fn __next__(&self, py: Python<'_>) -> PyResult<Match> {
-        match self.wait_match(py, self.iter_timeout)? {
-            Some(m) => Ok(m),
-            None => Err(PyStopIteration::new_err(())),
-        }
+        let timeout = duration(self.iter_timeout)?;
+        let next = py.detach(|| {
+            self.with(|p| {
+                let started = Instant::now();
+                // (when the replay was seen finished, frames closed then)
+                let mut drained: Option<(Instant, u64)> = None;
+                loop {
+                    let left = timeout.saturating_sub(started.elapsed());
+                    if let Some(m) = p.recv_match_timeout(left.min(ITER_SLICE)) {
+                        return Some(Match::from(&m));
+                    }
+                    if p.is_stopped() || started.elapsed() >= timeout {
+                        return p.try_recv_match().as_ref().map(Match::from);
+                    }
+                    if p.replay_status().is_some_and(|r| r.is_finished()) {
+                        let frames = p.stats().frames;
+                        match drained {
+                            Some((at, f)) if f == frames => {
+                                if at.elapsed() >= REPLAY_GRACE {
+                                    return p.try_recv_match().as_ref().map(Match::from);
+                                }
+                            }
+                            _ => drained = Some((Instant::now(), frames)),
+                        }
+                    }
+                }
+            })
+        })?;
+        next.ok_or_else(|| PyStopIteration::new_err(()))
     }
 
     /// The controller updates queued since the last call (one per closed 300 ms window).
