@@ -35,7 +35,7 @@ def main():
     print(f"1. closed loop, {trace.controller}, low light: {trace.summary['windows']} windows, "
           f"{trace.summary['in_band']} in the band {trace.band_hz}, "
           f"{trace.summary['writes']} bias writes")
-    for t, rate, refr in zip(trace.t_s, trace.rate_hz, trace.amperes("RefrBp")):
+    for t, rate, refr in list(zip(trace.t_s, trace.rate_hz, trace.amperes("RefrBp")))[::4]:
         print(f"   t={t:4.1f} s  rate={rate:10.0f} ev/s  RefrBp={refr:.2e} A")
 
     ref, ref_pos = traversal(seed=1, seconds=args.seconds)

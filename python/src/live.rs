@@ -113,14 +113,12 @@ impl Pipeline {
 
     fn wait_match(&self, py: Python<'_>, timeout: f64) -> PyResult<Option<Match>> {
         let timeout = duration(timeout)?;
-        py.detach(|| {
-            self.with(|p| p.recv_match_timeout(timeout).as_ref().map(Match::from))
-        })
+        py.detach(|| self.with(|p| p.recv_match_timeout(timeout).as_ref().map(Match::from)))
     }
 }
 
 fn duration(seconds: f64) -> PyResult<Duration> {
-    if !(seconds.is_finite() && seconds >= 0.0 && seconds <= 86_400.0) {
+    if !(0.0..=86_400.0).contains(&seconds) {
         return Err(err(format!("timeout {seconds} s must be in [0, 86400]")));
     }
     Ok(Duration::from_secs_f64(seconds))
@@ -188,8 +186,7 @@ impl Pipeline {
         };
         builder = match (source, recording) {
             ("simulator", None) => {
-                let sim_cfg =
-                    sim_config(brightness, "jaer", world_seed, seed, 1.0, false, 100.0)?;
+                let sim_cfg = sim_config(brightness, "jaer", world_seed, seed, 1.0, false, 100.0)?;
                 let sim = py.detach(|| Sim::new(sim_cfg)).map_err(err)?;
                 builder.emulated(config, Box::new(sim))
             }
@@ -211,7 +208,9 @@ impl Pipeline {
             ),
             ("recording", None) => return Err(err("source \"recording\" needs recording=PATH")),
             (s @ ("simulator" | "synthetic"), Some(_)) => {
-                return Err(err(format!("recording=PATH goes with source=\"recording\", not {s:?}")));
+                return Err(err(format!(
+                    "recording=PATH goes with source=\"recording\", not {s:?}"
+                )));
             }
             (other, _) => {
                 return Err(err(format!(
@@ -293,7 +292,10 @@ impl Pipeline {
     fn swap_controller(&self, controller: &str, n: Option<u32>) -> PyResult<()> {
         let kind: ControllerKind = controller.parse().map_err(err)?;
         let c = kind.build(n).map_err(err)?;
-        self.with(|p| p.swap_controller(c).map_err(|_| err("the controller swap queue is full")))?
+        self.with(|p| {
+            p.swap_controller(c)
+                .map_err(|_| err("the controller swap queue is full"))
+        })?
     }
 
     /// True once the pipeline has stopped by itself (end of a recording, an error).

@@ -286,22 +286,40 @@ pub fn control<'py>(
         .map_err(err)?;
     let w = trace.records.len();
     let out = PyDict::new(py);
-    let col = |f: &dyn Fn(&LoopRecord) -> f64| -> Vec<f64> { trace.records.iter().map(f).collect() };
+    let col =
+        |f: &dyn Fn(&LoopRecord) -> f64| -> Vec<f64> { trace.records.iter().map(f).collect() };
     out.set_item(
         "t_us",
-        PyArray1::from_owned_array(py, trace.records.iter().map(|r| r.t_us).collect::<Array1<u64>>()),
+        PyArray1::from_owned_array(
+            py,
+            trace
+                .records
+                .iter()
+                .map(|r| r.t_us)
+                .collect::<Array1<u64>>(),
+        ),
     )?;
     out.set_item("rate_hz", PyArray1::from_vec(py, col(&|r| r.rate_hz)))?;
     out.set_item(
         "in_band",
-        PyArray1::from_vec(py, trace.records.iter().map(|r| r.in_band).collect::<Vec<bool>>()),
+        PyArray1::from_vec(
+            py,
+            trace
+                .records
+                .iter()
+                .map(|r| r.in_band)
+                .collect::<Vec<bool>>(),
+        ),
     )?;
     let names: Vec<&str> = TRACE_BIASES.iter().map(|b| b.name()).collect();
     let mut amps = Array2::<f64>::zeros((w, TRACE_BIASES.len()));
     let mut words = Array2::<u16>::zeros((w, TRACE_BIASES.len()));
     for (i, r) in trace.records.iter().enumerate() {
         for (j, &b) in TRACE_BIASES.iter().enumerate() {
-            amps[[i, j]] = r.biases.current_amperes(b, CurrentModel::Jaer).unwrap_or(0.0);
+            amps[[i, j]] = r
+                .biases
+                .current_amperes(b, CurrentModel::Jaer)
+                .unwrap_or(0.0);
             words[[i, j]] = r.biases.word(b);
         }
     }

@@ -57,7 +57,10 @@ pub fn descriptors<'py>(
 }
 
 /// Checks a (n, d) descriptor array: d > 0 and every value finite; returns (values, d).
-fn descriptor_rows<'a>(a: &'a PyReadonlyArray2<'_, f64>, what: &str) -> PyResult<(&'a [f64], usize)> {
+fn descriptor_rows<'a>(
+    a: &'a PyReadonlyArray2<'_, f64>,
+    what: &str,
+) -> PyResult<(&'a [f64], usize)> {
     let d = a.shape()[1];
     if d == 0 {
         return Err(err(format!("{what}: descriptors have no values")));
@@ -181,8 +184,8 @@ pub fn event_frames<'py>(
         })
         .map_err(err)?;
     let n = starts.len();
-    let images = Array4::from_shape_vec((n, HEIGHT as usize, WIDTH as usize, 3), images)
-        .map_err(err)?;
+    let images =
+        Array4::from_shape_vec((n, HEIGHT as usize, WIDTH as usize, 3), images).map_err(err)?;
     Ok((
         PyArray4::from_owned_array(py, images),
         PyArray1::from_owned_array(py, Array1::from_vec(starts)),
