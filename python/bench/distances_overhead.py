@@ -89,16 +89,17 @@ def main():
             rows.append(('scipy cdist(metric="cityblock") / d', t_sp,
                          float(np.max(np.abs(sp - got)))))
 
+    def per_call_us(f, n=20_000):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            f()
+        return (time.perf_counter() - t0) / n * 1e6
+
     one_r, one_q = ref[:1].copy(), qry[:1].copy()
-    n_small = 20_000
-    t0 = time.perf_counter()
-    for _ in range(n_small):
-        fastslow.distances(one_r, one_q)
-    per_call_us = (time.perf_counter() - t0) / n_small * 1e6
-    t0 = time.perf_counter()
-    for _ in range(n_small):
-        np.mean(np.abs(one_r - one_q))
-    numpy_us = (time.perf_counter() - t0) / n_small * 1e6
+    tiny_r, tiny_q = ref[:1, :1].copy(), qry[:1, :1].copy()
+    call_us = per_call_us(lambda: fastslow.distances(one_r, one_q))
+    numpy_us = per_call_us(lambda: np.mean(np.abs(one_r - one_q)))
+    tiny_us = per_call_us(lambda: fastslow.distances(tiny_r, tiny_q))
 
     print(f"{args.refs} references x {args.queries} queries x {d} float64, best of "
           f"{args.repeat}; {cpu_name()}, {os.cpu_count()} cores, kernel {fastslow.KERNEL}\n")
@@ -106,8 +107,9 @@ def main():
     print("|---|---|---|---|")
     for name, t, diff in rows:
         print(f"| {name} | {t * 1e3:.1f} ms | {pairs / t / 1e6:.2f} M | {diff:.1e} |")
-    print(f"\none 1 x 1 call of fastslow.distances: {per_call_us:.2f} µs "
-          f"(numpy mean(abs(r - q)) on the same pair: {numpy_us:.2f} µs)")
+    print(f"\none call of fastslow.distances on 1 x 1 descriptors of {d} values: {call_us:.2f} µs "
+          f"(numpy mean(abs(r - q)) on the same pair: {numpy_us:.2f} µs); "
+          f"on 1 x 1 of 1 value (the fixed cost of a call): {tiny_us:.2f} µs")
 
 
 if __name__ == "__main__":

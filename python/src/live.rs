@@ -86,7 +86,8 @@ fn parse_mode(mode: &str) -> PyResult<MatcherMode> {
 /// Iterating it yields `Match` results as frames close (66 ms of camera time each): in
 /// `mode="build"` every accepted frame is stored as a reference (`stored_as`); after
 /// `set_mode("query")` each is matched against them (`references`, `distances`). Iteration
-/// ends when the pipeline stops or nothing arrives for `iter_timeout` s. Use it as a context
+/// ends when the pipeline stops, when a replayed recording has been matched to its end, or
+/// when nothing arrives for `iter_timeout` s. Use it as a context
 /// manager or call `shutdown()`. Threads run unpinned at normal priority unless `pinned=True`
 /// (core placement and SCHED_FIFO where permitted); the emulated camera runs as fast as the
 /// pipeline takes data unless `realtime=True`.
@@ -235,8 +236,9 @@ impl Pipeline {
         slf
     }
 
-    /// The next match; iteration ends when the pipeline has stopped (a recording ended, an
-    /// error) or nothing came for `iter_timeout` s.
+    /// The next match; iteration ends when the pipeline has stopped (an error), when a
+    /// replayed recording has been read to its end and no frame closed for 1 s since, or when
+    /// nothing came for `iter_timeout` s.
     fn __next__(&self, py: Python<'_>) -> PyResult<Match> {
         let timeout = duration(self.iter_timeout)?;
         let next = py.detach(|| {
