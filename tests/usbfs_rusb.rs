@@ -1,0 +1,361 @@
+//! The real USB backend (`open_camera`, `RusbTransport`, libusb's asynchronous transfers and
+//! event thread) against an emulated DAVIS346 at the kernel's usbfs boundary (umockdev): see
+//! `tests/usbfs/mod.rs`. Each test runs in a child process under the umockdev preload and
+//! prints one line saying so, or `SKIPPED: <reason>` where umockdev is missing.
+
+mod usbfs;
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use fastslow::davis346::bias::{BiasAddress, BiasSet};
+use fastslow::davis346::emulated::{
+    EmulatorConfig, LoggedRequest, Pacing, RequestOutcome, SyntheticConfig, SyntheticSource,
+    emulate,
+};
+use fastslow::davis346::usb::{
+    CameraFilter, Driver, DriverError, DriverOptions, RusbOptions, StartSleeps, Transport,
+    UsbError, list_cameras, open_camera,
+};
+use fastslow::davis346::wire::Sideband;
+use fastslow::events::Event;
+use fastslow::source::EventSource;
+
+/// Wraps a source and records everything it produced.
+struct Tee {
+    inner: SyntheticSource,
+    events: Arc<Mutex<Vec<Event>>>,
+}
+
+impl EventSource for Tee {
+    fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool {
+        let start = out.len();
+        let more = self.inner.produce(until_us, out);
+        self.events.lock().unwrap().extend_from_slice(&out[start..]);
+        more
+    }
+    fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
+        self.inner.apply_bias(t_us, bias, word);
+    }
+}
+
+fn tee(rate_hz: u64) -> (Box<Tee>, Arc<Mutex<Vec<Event>>>) {
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let src = Tee {
+        inner: SyntheticSource::new(SyntheticConfig {
+            rate_hz,
+            ..Default::default()
+        }),
+        events: Arc::clone(&events),
+    };
+    (Box::new(src), events)
+}
+
+fn fast() -> EmulatorConfig {
+    EmulatorConfig {
+        pacing: Pacing::AsFastAsPossible,
+        ..Default::default()
+    }
+}
+
+fn no_sleeps() -> DriverOptions {
+    DriverOptions {
+        sleeps: StartSleeps::NONE,
+        ..Default::default()
+    }
+}
+
+fn open() -> Driver<fastslow::davis346::usb::RusbTransport> {
+    open_with(no_sleeps())
+}
+
+fn open_with(options: DriverOptions) -> Driver<fastslow::davis346::usb::RusbTransport> {
+    let t = open_camera(&CameraFilter::default(), RusbOptions::default()).expect("open_camera");
+    Driver::open(t, options).expect("Driver::open")
+}
+
+/// Options for a lossless session: the emulated device waits for the host, but libusb
+/// resubmits whether or not the consumer keeps up, so the host ring must hold what arrives
+/// while `start` is still sending its last requests (1,024 × 8 KiB).
+fn lossless() -> DriverOptions {
+    let mut o = no_sleeps();
+    o.bulk.ring_buffers = 1024;
+    o
+}
+
+fn wire(log: &[LoggedRequest]) -> Vec<([u8; 8], Vec<u8>, RequestOutcome)> {
+    log.iter()
+        .map(|r| (r.setup, r.data.clone(), r.outcome))
+        .collect()
+}
+
+fn print_ioctls(cam: &usbfs::Camera) {
+    let c = cam.counters();
+    let list: Vec<String> = c.ioctls.iter().map(|(k, v)| format!("{k} ×{v}")).collect();
+    println!(
+        "usbfs: usbfs ioctls issued by the backend: {}",
+        list.join(", ")
+    );
+}
+
+/// Open, default configuration, start, 1.2 M events with two bias writes, stop: run on the
+/// plain emulated transport and on the usbfs testbed, the request logs are equal byte for byte.
+fn session<T: Transport>(driver: &mut Driver<T>) -> Vec<Event> {
+    driver.send_default_config().unwrap();
+    driver.start().unwrap();
+    let mut events = Vec::with_capacity(1 << 21);
+    let mut side = Sideband::default();
+    let (mut one, mut batch) = (false, false);
+    while events.len() < 1_200_000 {
+        driver
+            .next_events(Duration::from_secs(5), &mut events, &mut side)
+            .unwrap()
+            .expect("a transfer within 5 s");
+        if !one && events.len() >= 300_000 {
+            driver.write_bias(BiasAddress::RefrBp, 0x41ED).unwrap();
+            one = true;
+        }
+        if !batch && events.len() >= 600_000 {
+            driver
+                .write_biases(&[(BiasAddress::OnBn, 0x62DF), (BiasAddress::OffBn, 0x2E1F)])
+                .unwrap();
+            batch = true;
+        }
+    }
+    let stats = driver.bulk_stats().expect("streaming");
+    assert_eq!(stats.dropped_transfers, 0, "host-side overrun: {stats:?}");
+    driver.stop().unwrap();
+    assert!(
+        driver.decode_stats().wraps >= 3,
+        "stream crossed 3 timestamp wraps"
+    );
+    assert_eq!(driver.decode_stats().dropped_total(), 0);
+    events
+}
+
+#[test]
+fn enumeration_lists_the_camera_and_the_gate_reads_its_versions() {
+    usbfs::run(
+        "enumeration_lists_the_camera_and_the_gate_reads_its_versions",
+        || {
+            let (source, _) = tee(0);
+            let cam = usbfs::plug(fast(), source);
+            let cams = list_cameras().expect("list_cameras");
+            assert_eq!(cams.len(), 1, "{cams:?}");
+            let id = &cams[0].identity;
+            assert_eq!((id.vendor_id, id.product_id), (0x152A, 0x841A));
+            assert_eq!(id.serial, "EMU00001");
+            assert_eq!((id.bus, id.address), (1, 2));
+            assert_eq!(id.firmware_version, 6);
+            assert_eq!(cams[0].logic_version, Some(18), "{:?}", cams[0].problem);
+
+            let driver = open();
+            assert_eq!(driver.identity().serial, "EMU00001");
+            assert_eq!(driver.info().chip_id, 5);
+            assert_eq!(
+                (driver.info().dvs_columns, driver.info().dvs_rows),
+                (346, 260)
+            );
+            drop(driver);
+            let c = cam.counters();
+            assert_eq!(c.claimed, 0, "interface claimed and released once");
+            assert_eq!(c.control_submitted, c.control_reaped);
+            print_ioctls(&cam);
+        },
+    );
+}
+
+#[test]
+fn old_firmware_is_refused_through_the_descriptors() {
+    usbfs::run("old_firmware_is_refused_through_the_descriptors", || {
+        let mut config = fast();
+        config.identity.firmware_version = 5;
+        let (source, _) = tee(0);
+        let _cam = usbfs::plug(config, source);
+        let t = open_camera(&CameraFilter::default(), RusbOptions::default()).unwrap();
+        let err = Driver::open(t, no_sleeps()).map(|_| ()).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("firmware version 5 found, 6 or newer"),
+            "{err}"
+        );
+    });
+}
+
+#[test]
+fn streaming_session_matches_the_emulated_transport_byte_for_byte() {
+    usbfs::run(
+        "streaming_session_matches_the_emulated_transport_byte_for_byte",
+        || {
+            // Reference: the same session on the emulated transport directly.
+            let (source, _) = tee(10_000_000);
+            let (transport, reference) = emulate(fast(), source);
+            let mut d = Driver::open(transport, lossless()).unwrap();
+            let _ = session(&mut d);
+            drop(d);
+            let want = wire(&reference.requests());
+
+            let (source, produced) = tee(10_000_000);
+            let cam = usbfs::plug(fast(), source);
+            let mut driver = open_with(lossless());
+            let t0 = Instant::now();
+            let events = session(&mut driver);
+            let took = t0.elapsed();
+            let got = wire(&cam.emulator().requests());
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g, w, "request {i} differs");
+            }
+            assert_eq!(got.len(), want.len(), "request count");
+            assert!(got.iter().all(|r| r.2 == RequestOutcome::Ok));
+
+            let produced = produced.lock().unwrap();
+            assert!(events.len() >= 1_000_000);
+            if let Some(i) = (0..events.len()).find(|&i| events[i] != produced[i]) {
+                panic!(
+                    "decoded event {i} of {} differs: {:?} against produced {:?} (next produced {:?})",
+                    events.len(),
+                    &events[i..(i + 3).min(events.len())],
+                    &produced[i..i + 3],
+                    produced.iter().skip(i).position(|e| *e == events[i]),
+                );
+            }
+            let tracked = driver.biases().unwrap();
+            assert_eq!(tracked.word(BiasAddress::RefrBp), 0x41ED);
+            assert_ne!(tracked, BiasSet::libcaer_defaults());
+
+            // Every bulk URB submitted came back (completed or cancelled) at stop.
+            let c = cam.counters();
+            assert!(c.bulk_submitted > 100, "{c:?}");
+            assert_eq!(c.bulk_outstanding(), 0, "{c:?}");
+            assert_eq!(c.bulk_failed, 0, "{c:?}");
+            assert!(
+                c.bulk_cancelled > 0,
+                "stop discards the transfers in flight: {c:?}"
+            );
+            println!(
+                "usbfs: {} events in {took:?} through usbfs; bulk URBs submitted {}, reaped {} completed + {} cancelled",
+                events.len(),
+                c.bulk_submitted,
+                c.bulk_completed,
+                c.bulk_cancelled
+            );
+            print_ioctls(&cam);
+        },
+    );
+}
+
+#[test]
+fn unplug_mid_stream_ends_with_no_device_quickly() {
+    usbfs::run("unplug_mid_stream_ends_with_no_device_quickly", || {
+        let (source, _) = tee(1_000_000);
+        let cam = usbfs::plug(EmulatorConfig::default(), source);
+        let mut driver = open();
+        driver.send_default_config().unwrap();
+        driver.start().unwrap();
+        let mut events = Vec::new();
+        let mut side = Sideband::default();
+        let started = Instant::now();
+        let err = loop {
+            if started.elapsed() > Duration::from_millis(150)
+                && cam.emulator().unplugged_at().is_none()
+            {
+                cam.unplug();
+            }
+            match driver.next_events(Duration::from_secs(2), &mut events, &mut side) {
+                Ok(Some(_)) => {}
+                Ok(None) => panic!("stream neither delivered nor ended within 2 s"),
+                Err(e) => break e,
+            }
+        };
+        let latency = cam.emulator().unplugged_at().expect("unplugged").elapsed();
+        assert_eq!(err, DriverError::StreamEnded(UsbError::NoDevice));
+        assert!(
+            latency < Duration::from_millis(50),
+            "error after {latency:?}"
+        );
+        assert!(!events.is_empty());
+        let e = driver.write_bias(BiasAddress::RefrBp, 0x41ED).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DriverError::Control {
+                    source: UsbError::NoDevice,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let t = Instant::now();
+        let _ = driver.stop();
+        drop(driver);
+        assert!(
+            t.elapsed() < Duration::from_secs(1),
+            "teardown after unplug hung"
+        );
+        assert_eq!(cam.counters().bulk_outstanding(), 0);
+        println!("usbfs: unplug → NoDevice after {latency:?}");
+    });
+}
+
+#[test]
+fn drop_with_transfers_in_flight_reaps_them_all() {
+    usbfs::run("drop_with_transfers_in_flight_reaps_them_all", || {
+        let (source, _) = tee(1_000_000);
+        let cam = usbfs::plug(EmulatorConfig::default(), source);
+        let mut driver = open();
+        driver.send_default_config().unwrap();
+        driver.start().unwrap();
+        let mut events = Vec::new();
+        let mut side = Sideband::default();
+        while events.len() < 10_000 {
+            driver
+                .next_events(Duration::from_secs(2), &mut events, &mut side)
+                .unwrap()
+                .expect("data");
+        }
+        let t = Instant::now();
+        drop(driver);
+        assert!(
+            t.elapsed() < Duration::from_secs(1),
+            "drop took {:?}",
+            t.elapsed()
+        );
+        let c = cam.counters();
+        assert_eq!(c.bulk_outstanding(), 0, "{c:?}");
+        assert!(c.bulk_cancelled > 0, "{c:?}");
+        assert_eq!(c.claimed, 0);
+    });
+}
+
+#[test]
+fn stall_on_the_data_endpoint_ends_with_stall() {
+    usbfs::run("stall_on_the_data_endpoint_ends_with_stall", || {
+        let (source, _) = tee(1_000_000);
+        let cam = usbfs::plug(fast(), source);
+        let mut driver = open();
+        driver.send_default_config().unwrap();
+        driver.start().unwrap();
+        let mut events = Vec::new();
+        let mut side = Sideband::default();
+        for _ in 0..20 {
+            driver
+                .next_events(Duration::from_secs(2), &mut events, &mut side)
+                .unwrap()
+                .expect("data");
+        }
+        cam.stall_next_bulk();
+        let err = loop {
+            match driver.next_events(Duration::from_secs(2), &mut events, &mut side) {
+                Ok(Some(_)) => {}
+                Ok(None) => panic!("stall not reported within 2 s"),
+                Err(e) => break e,
+            }
+        };
+        assert_eq!(err, DriverError::StreamEnded(UsbError::Stall));
+        let _ = driver.stop();
+        drop(driver);
+        let c = cam.counters();
+        assert_eq!(c.bulk_outstanding(), 0, "{c:?}");
+        assert_eq!(c.bulk_failed, 1, "{c:?}");
+    });
+}
