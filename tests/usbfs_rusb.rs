@@ -359,3 +359,135 @@ fn stall_on_the_data_endpoint_ends_with_stall() {
         assert_eq!(c.bulk_failed, 1, "{c:?}");
     });
 }
+
+/// CPU time (user + system) of this process's threads whose name starts with `prefix`, from
+/// `/proc/self/task/*/stat` (clock ticks of 10 ms).
+fn threads_cpu(prefix: &str) -> Duration {
+    let tick = 1.0 / 100.0;
+    let mut total = 0.0;
+    for task in std::fs::read_dir("/proc/self/task")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        let Ok(stat) = std::fs::read_to_string(task.path().join("stat")) else {
+            continue;
+        };
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        if !stat[open + 1..close].starts_with(prefix) {
+            continue;
+        }
+        let fields: Vec<&str> = stat[close + 2..].split(' ').collect();
+        // utime and stime are fields 14 and 15 of stat, i.e. 11 and 12 after the name.
+        let t: f64 = [11, 12]
+            .iter()
+            .filter_map(|&i| fields.get(i).and_then(|v| v.parse::<f64>().ok()))
+            .sum();
+        total += t * tick;
+    }
+    Duration::from_secs_f64(total)
+}
+
+/// Runs the pipeline for `run` and returns (stats, ingest CPU, USB-side CPU) where the USB side
+/// is libusb's event thread (`davis346-usb`) or the emulated device thread.
+fn pipeline_cost(
+    builder: fastslow::runtime::PipelineBuilder,
+    controller: fastslow::ControllerKind,
+    usb_thread: &str,
+    run: Duration,
+) -> (fastslow::runtime::PipelineStats, Duration, Duration) {
+    let p = builder
+        .controller(controller)
+        .placements(fastslow::runtime::Placements::unpinned())
+        .start()
+        .expect("pipeline start");
+    std::thread::sleep(Duration::from_millis(500));
+    let (i0, u0) = (threads_cpu("fastslow-ingest"), threads_cpu(usb_thread));
+    let s0 = p.stats();
+    std::thread::sleep(run);
+    let (i1, u1) = (threads_cpu("fastslow-ingest"), threads_cpu(usb_thread));
+    let mut s = p.stats();
+    s.events -= s0.events;
+    let _ = p.shutdown().expect("pipeline shutdown");
+    (s, i1 - i0, u1 - u0)
+}
+
+#[test]
+fn pipeline_runs_on_the_usbfs_camera_with_the_controller_writing_biases() {
+    usbfs::run(
+        "pipeline_runs_on_the_usbfs_camera_with_the_controller_writing_biases",
+        || {
+            let rate = 2_000_000;
+            let run = Duration::from_secs(3);
+            let (source, _) = tee(rate);
+            let cam = usbfs::plug(EmulatorConfig::default(), source);
+            let builder = fastslow::runtime::Pipeline::builder().camera(CameraFilter::default());
+            let fast_slow = fastslow::ControllerKind::FastSlow;
+            let (s, _, _) = pipeline_cost(builder, fast_slow, "davis346-usb", run);
+            assert!(s.events > 1_000_000, "{s:?}");
+            assert!(s.windows >= 5, "{s:?}");
+            assert!(
+                s.bias_writes_acked > 0,
+                "the controller wrote biases: {s:?}"
+            );
+            let log = cam.emulator().requests();
+            let bias_writes = log
+                .iter()
+                .filter(|r| r.setup[0] == 0x40 && r.setup[2] == 5)
+                .count();
+            assert!(
+                bias_writes > 28,
+                "bias writes reached the device: {bias_writes}"
+            );
+            assert!(log.iter().all(|r| r.outcome == RequestOutcome::Ok));
+            let c = cam.counters();
+            assert_eq!(c.bulk_outstanding(), 0, "{c:?}");
+            println!(
+                "usbfs: pipeline with the fast-and-slow controller on the usbfs camera: {} events, \
+                 {} windows, {} bias writes acknowledged, {} bias requests in the device log",
+                s.events, s.windows, s.bias_writes_acked, bias_writes
+            );
+        },
+    );
+}
+
+/// Host cost at a fixed rate (constant controller): ingest and the USB side's thread, on the
+/// usbfs camera (libusb's event thread) and on the emulated transport (its device thread).
+#[test]
+fn host_cost_on_usbfs_beside_the_emulated_transport() {
+    usbfs::run("host_cost_on_usbfs_beside_the_emulated_transport", || {
+        let rate = 2_000_000;
+        let run = Duration::from_secs(3);
+        let secs = run.as_secs_f64();
+        let constant = fastslow::ControllerKind::Constant;
+        let (source, _) = tee(rate);
+        let cam = usbfs::plug(EmulatorConfig::default(), source);
+        let builder = fastslow::runtime::Pipeline::builder().camera(CameraFilter::default());
+        let (s, ingest, usb) = pipeline_cost(builder, constant, "davis346-usb", run);
+        // The source follows the constant controller's biases: the cost is given at the rate that came.
+        assert!(s.events > 500_000, "{s:?}");
+        let c = cam.counters();
+        println!(
+            "usbfs: usbfs camera at {:.2} M events/s: ingest {:.0} % of a core, libusb event \
+                 thread {:.0} %, {} device drops, {:.0} bulk URBs/s",
+            s.events as f64 / secs / 1e6,
+            100.0 * ingest.as_secs_f64() / secs,
+            100.0 * usb.as_secs_f64() / secs,
+            cam.emulator().dvs_dropped(),
+            c.bulk_completed as f64 / (secs + 0.5 + 0.3)
+        );
+        let (source, _) = tee(rate);
+        let builder =
+            fastslow::runtime::Pipeline::builder().emulated(EmulatorConfig::default(), source);
+        let (s, ingest, dev) = pipeline_cost(builder, constant, "davis346-emulat", run);
+        println!(
+            "usbfs: the same on the emulated transport at {:.2} M events/s: ingest {:.0} % of a \
+                 core, emulated device thread {:.0} %",
+            s.events as f64 / secs / 1e6,
+            100.0 * ingest.as_secs_f64() / secs,
+            100.0 * dev.as_secs_f64() / secs
+        );
+    });
+}
