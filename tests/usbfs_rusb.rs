@@ -294,6 +294,7 @@ fn unplug_mid_stream_ends_with_no_device_quickly() {
         );
         assert_eq!(cam.counters().bulk_outstanding(), 0);
         println!("usbfs: unplug → NoDevice after {latency:?}");
+        print_ioctls(&cam);
     });
 }
 
@@ -324,6 +325,7 @@ fn drop_with_transfers_in_flight_reaps_them_all() {
         assert_eq!(c.bulk_outstanding(), 0, "{c:?}");
         assert!(c.bulk_cancelled > 0, "{c:?}");
         assert_eq!(c.claimed, 0);
+        print_ioctls(&cam);
     });
 }
 
@@ -357,6 +359,7 @@ fn stall_on_the_data_endpoint_ends_with_stall() {
         let c = cam.counters();
         assert_eq!(c.bulk_outstanding(), 0, "{c:?}");
         assert_eq!(c.bulk_failed, 1, "{c:?}");
+        print_ioctls(&cam);
     });
 }
 
