@@ -311,7 +311,10 @@ fn run_and_eval_numbers_out_of_range_are_refused_before_any_work() {
     let out = run(&["run", "--drop-leading", "100000000"], None);
     one_line_error(
         &out,
-        &["--drop-leading 100000000 leaves no places", "909 frames of 66 ms"],
+        &[
+            "--drop-leading 100000000 leaves no places",
+            "909 frames of 66 ms",
+        ],
     );
     let out = run(&["run", "--speed-mps", "0"], None);
     one_line_error(&out, &["--speed-mps must be in (0, 20], got 0"]);
