@@ -23,9 +23,9 @@ use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
-use fastslow::sim::lanes::PassKernel;
 use fastslow::sim::traversal::SpeedProfile;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
+use fastslow::simd::Isa;
 
 const CHUNK_US: u64 = 200_000;
 
@@ -84,12 +84,12 @@ fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     group.measurement_time(Duration::from_secs(20));
     // Elements = simulated µs, so criterion's throughput is simulated µs per second.
     group.throughput(Throughput::Elements(CHUNK_US));
-    let best = PassKernel::detect();
+    let best = Isa::detect();
     for (name, step_us, kernel) in [
         ("high_1mps_step2ms", 2000u32, best),
         ("high_1mps_step1ms", 1000, best),
-        ("high_1mps_step2ms_avx2", 2000, PassKernel::Avx2),
-        ("high_1mps_step2ms_portable", 2000, PassKernel::Portable),
+        ("high_1mps_step2ms_avx2", 2000, Isa::Avx2),
+        ("high_1mps_step2ms_portable", 2000, Isa::Portable),
     ] {
         let cfg = SimConfig {
             step_us,
@@ -97,7 +97,7 @@ fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
         };
         let fresh = || {
             let mut sim = Simulator::with_world(cfg.clone(), Arc::clone(&world)).unwrap();
-            sim.set_kernel(kernel);
+            sim.set_isa(kernel);
             sim
         };
         let mut sim = fresh();

@@ -3,8 +3,9 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fastslow::events::PIXELS;
+use fastslow::simd::Isa;
 use fastslow::vpr::descriptor::{DescriptorExtractor, FramePlanes};
-use fastslow::vpr::kernels::{self, Kernel};
+use fastslow::vpr::kernels::Kernels;
 use fastslow::vpr::{SEED_DESCRIPTOR_LEN, SMALL_HEIGHT, SMALL_WIDTH};
 use std::hint::black_box;
 
@@ -37,8 +38,8 @@ fn bench(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("descriptor");
     g.throughput(Throughput::Elements(1));
-    for k in Kernel::ALL {
-        let mut ex = DescriptorExtractor::new(k);
+    for k in Isa::ALL {
+        let mut ex = DescriptorExtractor::with_isa(k);
         let mut out64 = vec![0.0f64; SEED_DESCRIPTOR_LEN];
         let mut out32 = vec![0.0f32; 5632];
         g.bench_function(format!("seed/{}", k.name()), |b| {
@@ -48,19 +49,29 @@ fn bench(c: &mut Criterion) {
             b.iter(|| ex.fast(black_box(p), &mut out32))
         });
     }
-    let mut ex = DescriptorExtractor::new(Kernel::detect());
+    let mut ex = DescriptorExtractor::new();
     let small = ex.small_image(p).map(<[u8]>::to_vec).unwrap_or_default();
-    for k in Kernel::ALL {
+    for k in Isa::ALL {
         let mut out64 = vec![0.0f64; SEED_DESCRIPTOR_LEN];
         let mut out32 = vec![0.0f32; SEED_DESCRIPTOR_LEN];
         g.bench_function(format!("patchnorm_f64/{}", k.name()), |b| {
             b.iter(|| {
-                kernels::patch_norm_f64(k, black_box(&small), SMALL_WIDTH, SMALL_HEIGHT, &mut out64)
+                Kernels::new(k).patch_norm_f64(
+                    black_box(&small),
+                    SMALL_WIDTH,
+                    SMALL_HEIGHT,
+                    &mut out64,
+                )
             })
         });
         g.bench_function(format!("patchnorm_f32/{}", k.name()), |b| {
             b.iter(|| {
-                kernels::patch_norm_f32(k, black_box(&small), SMALL_WIDTH, SMALL_HEIGHT, &mut out32)
+                Kernels::new(k).patch_norm_f32(
+                    black_box(&small),
+                    SMALL_WIDTH,
+                    SMALL_HEIGHT,
+                    &mut out32,
+                )
             })
         });
     }

@@ -15,8 +15,8 @@ use criterion::{
 mod descriptors;
 
 use descriptors::{database, descriptor};
+use fastslow::simd::Isa;
 use fastslow::vpr::database::Quantizer;
-use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::{BATCH, Matcher};
 use std::hint::black_box;
 
@@ -30,11 +30,11 @@ fn bench_large(c: &mut Criterion) {
     let db = database(n);
     let qdb = db.quantize(Quantizer::default());
     let mut out = vec![0.0f32; n * BATCH];
-    let kernels = [Kernel::Avx2, Kernel::Avx512];
+    let kernels = [Isa::Avx2, Isa::Avx512];
     let mut g = c.benchmark_group(format!("query_large/{n}"));
     g.sampling_mode(SamplingMode::Flat);
     for k in kernels {
-        let mut m = Matcher::new(k);
+        let mut m = Matcher::with_isa(k);
         g.throughput(Throughput::Bytes(db.scan_bytes() as u64));
         g.bench_function(BenchmarkId::new("single_f32", k.name()), |b| {
             b.iter(|| m.distances(&db, black_box(qs[0]), &mut out[..n]))
@@ -79,15 +79,15 @@ fn bench(c: &mut Criterion) {
 
         let mut g = c.benchmark_group(format!("query_single/{n}"));
         g.throughput(Throughput::Bytes(db.scan_bytes() as u64));
-        for k in Kernel::ALL {
-            let mut m = Matcher::new(k);
+        for k in Isa::ALL {
+            let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("f32", k.name()), |b| {
                 b.iter(|| m.distances(&db, black_box(qs[0]), &mut out[..n]))
             });
         }
         g.throughput(Throughput::Bytes(qdb.scan_bytes() as u64));
-        for k in Kernel::ALL {
-            let mut m = Matcher::new(k);
+        for k in Isa::ALL {
+            let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("u8", k.name()), |b| {
                 b.iter(|| m.distances_quantized(&qdb, black_box(qs[0]), &mut out[..n]))
             });
@@ -96,12 +96,12 @@ fn bench(c: &mut Criterion) {
 
         let mut g = c.benchmark_group(format!("query_batch8/{n}"));
         g.throughput(Throughput::Elements((n * BATCH) as u64));
-        for k in Kernel::ALL {
-            let mut m = Matcher::new(k);
+        for k in Isa::ALL {
+            let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("f32", k.name()), |b| {
                 b.iter(|| m.distances_batch(&db, black_box(&qs), &mut out))
             });
-            let mut m = Matcher::new(k);
+            let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("u8", k.name()), |b| {
                 b.iter(|| m.distances_batch_quantized(&qdb, black_box(&qs), &mut out))
             });

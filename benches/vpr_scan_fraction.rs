@@ -4,7 +4,7 @@
 //! prefetch, the best loop of `vpr_bandwidth`) and once with the matcher, back to back, and the
 //! ratio of the two rates is taken per round. Reports the median and range over the rounds for
 //! the f32 and the u8 database of 100,000 seed-mode descriptors (2.25 GB and 563 MB: far beyond
-//! the caches), with the kernel `Kernel::detect()` picks, and the batched (8-query) rates on
+//! the caches), with the kernels `Kernels::detect()` picks, and the batched (8-query) rates on
 //! the same databases.
 //!
 //! For the batched passes each round also measures their compute ceiling, the same pass over
@@ -31,7 +31,7 @@ mod probe;
 use descriptors::{database, descriptor};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::database::Quantizer;
-use fastslow::vpr::kernels::Kernel;
+use fastslow::vpr::kernels::Kernels;
 use fastslow::vpr::matcher::{BATCH, Matcher};
 use std::hint::black_box;
 use std::time::Instant;
@@ -82,12 +82,12 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(100_000);
-    let kernel = Kernel::detect();
+    let kernel = Kernels::detect();
     let db = database(n);
     let qdb = db.quantize(Quantizer::default());
     let queries: Vec<Vec<f32>> = (0..BATCH as u64).map(|i| descriptor(1 << 40 | i)).collect();
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
-    let mut m = Matcher::new(kernel);
+    let mut m = Matcher::new();
     let mut out = vec![0.0f32; n * BATCH];
     let cached_f32 = [database(CACHED_REFS_F32 / 2), database(CACHED_REFS_F32)];
     let cached_u8 =

@@ -62,6 +62,7 @@ pub mod recycle;
 pub mod runtime;
 #[cfg(feature = "sim")]
 pub mod sim;
+pub mod simd;
 pub mod source;
 pub mod vpr;
 

@@ -1,10 +1,11 @@
-//! The kernel-coverage summary CI prints: which SIMD kernels ran their own code on this CPU and
-//! which could not run here (and so went untested by every kernel test of this run). Run with
-//! `--nocapture` to see the two lines. The assertions work out from the CPU's features (not
-//! from the kernels' own availability checks) which kernels must be listed on each side.
+//! The kernel-coverage summary CI prints: which instruction sets' kernels (the VPR kernels and
+//! the simulator's pixel pass, from the one SIMD layer `fastslow::simd`) ran their own code on
+//! this CPU and which could not run here (and so went untested by every kernel test of this
+//! run). Run with `--nocapture` to see the line. The assertions work out from the CPU's
+//! features (not from the layer's own detection) which instruction sets must be listed on each
+//! side.
 
-use fastslow::sim::lanes;
-use fastslow::vpr::kernels;
+use fastslow::simd;
 
 /// True when the running CPU has every named x86-64 feature (false elsewhere).
 fn cpu_has(features: &[&str]) -> bool {
@@ -39,12 +40,12 @@ fn sides<'a>(summary: &'a str, prefix: &str) -> (Vec<&'a str>, &'a str) {
 }
 
 #[test]
-fn vpr_kernel_coverage_is_stated() {
-    let summary = kernels::coverage_summary();
+fn kernel_coverage_is_stated() {
+    let summary = simd::coverage_summary();
     eprintln!("kernel coverage: {summary}");
-    let (ran, not_run) = sides(&summary, "VPR kernels: ran ");
+    let (ran, not_run) = sides(&summary, "SIMD kernels: ran ");
     let avx2 = cpu_has(&["avx2"]);
-    let avx512 = cpu_has(&["avx512f", "avx512bw", "avx512dq", "avx512vl", "fma"]);
+    let avx512 = avx2 && cpu_has(&["avx512f", "avx512bw", "avx512dq", "avx512vl", "fma"]);
     assert_eq!(ran[0], "scalar", "{summary}");
     assert!(ran[1].starts_with("wide-"), "{summary}");
     let mut rest = vec![];
@@ -61,7 +62,8 @@ fn vpr_kernel_coverage_is_stated() {
         .filter(|&n| n != "avx512-vnni")
         .collect();
     assert_eq!(listed, rest, "{summary}");
-    let instead = if avx2 { "avx2" } else { "wide-" };
+    let untested_512 = "avx512 (untested here: the VPR AVX-512 kernels and the simulator's \
+                        AVX-512 event path; Isa::Avx512 ran the";
     match (avx2, avx512) {
         (_, true) => assert!(
             not_run == "none" || not_run.starts_with("avx512-vnni ("),
@@ -69,41 +71,21 @@ fn vpr_kernel_coverage_is_stated() {
         ),
         (true, false) => assert_eq!(
             not_run,
-            format!("avx512 (untested here; Kernel::Avx512 ran the {instead} code instead)"),
+            format!("{untested_512} avx2 code instead)"),
             "{summary}"
         ),
         (false, false) => {
-            assert!(not_run.starts_with("avx2 (untested here; Kernel::Avx2 ran the wide-"));
-            assert!(not_run.contains(", avx512 (untested here; Kernel::Avx512 ran the wide-"));
+            assert!(
+                not_run.starts_with(
+                    "avx2 (untested here: the VPR AVX2 kernels and the simulator's AVX2 pass; \
+                     Isa::Avx2 ran the wide-"
+                ),
+                "{summary}"
+            );
+            assert!(
+                not_run.contains(&format!(", {untested_512} wide-")),
+                "{summary}"
+            );
         }
-    }
-}
-
-#[test]
-fn simulator_kernel_coverage_is_stated() {
-    let summary = lanes::coverage_summary();
-    eprintln!("kernel coverage: {summary}");
-    let (ran, not_run) = sides(&summary, "simulator pass kernels: ran ");
-    let avx2 = cpu_has(&["avx2"]);
-    let avx512 = avx2 && cpu_has(&["avx512f"]);
-    let mut want = vec!["portable"];
-    if avx2 {
-        want.push("avx2");
-    }
-    if avx512 {
-        want.push("avx512");
-    }
-    assert_eq!(ran, want, "{summary}");
-    if avx512 {
-        assert_eq!(not_run, "none");
-    } else {
-        assert!(
-            not_run.contains("avx512 (the AVX-512 f64 event path, sim::lanes64, is untested here"),
-            "{summary}"
-        );
-        assert_eq!(
-            not_run.contains("avx2 (PassKernel::Avx2 ran the portable"),
-            !avx2
-        );
     }
 }

@@ -4,9 +4,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use fastslow::events::PIXELS;
+use fastslow::simd::Isa;
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::DescriptorExtractor;
-use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::npy::{NpyArray, NpyData, read_npy, write_npy_f64, write_npy_u8};
 
 fn temp_dir(tag: &str) -> PathBuf {
@@ -73,7 +73,7 @@ fn descriptors_then_distances_match_the_library() {
         panic!("dtype")
     };
     assert_eq!(shape, vec![3, SEED_DESCRIPTOR_LEN]);
-    let mut ex = DescriptorExtractor::new(Kernel::Scalar);
+    let mut ex = DescriptorExtractor::with_isa(Isa::Scalar);
     let mut want = vec![0.0; SEED_DESCRIPTOR_LEN];
     for (i, img) in img1
         .chunks_exact(3 * PIXELS)

@@ -4,7 +4,6 @@
 //! layout (z-scores in tiles, raw 0..105 grey in the 470 border positions).
 
 use fastslow::vpr::database::{Database, Quantizer};
-use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::{DistanceMatrix, Matcher};
 use fastslow::vpr::metrics::{GroundTruth, recall_at_n};
 use fastslow::vpr::{SEED_DESCRIPTOR_LEN, SMALL_WIDTH};
@@ -68,7 +67,7 @@ fn quantized_recall_at_1_within_0_005_of_f32() {
         tolerance_m: 1.5,
     };
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
-    let mut m = Matcher::new(Kernel::detect());
+    let mut m = Matcher::new();
     let mut d32 = vec![0.0; places * places];
     let mut d8 = vec![0.0; places * places];
     m.distances_batch(&db, &qs, &mut d32).unwrap();

@@ -9,12 +9,12 @@
 
 use std::path::{Path, PathBuf};
 
+use fastslow::simd::Isa;
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::{
     DescriptorExtractor, FramePlanes, bgr_to_gray, equalize_hist, resize_quarter_area,
 };
-use fastslow::vpr::kernels::Kernel;
-use fastslow::vpr::matcher::distance_matrix_f64;
+use fastslow::vpr::matcher::Matcher;
 use fastslow::vpr::npy::{NpyData, read_npy};
 
 /// Frame height, pixels.
@@ -110,7 +110,7 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 /// Names the kernels test `test` runs and those this CPU cannot run.
 fn kernel_summary(test: &str) {
-    eprintln!("{test}: {}", fastslow::vpr::kernels::coverage_summary());
+    eprintln!("{test}: {}", fastslow::simd::coverage_summary());
 }
 
 #[test]
@@ -158,8 +158,8 @@ fn grey_and_resized_match_opencv_exactly() {
 fn small_image_matches_opencv_on_every_kernel() {
     kernel_summary("vpr_reference_fixtures::small_image");
     let resized = npy_u8("resized.npy", &[FRAMES, 65, 86]);
-    for kernel in Kernel::ALL {
-        let mut ex = DescriptorExtractor::new(kernel);
+    for kernel in Isa::ALL {
+        let mut ex = DescriptorExtractor::with_isa(kernel);
         for k in 0..FRAMES {
             let frame = bgr(&format!("frame-{k}.png"));
             let (b, g, r) = (plane(&frame, 0), plane(&frame, 1), plane(&frame, 2));
@@ -191,8 +191,8 @@ fn small_image_matches_opencv_on_every_kernel() {
 }
 
 /// Seed descriptors of all frames on `kernel`, row-major (frame, 5,590).
-fn seed_descriptors(kernel: Kernel) -> Vec<f64> {
-    let mut ex = DescriptorExtractor::new(kernel);
+fn seed_descriptors(kernel: Isa) -> Vec<f64> {
+    let mut ex = DescriptorExtractor::with_isa(kernel);
     let mut out = vec![0.0; FRAMES * SEED_DESCRIPTOR_LEN];
     for (k, d) in out.chunks_exact_mut(SEED_DESCRIPTOR_LEN).enumerate() {
         ex.seed_from_image(&bgr(&format!("frame-{k}.png")), d)
@@ -209,13 +209,14 @@ fn descriptors_distances_and_top1_match_numpy_on_every_kernel() {
     let want_top1 = npy_i64("top1.npy", &[FRAMES - REFS]);
     // The fixture is not degenerate: the queries' best references are not all the same.
     assert_eq!(want_top1, [1, 0, 0]);
-    for kernel in Kernel::ALL {
+    for kernel in Isa::ALL {
         let got = seed_descriptors(kernel);
         let err = max_abs_diff(&got, &want_d);
         assert!(err <= 1e-9, "{kernel:?}: descriptors differ by {err:e}");
         let split = REFS * SEED_DESCRIPTOR_LEN;
-        let d =
-            distance_matrix_f64(kernel, &got[..split], &got[split..], SEED_DESCRIPTOR_LEN).unwrap();
+        let d = Matcher::with_isa(kernel)
+            .distance_matrix_f64(&got[..split], &got[split..], SEED_DESCRIPTOR_LEN)
+            .unwrap();
         let err = max_abs_diff(d.values(), &want_dist);
         assert!(err <= 1e-12, "{kernel:?}: distances differ by {err:e}");
         for (q, &want) in want_top1.iter().enumerate() {
@@ -226,7 +227,7 @@ fn descriptors_distances_and_top1_match_numpy_on_every_kernel() {
             );
         }
         // Fast mode: the same definition in f32.
-        let mut ex = DescriptorExtractor::new(kernel);
+        let mut ex = DescriptorExtractor::with_isa(kernel);
         let mut fast = vec![0.0f32; SEED_DESCRIPTOR_LEN];
         for k in 0..FRAMES {
             ex.fast(

@@ -37,7 +37,6 @@ use fastslow::runtime::{
 use fastslow::sim::traversal::{SpeedProfile, Trajectory};
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 use fastslow::vpr::database::Database;
-use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::{Match, Matcher};
 use fastslow::vpr::metrics::{GroundTruth, chance_recall_at_1};
 use fastslow::vpr::{
@@ -421,7 +420,7 @@ fn reverse_recall(high: &Traversal, low: &Traversal, drop: usize) -> anyhow::Res
         .iter()
         .map(|&i| high.position(starts[i]))
         .collect();
-    let mut matcher = Matcher::new(Kernel::detect());
+    let mut matcher = Matcher::new();
     let mut top: Vec<Match> = Vec::with_capacity(1);
     let mut top1 = Vec::with_capacity(query_places.len());
     for &q in &query_places {

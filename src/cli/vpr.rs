@@ -11,7 +11,6 @@ use clap::{Args as ClapArgs, Subcommand};
 use fastslow::events::{HEIGHT, WIDTH};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::DescriptorExtractor;
-use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::distance_matrix_f64;
 use fastslow::vpr::npy::{self, Dtype, NpyData};
 
@@ -73,7 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 const FRAME_BYTES: usize = HEIGHT as usize * WIDTH as usize * 3;
 
 fn descriptors(frames: &[PathBuf], out: &Path) -> anyhow::Result<()> {
-    let mut extractor = DescriptorExtractor::new(Kernel::detect());
+    let mut extractor = DescriptorExtractor::new();
     let mut all: Vec<f64> = Vec::new();
     let mut image = vec![0u8; FRAME_BYTES];
     let mut desc = vec![0.0f64; SEED_DESCRIPTOR_LEN];
@@ -177,7 +176,7 @@ fn distances(
         Ok(drop_leading * dr..v.len())
     };
     let (rr, qr) = (skip(&refs, "reference")?, skip(&queries, "query")?);
-    let d = distance_matrix_f64(Kernel::detect(), &refs[rr], &queries[qr], dr)?;
+    let d = distance_matrix_f64(&refs[rr], &queries[qr], dr)?;
     npy::write_npy_f64(out, &[d.n_ref(), d.n_query()], d.values())?;
     if let Some(path) = top1 {
         let best: Vec<i64> = (0..d.n_query())

@@ -3,7 +3,6 @@
 
 use crate::vpr::SEED_DESCRIPTOR_LEN;
 use crate::vpr::database::{Database, Quantizer};
-use crate::vpr::kernels::Kernel;
 use crate::vpr::matcher::{DistanceMatrix, Matcher, distance_matrix_f64, top1_of};
 use crate::vpr::metrics::{
     GroundTruth, PrCurve, chance_recall_at_1, normalised_recall, pr_curve, recall_at_n,
@@ -60,9 +59,7 @@ pub fn score_pair(
     tolerance_m: f64,
     sequence_length: usize,
 ) -> Result<PairScore, EvalError> {
-    let kernel = Kernel::detect();
     let d = distance_matrix_f64(
-        kernel,
         &reference.descriptors,
         &query.descriptors,
         SEED_DESCRIPTOR_LEN,
@@ -81,7 +78,7 @@ pub fn score_pair(
     let recall_at_99p = pr.recall_at_precision(0.99);
     let seq = sequence_distances(&d, sequence_length);
     let sequence_recall_1 = recall_at_1(&seq, &gt);
-    let (f32_recall_1, u8_recall_1) = single_precision_recalls(kernel, reference, query, &gt)?;
+    let (f32_recall_1, u8_recall_1) = single_precision_recalls(reference, query, &gt)?;
     Ok(PairScore {
         n_ref: d.n_ref(),
         n_query: d.n_query(),
@@ -104,7 +101,6 @@ fn recall_at_1(d: &DistanceMatrix, gt: &GroundTruth<'_>) -> f64 {
 
 /// Recall@1 of the live matcher's f32 database and of its u8-quantised copy.
 fn single_precision_recalls(
-    kernel: Kernel,
     reference: &Places,
     query: &Places,
     gt: &GroundTruth<'_>,
@@ -116,7 +112,7 @@ fn single_precision_recalls(
             .map_err(|e| EvalError::Config(e.to_string()))?;
     }
     let qdb = db.quantize(Quantizer::default());
-    let mut matcher = Matcher::new(kernel);
+    let mut matcher = Matcher::new();
     let mut scores = vec![0.0f32; db.len()];
     let mut q32 = vec![0.0f32; SEED_DESCRIPTOR_LEN];
     let (mut f32_hits, mut u8_hits) = (0usize, 0usize);

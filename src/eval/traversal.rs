@@ -15,7 +15,6 @@ use crate::sim::{SimConfig, Simulator};
 use crate::vpr::SEED_DESCRIPTOR_LEN;
 use crate::vpr::filters::{OccupancyRule, burst_keep_mask, stationary_keep_mask};
 use crate::vpr::frames::{EventFrame, FrameConfig};
-use crate::vpr::kernels::Kernel;
 use crate::vpr::recognizer::{Descriptor, DescriptorMode, PlaceRecognizer};
 
 use super::EvalError;
@@ -208,12 +207,7 @@ pub fn run_traversal(
     let trajectory = sim.trajectory().clone();
     let lateral_m = sim.position_m(0).1;
     let mut lp = ClosedLoop::new(sim, controller, device).with_step_us(chunk_us);
-    let mut places = PlaceRecognizer::new(
-        rules.frames,
-        rules.occupancy,
-        DescriptorMode::Seed,
-        Kernel::detect(),
-    );
+    let mut places = PlaceRecognizer::new(rules.frames, rules.occupancy, DescriptorMode::Seed);
     let mut run = TraversalRun::default();
     let mut failure = None;
     let mut trace = Vec::new();

@@ -17,7 +17,6 @@ use crate::vpr::SEED_DESCRIPTOR_LEN;
 use crate::vpr::database::{Database, Quantizer};
 use crate::vpr::filters::OccupancyRule;
 use crate::vpr::frames::FrameConfig;
-use crate::vpr::kernels::Kernel;
 use crate::vpr::matcher::Match;
 use crate::vpr::recognizer::{Descriptor, DescriptorMode, Outcome, Place, PlaceRecognizer, Role};
 
@@ -142,17 +141,13 @@ impl MatchStage {
         let settings = self.settings;
         let database = std::mem::replace(&mut self.database, Database::new(SEED_DESCRIPTOR_LEN));
         let building = settings.mode == MatcherMode::Build || database.is_empty();
-        let mut places = PlaceRecognizer::new(
-            settings.frames,
-            settings.occupancy,
-            DescriptorMode::Fast,
-            Kernel::detect(),
-        )
-        .with_references(
-            database,
-            settings.top_k.clamp(1, MAX_TOP_K),
-            settings.quantized.then(Quantizer::default),
-        );
+        let mut places =
+            PlaceRecognizer::new(settings.frames, settings.occupancy, DescriptorMode::Fast)
+                .with_references(
+                    database,
+                    settings.top_k.clamp(1, MAX_TOP_K),
+                    settings.quantized.then(Quantizer::default),
+                );
         if building {
             places.reserve_references(settings.max_references);
             self.reference_times_us.reserve(settings.max_references);

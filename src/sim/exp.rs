@@ -8,6 +8,8 @@
 //! the solver needs (threshold levels to 1e-6 ln units, timestamps to 1 µs). It replaces a libm
 //! call that was the largest single cost of an event.
 
+use core::ops::{Add, Mul, Sub};
+
 /// Table size: 2^(j/64) for j in 0..64.
 pub(crate) const N: usize = 64;
 
@@ -49,23 +51,60 @@ pub(crate) const SHIFT: f64 = 6_755_399_441_055_744.0;
 /// N / ln 2: x times this is x in units of ln2/N.
 pub(crate) const N_OVER_LN2: f64 = N as f64 / core::f64::consts::LN_2;
 
+/// What the steps of [`exp`] need of a number type: `f64` itself, and the AVX-512 f64 lanes of
+/// the event path (`sim::lanes64`), so that the steps are written once ([`exp_steps`]) and
+/// every lane gives the scalar bits.
+pub(crate) trait ExpLanes:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self>
+{
+    /// `c` in every lane, of the same lane type as `self`.
+    fn splat_like(self, c: f64) -> Self;
+    /// `f64::clamp(lo, hi)` per lane (NaN stays NaN).
+    fn clamp_to(self, lo: f64, hi: f64) -> Self;
+    /// `2^(j/N) · p · 2^k` per lane (in that order), where the mantissa of `t` holds 2^51 + n
+    /// and n = N·k + j with 0 ≤ j < N.
+    fn table_times_scale(t: Self, p: Self) -> Self;
+}
+
+impl ExpLanes for f64 {
+    #[inline(always)]
+    fn splat_like(self, c: f64) -> f64 {
+        c
+    }
+    #[inline(always)]
+    fn clamp_to(self, lo: f64, hi: f64) -> f64 {
+        self.clamp(lo, hi)
+    }
+    #[inline(always)]
+    fn table_times_scale(t: f64, p: f64) -> f64 {
+        let n = (t.to_bits() & ((1 << 52) - 1)) as i64 - (1 << 51);
+        let j = (n & (N as i64 - 1)) as usize;
+        let k = n >> 6;
+        let scale = f64::from_bits(((k + 1023) as u64) << 52);
+        TWO_POW_J_N[j] * p * scale
+    }
+}
+
+/// The steps of [`exp`] on any [`ExpLanes`] type.
+#[inline(always)]
+pub(crate) fn exp_steps<V: ExpLanes>(x: V) -> V {
+    let s = |c: f64| x.splat_like(c);
+    let x = x.clamp_to(-708.0, 709.0);
+    let t = x * s(N_OVER_LN2) + s(SHIFT);
+    let n_f = t - s(SHIFT);
+    let r = (x - n_f * s(LN2_N_HI)) - n_f * s(LN2_N_LO);
+    let r2 = r * r;
+    let p = ((s(1.0) + r) + r2 * (s(0.5) + r * s(1.0 / 6.0)))
+        + (r2 * r2) * (s(1.0 / 24.0) + r * s(1.0 / 120.0));
+    V::table_times_scale(t, p)
+}
+
 /// e^x, relative error < 1e-15 for x in [−708, 709]; arguments outside are clamped to that
 /// range (the simulator only evaluates decays e^(−x) with 0 ≤ x ≤ 30 and transients).
-/// The crate-private `sim::lanes64` has the same steps on eight lanes (keep the two in step).
+/// The AVX-512 event path runs the same steps ([`exp_steps`]) on eight lanes.
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
-    let x = x.clamp(-708.0, 709.0);
-    let t = x * N_OVER_LN2 + SHIFT;
-    let n_f = t - SHIFT;
-    // The mantissa of t holds 2^51 + n.
-    let n = (t.to_bits() & ((1 << 52) - 1)) as i64 - (1 << 51);
-    let r = (x - n_f * LN2_N_HI) - n_f * LN2_N_LO;
-    let r2 = r * r;
-    let p = (1.0 + r) + r2 * (0.5 + r * (1.0 / 6.0)) + (r2 * r2) * (1.0 / 24.0 + r * (1.0 / 120.0));
-    let j = (n & (N as i64 - 1)) as usize;
-    let k = n >> 6;
-    let scale = f64::from_bits(((k + 1023) as u64) << 52);
-    TWO_POW_J_N[j] * p * scale
+    exp_steps(x)
 }
 
 #[cfg(test)]

@@ -1,135 +1,38 @@
-//! Eight f32 lanes for the simulator's per-step pixel pass, with two implementations chosen at
-//! run time: the portable `wide::f32x8` (two SSE2 halves in a default x86-64 build, NEON on
-//! aarch64) and, on x86-64 CPUs that have it, 256-bit AVX2 (`#[target_feature]`, so a default
-//! build carries it).
+//! Eight f32 lanes for the simulator's per-step pixel pass, with two implementations: the
+//! portable `wide::f32x8` (two SSE2 halves in a default x86-64 build, NEON on aarch64) and, on
+//! x86-64 CPUs that have it, 256-bit AVX2 (`#[target_feature]`, so a default build carries it).
+//! Which one runs is resolved once, when the [`crate::sim::pixel::PixelState`] (and so the
+//! [`crate::sim::Simulator`]) is built, by [`crate::simd::Dispatch`].
 //!
 //! The AVX2 lanes perform exactly the IEEE operations the portable ones do — separate multiply
 //! and add where `wide` does (a fused multiply-add only in builds where `wide` fuses too), the
 //! same truncation and NaN conventions — so both kernels give a **bit-identical** event stream;
 //! `tests/` and the unit tests here check that. The pass is written once, generic over
 //! [`Lanes`], and compiled for each kernel.
+//!
+//! Every way to make lanes from nothing takes the lane type's [`Lanes::Token`]: `()` for the
+//! portable lanes, a [`crate::simd::Avx2`] for the AVX2 ones, which only CPU detection mints.
+//! A lane value therefore proves that its instructions run on this CPU, and the safe methods
+//! of the AVX2 lanes are sound by construction.
 
 use core::ops::{Add, Mul, Sub};
 
 use wide::{f32x8, i32x8};
-
-/// Which implementation runs the simulator's per-step pixel pass.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum PassKernel {
-    /// `wide::f32x8` (SSE2 in a default x86-64 build, NEON on aarch64): always available.
-    Portable,
-    /// 256-bit AVX2 lanes (x86-64 CPUs with AVX2; elsewhere this runs the portable pass).
-    Avx2,
-    /// The AVX2 pass, and the flagged pixels' event path eight pixels at a time in 512-bit
-    /// AVX-512 f64 lanes (`sim::lanes64`, crate-private; x86-64 CPUs with AVX-512F, elsewhere the
-    /// portable pass and the scalar event path).
-    Avx512,
-}
-
-impl PassKernel {
-    /// The fastest kernel the running CPU supports.
-    pub fn detect() -> Self {
-        if avx512_available() {
-            Self::Avx512
-        } else if avx2_available() {
-            Self::Avx2
-        } else {
-            Self::Portable
-        }
-    }
-
-    /// True when this kernel runs its own code on this CPU (false for `Avx2` without AVX2 or
-    /// `Avx512` without AVX-512F, which then run the portable code).
-    pub fn is_native(self) -> bool {
-        match self {
-            Self::Portable => true,
-            Self::Avx2 => avx2_available(),
-            Self::Avx512 => avx512_available(),
-        }
-    }
-
-    /// Short name for reports: `portable`, `avx2` or `avx512` (`…-fallback` where it is not
-    /// native).
-    pub fn name(self) -> &'static str {
-        match (self, self.is_native()) {
-            (Self::Portable, _) => "portable",
-            (Self::Avx2, true) => "avx2",
-            (Self::Avx2, false) => "avx2-fallback",
-            (Self::Avx512, true) => "avx512",
-            (Self::Avx512, false) => "avx512-fallback",
-        }
-    }
-
-    /// Every kernel (for tests and benchmarks that compare them).
-    pub const ALL: [PassKernel; 3] = [Self::Portable, Self::Avx2, Self::Avx512];
-}
-
-/// One line naming the simulator pass kernels that run their own code on this CPU and those
-/// that cannot run here, for test output and CI logs, e.g. `simulator pass kernels: ran
-/// portable, avx2; NOT RUN on this CPU: avx512 (the AVX-512 f64 event path, sim::lanes64, is
-/// untested here; PassKernel::Avx512 ran the avx2 pass and the scalar event path instead)`.
-pub fn coverage_summary() -> String {
-    let ran: Vec<&str> = PassKernel::ALL
-        .into_iter()
-        .filter(|k| k.is_native())
-        .map(PassKernel::name)
-        .collect();
-    let mut not_run: Vec<String> = PassKernel::ALL
-        .into_iter()
-        .filter(|k| !k.is_native())
-        .map(|k| match k {
-            PassKernel::Avx512 => format!(
-                "avx512 (the AVX-512 f64 event path, sim::lanes64, is untested here; \
-                 PassKernel::Avx512 ran the {} pass and the scalar event path instead)",
-                if avx2_available() { "avx2" } else { "portable" }
-            ),
-            other => format!(
-                "{} (PassKernel::{other:?} ran the portable pass instead)",
-                other.name().trim_end_matches("-fallback")
-            ),
-        })
-        .collect();
-    if not_run.is_empty() {
-        not_run.push("none".into());
-    }
-    format!(
-        "simulator pass kernels: ran {}; NOT RUN on this CPU: {}",
-        ran.join(", "),
-        not_run.join(", ")
-    )
-}
-
-#[cfg(target_arch = "x86_64")]
-fn avx2_available() -> bool {
-    std::arch::is_x86_feature_detected!("avx2")
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn avx2_available() -> bool {
-    false
-}
-
-/// AVX-512F (which implies AVX2 on every CPU that has it; checked anyway, the AVX-512 kernel
-/// runs the AVX2 pass).
-#[cfg(target_arch = "x86_64")]
-fn avx512_available() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f") && avx2_available()
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn avx512_available() -> bool {
-    false
-}
 
 /// Eight f32 lanes: what the pixel pass needs of a SIMD type. Comparisons return the lane
 /// bitmask (bit `i` = lane `i`); comparisons with a NaN are false, as in `wide`.
 pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> {
     /// Eight i32 lanes.
     type Int: Copy;
+    /// What it takes to make lanes from nothing: proof that the CPU runs this lane type's
+    /// instructions (`()` where every CPU does).
+    type Token: Copy;
+    /// The token this value was made with.
+    fn token(self) -> Self::Token;
     /// All lanes `x`.
-    fn splat(x: f32) -> Self;
+    fn splat(t: Self::Token, x: f32) -> Self;
     /// Lanes from memory.
-    fn load(v: &[f32; 8]) -> Self;
+    fn load(t: Self::Token, v: &[f32; 8]) -> Self;
     /// Lanes to memory.
     fn store(self, v: &mut [f32; 8]);
     /// Lanes as an array.
@@ -154,7 +57,7 @@ pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = S
     /// i32 lanes converted to f32 (round to nearest).
     fn int_to_float(i: Self::Int) -> Self;
     /// i32 lanes from memory.
-    fn load_int(v: &[i32; 8]) -> Self::Int;
+    fn load_int(t: Self::Token, v: &[i32; 8]) -> Self::Int;
     /// i32 lanes as an array.
     fn int_to_array(i: Self::Int) -> [i32; 8];
     /// i32 lanes `a + b` (wrapping).
@@ -162,9 +65,9 @@ pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = S
     /// Whether every lane of `a` equals the lane of `b`.
     fn int_all_eq(a: Self::Int, b: Self::Int) -> bool;
     /// All i32 lanes `x`.
-    fn int_splat(x: i32) -> Self::Int;
+    fn int_splat(t: Self::Token, x: i32) -> Self::Int;
     /// u32 lanes from memory, reinterpreted as i32 (`as i32`).
-    fn load_uint_bits(v: &[u32; 8]) -> Self::Int;
+    fn load_uint_bits(t: Self::Token, v: &[u32; 8]) -> Self::Int;
     /// Whether [`Lanes::gather`] is one instruction (then a direct table lookup beats a cache
     /// of it).
     const HAS_GATHER: bool;
@@ -173,10 +76,10 @@ pub trait Lanes: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = S
     /// `(table[idx], table[idx + 1])` per lane, as two [`Lanes::gather`]s give them (0 outside
     /// `table`).
     #[inline(always)]
-    fn gather_pair(table: &[f32], idx: Self::Int) -> (Self, Self) {
+    fn gather_pair(t: Self::Token, table: &[f32], idx: Self::Int) -> (Self, Self) {
         (
             Self::gather(table, idx),
-            Self::gather(table, Self::int_add(idx, Self::int_splat(1))),
+            Self::gather(table, Self::int_add(idx, Self::int_splat(t, 1))),
         )
     }
 }
@@ -186,12 +89,15 @@ pub const ALL_LANES: u32 = 0xFF;
 
 impl Lanes for f32x8 {
     type Int = i32x8;
+    type Token = ();
     #[inline(always)]
-    fn splat(x: f32) -> Self {
+    fn token(self) {}
+    #[inline(always)]
+    fn splat((): (), x: f32) -> Self {
         f32x8::splat(x)
     }
     #[inline(always)]
-    fn load(v: &[f32; 8]) -> Self {
+    fn load((): (), v: &[f32; 8]) -> Self {
         f32x8::new(*v)
     }
     #[inline(always)]
@@ -239,7 +145,7 @@ impl Lanes for f32x8 {
         i.round_float()
     }
     #[inline(always)]
-    fn load_int(v: &[i32; 8]) -> i32x8 {
+    fn load_int((): (), v: &[i32; 8]) -> i32x8 {
         i32x8::new(*v)
     }
     #[inline(always)]
@@ -255,11 +161,11 @@ impl Lanes for f32x8 {
         a.simd_eq(b).all()
     }
     #[inline(always)]
-    fn int_splat(x: i32) -> i32x8 {
+    fn int_splat((): (), x: i32) -> i32x8 {
         i32x8::splat(x)
     }
     #[inline(always)]
-    fn load_uint_bits(v: &[u32; 8]) -> i32x8 {
+    fn load_uint_bits((): (), v: &[u32; 8]) -> i32x8 {
         i32x8::new(v.map(|x| x as i32))
     }
     const HAS_GATHER: bool = false;
@@ -277,17 +183,15 @@ impl Lanes for f32x8 {
 }
 
 #[cfg(target_arch = "x86_64")]
-// Crate-private: its safe methods execute AVX2 instructions, so only code that checked the CPU
-// (the pass behind `PassKernel::is_native`) may hold one.
-pub(crate) use avx2::Avx2F32x8;
+pub use avx2::{Avx2F32x8, Avx2I32x8};
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 
 /// Eight lanes of `v` from `o` (callers keep `o + 8 ≤ v.len()`: slot groups of the array).
 #[inline(always)]
-pub fn load<V: Lanes>(v: &[f32], o: usize) -> V {
-    V::load(lanes_of(v, o))
+pub fn load<V: Lanes>(t: V::Token, v: &[f32], o: usize) -> V {
+    V::load(t, lanes_of(v, o))
 }
 
 /// Stores `x` into the eight lanes of `v` from `o`.
@@ -348,8 +252,8 @@ mod tests {
 
     /// Every operation of `V` on `a` and `b`, as bits.
     #[cfg(target_arch = "x86_64")]
-    fn ops<V: Lanes>(a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
-        let (x, y) = (V::load(&a), V::load(&b));
+    fn ops<V: Lanes>(t: V::Token, a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
+        let (x, y) = (V::load(t, &a), V::load(t, &b));
         let mut r = Vec::new();
         for v in [
             x + y,
@@ -362,18 +266,18 @@ mod tests {
         ] {
             r.extend(v.to_array().map(f32::to_bits));
         }
-        r.extend([x.gt(y), x.ge(y), x.lt(y), x.le(y), V::splat(a[0]).ge(x)]);
+        r.extend([x.gt(y), x.ge(y), x.lt(y), x.le(y), V::splat(t, a[0]).ge(x)]);
         let i = x.trunc_int();
         r.extend(V::int_to_array(i).map(|v| v as u32));
         r.extend(
-            V::int_to_array(V::int_add(i, V::load_int(&[7, -3, 0, 1, 2, 3, 4, 5])))
+            V::int_to_array(V::int_add(i, V::load_int(t, &[7, -3, 0, 1, 2, 3, 4, 5])))
                 .map(|v| v as u32),
         );
         r.push(V::int_all_eq(i, i) as u32);
-        r.push(V::int_all_eq(i, V::load_int(&[0; 8])) as u32);
-        r.extend(V::int_to_array(V::int_splat(-9)).map(|v| v as u32));
+        r.push(V::int_all_eq(i, V::load_int(t, &[0; 8])) as u32);
+        r.extend(V::int_to_array(V::int_splat(t, -9)).map(|v| v as u32));
         let bits = [0, 1, u32::MAX, 1 << 31, 77, 5, 6, 7];
-        r.extend(V::int_to_array(V::load_uint_bits(&bits)).map(|v| v as u32));
+        r.extend(V::int_to_array(V::load_uint_bits(t, &bits)).map(|v| v as u32));
         // Gathers inside, at both ends of and outside a table.
         let table: Vec<f32> = (0..40).map(|k| k as f32 * 0.5 - 3.0).collect();
         for idx in [
@@ -381,12 +285,16 @@ mod tests {
             V::int_to_array(i),
         ] {
             r.extend(
-                V::gather(&table, V::load_int(&idx))
+                V::gather(&table, V::load_int(t, &idx))
                     .to_array()
                     .map(f32::to_bits),
             );
         }
-        r.extend(V::gather(&[], V::int_splat(0)).to_array().map(f32::to_bits));
+        r.extend(
+            V::gather(&[], V::int_splat(t, 0))
+                .to_array()
+                .map(f32::to_bits),
+        );
         // Pairs: inside one window (in and out of order), spread wider, at the table's ends,
         // outside it.
         for idx in [
@@ -401,11 +309,11 @@ mod tests {
             [0, 1, 39, 40, -1, i32::MIN, i32::MAX, 17],
             V::int_to_array(i),
         ] {
-            let (a, b) = V::gather_pair(&table, V::load_int(&idx));
+            let (a, b) = V::gather_pair(t, &table, V::load_int(t, &idx));
             r.extend(a.to_array().map(f32::to_bits));
             r.extend(b.to_array().map(f32::to_bits));
         }
-        let (a, b) = V::gather_pair(&table[..12], V::int_splat(2));
+        let (a, b) = V::gather_pair(t, &table[..12], V::int_splat(t, 2));
         r.extend(
             a.to_array()
                 .into_iter()
@@ -423,7 +331,7 @@ mod tests {
             for i in 0..8 {
                 assert_eq!(sum[i].to_bits(), (a[i] + a[i]).to_bits());
             }
-            let m = x.gt(f32x8::splat(0.0));
+            let m = x.gt(<f32x8 as Lanes>::splat((), 0.0));
             for (i, &v) in a.iter().enumerate() {
                 assert_eq!(m >> i & 1 == 1, v > 0.0, "{v}");
             }
@@ -435,23 +343,23 @@ mod tests {
     fn avx2_lanes_are_bit_identical_to_portable_lanes() {
         eprintln!(
             "avx2_lanes_are_bit_identical_to_portable_lanes: {}",
-            coverage_summary()
+            crate::simd::coverage_summary()
         );
-        if !PassKernel::Avx2.is_native() {
+        let Some(t) = crate::simd::Avx2::new() else {
             eprintln!(
                 "avx2_lanes_are_bit_identical_to_portable_lanes: SKIPPED, no AVX2 on this CPU"
             );
             return;
-        }
+        };
         #[target_feature(enable = "avx2")]
-        fn avx2_ops(a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
-            ops::<Avx2F32x8>(a, b)
+        fn avx2_ops(t: crate::simd::Avx2, a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
+            ops::<Avx2F32x8>(t, a, b)
         }
         let p = probes();
         for (a, b) in p.iter().zip(p.iter().skip(1)) {
-            let want = ops::<f32x8>(*a, *b);
-            // SAFETY: AVX2 checked above.
-            let got = unsafe { avx2_ops(*a, *b) };
+            let want = ops::<f32x8>((), *a, *b);
+            // SAFETY: the token proves AVX2.
+            let got = unsafe { avx2_ops(t, *a, *b) };
             assert_eq!(got, want, "{a:?} {b:?}");
         }
     }

@@ -5,19 +5,22 @@
 //! independent halves keep the core busy while either waits for a division.
 //!
 //! Every operation is the IEEE operation the scalar path performs (no fused multiply-add, the
-//! same order of operations, Rust's `min`/`max`/`clamp` conventions), and [`exp`] is
-//! [`crate::sim::exp::exp`] step for step, so results are bit-identical to the scalar path;
-//! the unit tests here and in `pixel/tests.rs` check that.
+//! same order of operations, Rust's `min`/`max`/`clamp` conventions), and [`F64Lanes::exp`]
+//! runs the steps of [`crate::sim::exp::exp`] themselves ([`crate::sim::exp::exp_steps`]), so
+//! results are bit-identical to the scalar path; the unit tests here and in `pixel/tests.rs`
+//! check that.
 //!
-//! Every method is `#[inline(always)]` and only ever runs inlined into a function compiled with
-//! `#[target_feature(enable = "avx512f")]` that its caller reaches after
-//! `is_x86_feature_detected!("avx512f")` ([`crate::sim::lanes::PassKernel::is_native`]); that
-//! is the safety argument of every `unsafe` block here.
+//! Every value carries the [`Avx512`] token it was made with, and every way to make one from
+//! nothing takes that token, which only CPU detection mints: holding lanes proves that the CPU
+//! has AVX-512 F. That is the safety argument of every `unsafe` block here. Every method is
+//! `#[inline(always)]`; the event path runs them inlined into a function compiled with
+//! `#[target_feature(enable = "avx512f")]`.
 
 use core::arch::x86_64::*;
 use core::ops::{Add, Div, Mul, Neg, Sub};
 
-use super::exp::{LN2_N_HI, LN2_N_LO, N, N_OVER_LN2, SHIFT, TWO_POW_J_N};
+use super::exp::{ExpLanes, N, TWO_POW_J_N, exp_steps};
+use crate::simd::Avx512;
 
 /// A set of lanes: bit `i` = lane `i`.
 pub type Mask = u32;
@@ -34,10 +37,12 @@ pub trait F64Lanes:
 {
     /// Number of lanes (≤ 32).
     const LANES: usize;
+    /// The token this value was made with.
+    fn token(self) -> Avx512;
     /// All lanes `x`.
-    fn splat(x: f64) -> Self;
+    fn splat(t: Avx512, x: f64) -> Self;
     /// Lanes from the first [`F64Lanes::LANES`] values of `v`.
-    fn from_slice(v: &[f64]) -> Self;
+    fn from_slice(t: Avx512, v: &[f64]) -> Self;
     /// Lanes into the first [`F64Lanes::LANES`] values of `v`.
     fn write_to(self, v: &mut [f64]);
     /// `self < rhs`.
@@ -60,7 +65,7 @@ pub trait F64Lanes:
     /// Lanes that are finite (`f64::is_finite`).
     #[inline(always)]
     fn is_finite(self) -> Mask {
-        self.abs().lt(Self::splat(f64::INFINITY))
+        self.abs().lt(Self::splat(self.token(), f64::INFINITY))
     }
 
     /// `f64::min` per lane: a NaN lane of either side gives the other side; between equal
@@ -87,16 +92,16 @@ pub trait F64Lanes:
     }
 }
 
-/// Eight f64 lanes. Construct only inside AVX-512 code (see the module doc).
+/// Eight f64 lanes, with the token that proves AVX-512 (see the module doc).
 #[derive(Clone, Copy, Debug)]
-pub struct F64x8(__m512d);
+pub struct F64x8(__m512d, Avx512);
 
 impl Add for F64x8 {
     type Output = Self;
     #[inline(always)]
     fn add(self, rhs: Self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_add_pd(self.0, rhs.0) })
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        Self(unsafe { _mm512_add_pd(self.0, rhs.0) }, self.1)
     }
 }
 
@@ -104,8 +109,8 @@ impl Sub for F64x8 {
     type Output = Self;
     #[inline(always)]
     fn sub(self, rhs: Self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_sub_pd(self.0, rhs.0) })
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        Self(unsafe { _mm512_sub_pd(self.0, rhs.0) }, self.1)
     }
 }
 
@@ -113,8 +118,8 @@ impl Mul for F64x8 {
     type Output = Self;
     #[inline(always)]
     fn mul(self, rhs: Self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_mul_pd(self.0, rhs.0) })
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        Self(unsafe { _mm512_mul_pd(self.0, rhs.0) }, self.1)
     }
 }
 
@@ -122,8 +127,8 @@ impl Div for F64x8 {
     type Output = Self;
     #[inline(always)]
     fn div(self, rhs: Self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_div_pd(self.0, rhs.0) })
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        Self(unsafe { _mm512_div_pd(self.0, rhs.0) }, self.1)
     }
 }
 
@@ -132,73 +137,78 @@ impl Neg for F64x8 {
     /// Flips the sign bit, as scalar negation does (`0 − x` would differ at ±0).
     #[inline(always)]
     fn neg(self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe {
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        let v = unsafe {
             _mm512_castsi512_pd(_mm512_xor_si512(
                 _mm512_castpd_si512(self.0),
                 _mm512_set1_epi64(i64::MIN),
             ))
-        })
+        };
+        Self(v, self.1)
     }
 }
 
 impl F64Lanes for F64x8 {
     const LANES: usize = 8;
     #[inline(always)]
-    fn splat(x: f64) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_set1_pd(x) })
+    fn token(self) -> Avx512 {
+        self.1
     }
     #[inline(always)]
-    fn from_slice(v: &[f64]) -> Self {
+    fn splat(t: Avx512, x: f64) -> Self {
+        // SAFETY: the token proves AVX-512 (module doc).
+        Self(unsafe { _mm512_set1_pd(x) }, t)
+    }
+    #[inline(always)]
+    fn from_slice(t: Avx512, v: &[f64]) -> Self {
         let v = &v[..8];
-        // SAFETY: AVX-512 code only; `v` is 8 readable f64 (unaligned load).
-        Self(unsafe { _mm512_loadu_pd(v.as_ptr()) })
+        // SAFETY: the token proves AVX-512; `v` is 8 readable f64 (unaligned load).
+        Self(unsafe { _mm512_loadu_pd(v.as_ptr()) }, t)
     }
     #[inline(always)]
     fn write_to(self, v: &mut [f64]) {
         let v = &mut v[..8];
-        // SAFETY: AVX-512 code only; `v` is 8 writable f64 (unaligned store).
+        // SAFETY: a value exists, so the CPU has AVX-512; `v` is 8 writable f64 (unaligned store).
         unsafe { _mm512_storeu_pd(v.as_mut_ptr(), self.0) }
     }
     #[inline(always)]
     fn lt(self, rhs: Self) -> Mask {
-        // SAFETY: AVX-512 code only (module doc).
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
         unsafe { _mm512_cmp_pd_mask::<_CMP_LT_OQ>(self.0, rhs.0) }.into()
     }
     #[inline(always)]
     fn gt(self, rhs: Self) -> Mask {
-        // SAFETY: AVX-512 code only (module doc).
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
         unsafe { _mm512_cmp_pd_mask::<_CMP_GT_OQ>(self.0, rhs.0) }.into()
     }
     #[inline(always)]
     fn ge(self, rhs: Self) -> Mask {
-        // SAFETY: AVX-512 code only (module doc).
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
         unsafe { _mm512_cmp_pd_mask::<_CMP_GE_OQ>(self.0, rhs.0) }.into()
     }
     #[inline(always)]
     fn eq(self, rhs: Self) -> Mask {
-        // SAFETY: AVX-512 code only (module doc).
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
         unsafe { _mm512_cmp_pd_mask::<_CMP_EQ_OQ>(self.0, rhs.0) }.into()
     }
     #[inline(always)]
     fn is_nan(self) -> Mask {
-        // SAFETY: AVX-512 code only (module doc).
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
         unsafe { _mm512_cmp_pd_mask::<_CMP_UNORD_Q>(self.0, self.0) }.into()
     }
     #[inline(always)]
     fn select(m: Mask, a: Self, b: Self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_mask_blend_pd(m as u8, b.0, a.0) })
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        Self(unsafe { _mm512_mask_blend_pd(m as u8, b.0, a.0) }, a.1)
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        // SAFETY: AVX-512 code only (module doc).
-        Self(unsafe { _mm512_abs_pd(self.0) })
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc).
+        Self(unsafe { _mm512_abs_pd(self.0) }, self.1)
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        exp8(self)
+        exp_steps(self)
     }
 }
 
@@ -207,8 +217,7 @@ impl F64Lanes for F64x8 {
 #[derive(Clone, Copy, Debug)]
 pub struct Pair<T>(T, T);
 
-/// Sixteen f64 lanes in two AVX-512 registers (lanes 0..8 in the first). Construct only inside
-/// AVX-512 code (see the module doc).
+/// Sixteen f64 lanes in two AVX-512 registers (lanes 0..8 in the first).
 pub type F64x16 = Pair<F64x8>;
 
 macro_rules! pairwise {
@@ -250,12 +259,19 @@ impl<T: F64Lanes> Pair<T> {
 impl<T: F64Lanes> F64Lanes for Pair<T> {
     const LANES: usize = 2 * T::LANES;
     #[inline(always)]
-    fn splat(x: f64) -> Self {
-        Self(T::splat(x), T::splat(x))
+    fn token(self) -> Avx512 {
+        self.0.token()
     }
     #[inline(always)]
-    fn from_slice(v: &[f64]) -> Self {
-        Self(T::from_slice(&v[..T::LANES]), T::from_slice(&v[T::LANES..]))
+    fn splat(t: Avx512, x: f64) -> Self {
+        Self(T::splat(t, x), T::splat(t, x))
+    }
+    #[inline(always)]
+    fn from_slice(t: Avx512, v: &[f64]) -> Self {
+        Self(
+            T::from_slice(t, &v[..T::LANES]),
+            T::from_slice(t, &v[T::LANES..]),
+        )
     }
     #[inline(always)]
     fn write_to(self, v: &mut [f64]) {
@@ -297,33 +313,37 @@ impl<T: F64Lanes> F64Lanes for Pair<T> {
     }
 }
 
-/// [`crate::sim::exp::exp`] on eight lanes, bit for bit: the same reduction, polynomial and
-/// table in the same order.
-#[inline(always)]
-fn exp8(x: F64x8) -> F64x8 {
-    let s = F64x8::splat;
-    let x = x.clamp(s(-708.0), s(709.0));
-    let t = x * s(N_OVER_LN2) + s(SHIFT);
-    let n_f = t - s(SHIFT);
-    let r = (x - n_f * s(LN2_N_HI)) - n_f * s(LN2_N_LO);
-    let r2 = r * r;
-    let p = ((s(1.0) + r) + r2 * (s(0.5) + r * s(1.0 / 6.0)))
-        + (r2 * r2) * (s(1.0 / 24.0) + r * s(1.0 / 120.0));
-    // SAFETY: AVX-512 code only (module doc); the gather reads TWO_POW_J_N[j] with
-    // j = n & (N − 1) < N, inside the table.
-    unsafe {
-        // The mantissa of t holds 2^51 + n.
-        let n = _mm512_sub_epi64(
-            _mm512_and_si512(_mm512_castpd_si512(t.0), _mm512_set1_epi64((1 << 52) - 1)),
-            _mm512_set1_epi64(1 << 51),
-        );
-        let j = _mm512_and_si512(n, _mm512_set1_epi64(N as i64 - 1));
-        let k = _mm512_srai_epi64::<6>(n);
-        let scale = F64x8(_mm512_castsi512_pd(_mm512_slli_epi64::<52>(
-            _mm512_add_epi64(k, _mm512_set1_epi64(1023)),
-        )));
-        let table = F64x8(_mm512_i64gather_pd::<8>(j, TWO_POW_J_N.as_ptr()));
-        table * p * scale
+impl ExpLanes for F64x8 {
+    #[inline(always)]
+    fn splat_like(self, c: f64) -> Self {
+        Self::splat(self.1, c)
+    }
+    #[inline(always)]
+    fn clamp_to(self, lo: f64, hi: f64) -> Self {
+        self.clamp(self.splat_like(lo), self.splat_like(hi))
+    }
+    #[inline(always)]
+    fn table_times_scale(t: Self, p: Self) -> Self {
+        // SAFETY: a value exists, so the CPU has AVX-512 (module doc); the gather reads
+        // TWO_POW_J_N[j] with j = n & (N − 1) < N, inside the table.
+        unsafe {
+            // The mantissa of t holds 2^51 + n.
+            let n = _mm512_sub_epi64(
+                _mm512_and_si512(_mm512_castpd_si512(t.0), _mm512_set1_epi64((1 << 52) - 1)),
+                _mm512_set1_epi64(1 << 51),
+            );
+            let j = _mm512_and_si512(n, _mm512_set1_epi64(N as i64 - 1));
+            let k = _mm512_srai_epi64::<6>(n);
+            let scale = F64x8(
+                _mm512_castsi512_pd(_mm512_slli_epi64::<52>(_mm512_add_epi64(
+                    k,
+                    _mm512_set1_epi64(1023),
+                ))),
+                t.1,
+            );
+            let table = F64x8(_mm512_i64gather_pd::<8>(j, TWO_POW_J_N.as_ptr()), t.1);
+            table * p * scale
+        }
     }
 }
 
@@ -332,15 +352,11 @@ mod tests {
     use super::*;
     use core::hint::black_box;
 
-    fn avx512() -> bool {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-
     /// Every operation of `V` on the first `V::LANES` values of `a` and `b`, as bits.
     #[inline(always)]
-    fn lanes_ops<V: F64Lanes>(a: &[f64], b: &[f64]) -> Vec<u64> {
+    fn lanes_ops<V: F64Lanes>(t: Avx512, a: &[f64], b: &[f64]) -> Vec<u64> {
         let n = V::LANES;
-        let (x, y) = (V::from_slice(a), V::from_slice(b));
+        let (x, y) = (V::from_slice(t, a), V::from_slice(t, b));
         let mut r = Vec::new();
         let mut buf = [0f64; 32];
         for v in [
@@ -352,9 +368,9 @@ mod tests {
             x.abs(),
             x.min(y),
             x.max(y),
-            x.clamp(V::splat(-1.0), V::splat(2.0)),
+            x.clamp(V::splat(t, -1.0), V::splat(t, 2.0)),
             x.exp(),
-            (-x.abs() * V::splat(9.0)).exp(),
+            (-x.abs() * V::splat(t, 9.0)).exp(),
             V::select(0xA5A6_5AA6, x, y),
         ] {
             v.write_to(&mut buf);
@@ -375,13 +391,13 @@ mod tests {
     }
 
     #[target_feature(enable = "avx512f")]
-    fn ops8(a: &[f64], b: &[f64]) -> Vec<u64> {
-        lanes_ops::<F64x8>(a, b)
+    fn ops8(t: Avx512, a: &[f64], b: &[f64]) -> Vec<u64> {
+        lanes_ops::<F64x8>(t, a, b)
     }
 
     #[target_feature(enable = "avx512f")]
-    fn ops16(a: &[f64], b: &[f64]) -> Vec<u64> {
-        lanes_ops::<F64x16>(a, b)
+    fn ops16(t: Avx512, a: &[f64], b: &[f64]) -> Vec<u64> {
+        lanes_ops::<F64x16>(t, a, b)
     }
 
     /// The same operations as [`lanes_ops`], one lane at a time with scalar f64.
@@ -431,14 +447,14 @@ mod tests {
     fn avx512_lanes_are_bit_identical_to_scalar_f64() {
         eprintln!(
             "avx512_lanes_are_bit_identical_to_scalar_f64: {}",
-            crate::sim::lanes::coverage_summary()
+            crate::simd::coverage_summary()
         );
-        if !avx512() {
+        let Some(t) = Avx512::new() else {
             eprintln!(
-                "avx512_lanes_are_bit_identical_to_scalar_f64: SKIPPED, no AVX-512F on this CPU"
+                "avx512_lanes_are_bit_identical_to_scalar_f64: SKIPPED, no AVX-512 on this CPU"
             );
             return;
-        }
+        };
         let special = [
             0.0,
             -0.0,
@@ -469,8 +485,8 @@ mod tests {
             })
         };
         let check = |a: &[f64; 16], b: &[f64; 16]| {
-            // SAFETY: AVX-512 checked above.
-            let (got8, got16) = unsafe { (ops8(a, b), ops16(a, b)) };
+            // SAFETY: the token proves AVX-512.
+            let (got8, got16) = unsafe { (ops8(t, a, b), ops16(t, a, b)) };
             assert_eq!(got8, scalar_ops(&a[..8], &b[..8]), "{a:?} {b:?}");
             assert_eq!(got16, scalar_ops(a, b), "{a:?} {b:?}");
         };

@@ -26,7 +26,7 @@ pub mod camera;
 pub mod exp;
 pub mod lanes;
 #[cfg(target_arch = "x86_64")]
-// Crate-private: its safe methods execute AVX-512 instructions (see its module doc).
+// Crate-private: the AVX-512 event path's lanes (see its module doc).
 pub(crate) mod lanes64;
 pub mod noise;
 pub mod order;

@@ -149,36 +149,43 @@ impl SceneSampler {
     #[inline(always)]
     pub fn sample_group_cached<V: Lanes>(
         &self,
+        t: V::Token,
         cache: &mut TexelCache,
         o: usize,
         pos: &Position,
         offset: f32,
     ) -> V {
-        let inv: V = lanes::load(&self.inv_texel, o);
-        let ahead: V = lanes::load(&self.ahead_texels, o);
-        let u = V::splat(*pos).mul_add(inv, ahead);
+        let inv: V = lanes::load(t, &self.inv_texel, o);
+        let ahead: V = lanes::load(t, &self.ahead_texels, o);
+        let u = V::splat(t, *pos).mul_add(inv, ahead);
         let i0 = u.trunc_int();
         let f = u - V::int_to_float(i0);
-        if !V::int_all_eq(i0, V::load_int(lanes::lanes_of(&cache.along, o))) {
+        if !V::int_all_eq(i0, V::load_int(t, lanes::lanes_of(&cache.along, o))) {
             cache.fill(self, o, &V::int_to_array(i0));
         }
-        let a: V = lanes::load(&cache.first, o);
-        let d: V = lanes::load(&cache.slope, o);
-        d.mul_add(f, a) + V::splat(offset)
+        let a: V = lanes::load(t, &cache.first, o);
+        let d: V = lanes::load(t, &cache.slope, o);
+        d.mul_add(f, a) + V::splat(t, offset)
     }
 
     /// Like [`SceneSampler::sample_group`], bit for bit, with the texel loads as two gathers
     /// (one instruction each where [`Lanes::HAS_GATHER`]).
     #[inline(always)]
-    pub fn sample_group_gather<V: Lanes>(&self, o: usize, pos: &Position, offset: f32) -> V {
-        let inv: V = lanes::load(&self.inv_texel, o);
-        let ahead: V = lanes::load(&self.ahead_texels, o);
-        let u = V::splat(*pos).mul_add(inv, ahead);
+    pub fn sample_group_gather<V: Lanes>(
+        &self,
+        t: V::Token,
+        o: usize,
+        pos: &Position,
+        offset: f32,
+    ) -> V {
+        let inv: V = lanes::load(t, &self.inv_texel, o);
+        let ahead: V = lanes::load(t, &self.ahead_texels, o);
+        let u = V::splat(t, *pos).mul_add(inv, ahead);
         let i0 = u.trunc_int();
         let f = u - V::int_to_float(i0);
-        let k = V::int_add(V::load_uint_bits(lanes::lanes_of(&self.base, o)), i0);
-        let (a, b) = V::gather_pair(&self.tex, k);
-        (b - a).mul_add(f, a) + V::splat(offset)
+        let k = V::int_add(V::load_uint_bits(t, lanes::lanes_of(&self.base, o)), i0);
+        let (a, b) = V::gather_pair(t, &self.tex, k);
+        (b - a).mul_add(f, a) + V::splat(t, offset)
     }
 
     /// Texel at `k` of the log texture (0 outside: unreachable by construction).
@@ -227,12 +234,13 @@ pub struct SceneInput<'a> {
 
 impl GroupInput for SceneInput<'_> {
     #[inline(always)]
-    fn group<V: Lanes>(&mut self, o: usize) -> V {
+    fn group<V: Lanes>(&mut self, t: V::Token, o: usize) -> V {
         if V::HAS_GATHER {
-            self.sampler.sample_group_gather(o, &self.pos, self.offset)
+            self.sampler
+                .sample_group_gather(t, o, &self.pos, self.offset)
         } else {
             self.sampler
-                .sample_group_cached(self.cache, o, &self.pos, self.offset)
+                .sample_group_cached(t, self.cache, o, &self.pos, self.offset)
         }
     }
 }
@@ -341,11 +349,11 @@ mod tests {
         positions.extend([9.0, 9.0005, 2.5, 2.5, 2.5011]);
         let mut reloaded = 0;
         #[cfg(target_arch = "x86_64")]
-        let avx2 = super::super::lanes::PassKernel::Avx2.is_native();
+        let avx2 = crate::simd::Avx2::new();
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
-        fn gather_avx2(s: &SceneSampler, o: usize, pos: f32) -> [f32; 8] {
-            s.sample_group_gather::<super::super::lanes::Avx2F32x8>(o, &pos, 0.01)
+        fn gather_avx2(t: crate::simd::Avx2, s: &SceneSampler, o: usize, pos: f32) -> [f32; 8] {
+            s.sample_group_gather::<super::super::lanes::Avx2F32x8>(t, o, &pos, 0.01)
                 .to_array()
         }
         for pos in positions {
@@ -353,19 +361,19 @@ mod tests {
             for o in (0..PIXELS).step_by(8) {
                 s.sample_group(o, &pos, 0.01, &mut direct);
                 let cached = s
-                    .sample_group_cached::<f32x8>(&mut cache, o, &pos, 0.01)
+                    .sample_group_cached::<f32x8>((), &mut cache, o, &pos, 0.01)
                     .to_array();
                 assert_eq!(
                     direct.map(f32::to_bits),
                     cached.map(f32::to_bits),
                     "slot {o} at {pos}"
                 );
-                let gathered = s.sample_group_gather::<f32x8>(o, &pos, 0.01).to_array();
+                let gathered = s.sample_group_gather::<f32x8>((), o, &pos, 0.01).to_array();
                 assert_eq!(direct.map(f32::to_bits), gathered.map(f32::to_bits));
                 #[cfg(target_arch = "x86_64")]
-                if avx2 {
-                    // SAFETY: AVX2 checked.
-                    let g = unsafe { gather_avx2(&s, o, pos) };
+                if let Some(t) = avx2 {
+                    // SAFETY: the token proves AVX2.
+                    let g = unsafe { gather_avx2(t, &s, o, pos) };
                     assert_eq!(direct.map(f32::to_bits), g.map(f32::to_bits), "avx2");
                 }
             }

@@ -8,7 +8,6 @@ use crate::events::{Event, PIXELS};
 use crate::source::EventSource;
 
 use super::camera::CameraGeometry;
-use super::lanes::PassKernel;
 use super::noise::{NoiseCounts, NoiseProcesses};
 use super::physics::{PHOTO_POLE_HZ_PER_A, PixelPhysics, TRANSIENT_SETTLE_US};
 use super::pixel::{IntegratorCounts, PixelState, StepParams};
@@ -16,6 +15,7 @@ use super::rng::Rng;
 use super::scene::{SceneInput, SceneSampler, TexelCache};
 use super::traversal::{Lighting, Trajectory};
 use super::world::World;
+use crate::simd::Isa;
 
 use super::config::validate;
 use super::{SimConfig, SimError, WorldSource};
@@ -79,7 +79,6 @@ pub struct Simulator {
     lighting: Lighting,
     biases: BiasSet,
     phys: PixelPhysics,
-    kernel: PassKernel,
     kick: f32,
     cutoff_stale: bool,
     now_us: u64,
@@ -177,7 +176,6 @@ impl Simulator {
             lighting,
             biases,
             phys,
-            kernel: PassKernel::detect(),
             kick: 0.0,
             cutoff_stale: true,
             now_us: 0,
@@ -195,15 +193,16 @@ impl Simulator {
         Ok(sim)
     }
 
-    /// The kernel running the per-step pixel pass ([`PassKernel::detect`] unless set).
-    pub fn kernel(&self) -> PassKernel {
-        self.kernel
+    /// The instruction set running the per-step pixel pass ([`Isa::detect`] unless set).
+    pub fn isa(&self) -> Isa {
+        self.pixels.isa()
     }
 
-    /// Chooses the kernel of the per-step pixel pass. Every kernel gives the same event stream,
-    /// bit for bit; this is for testing and benchmarking them.
-    pub fn set_kernel(&mut self, kernel: PassKernel) {
-        self.kernel = kernel;
+    /// Runs the per-step pixel pass on `isa` from now on (see [`PixelState::set_isa`]). Every
+    /// instruction set gives the same event stream, bit for bit; this is for testing and
+    /// benchmarking them.
+    pub fn set_isa(&mut self, isa: Isa) {
+        self.pixels.set_isa(isa);
     }
 
     /// The configuration this traversal was built from (its `biases` are the initial ones).
@@ -415,7 +414,6 @@ impl Simulator {
         };
         self.pixels.step(
             &params,
-            self.kernel,
             &mut input,
             &mut self.step_events,
             &mut self.integrator,
@@ -461,14 +459,14 @@ mod tests {
 
     /// The event stream of 0.4 s from 3 m along a 12 m route with `kernel`, a bias write at
     /// 0.2 s (new ON thresholds, a transient kick and a cutoff refresh of every pixel).
-    fn stream(kernel: PassKernel, world: &Arc<World>) -> (Vec<Event>, SimStats) {
+    fn stream(kernel: Isa, world: &Arc<World>) -> (Vec<Event>, SimStats) {
         let config = SimConfig {
             route_length_m: 12.0,
             start_m: 3.0,
             ..SimConfig::default()
         };
         let mut sim = Simulator::with_world(config, Arc::clone(world)).unwrap();
-        sim.set_kernel(kernel);
+        sim.set_isa(kernel);
         let on_bn = BiasSet::paper_initial().word(BiasAddress::OnBn);
         sim.schedule_bias(200_000, BiasAddress::OnBn, on_bn);
         let mut out = Vec::new();
@@ -480,20 +478,20 @@ mod tests {
     fn every_kernel_gives_the_same_stream_bit_for_bit() {
         eprintln!(
             "every_kernel_gives_the_same_stream_bit_for_bit: {}",
-            crate::sim::lanes::coverage_summary()
+            crate::simd::coverage_summary()
         );
         let config = SimConfig {
             route_length_m: 12.0,
             ..SimConfig::default()
         };
         let world = Simulator::build_world(&config).unwrap();
-        let (portable, portable_stats) = stream(PassKernel::Portable, &world);
+        let (portable, portable_stats) = stream(Isa::Portable, &world);
         assert!(portable.len() > 10_000, "{} events", portable.len());
         assert!(
             portable_stats.bias_writes_applied == 1,
             "{portable_stats:?}"
         );
-        for kernel in PassKernel::ALL[1..].iter().copied() {
+        for kernel in [Isa::Avx2, Isa::Avx512] {
             if !kernel.is_native() {
                 eprintln!("{}: not on this CPU", kernel.name());
                 continue;

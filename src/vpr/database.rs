@@ -19,8 +19,9 @@
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
+use crate::simd::Isa;
 use crate::vpr::aligned::AlignedBuf;
-use crate::vpr::kernels::{self, Kernel, round_half_away};
+use crate::vpr::kernels::{Kernels, round_half_away};
 
 /// The file magic.
 pub const MAGIC: [u8; 8] = *b"FSVPRDB\0";
@@ -356,15 +357,22 @@ impl Database {
         Ok(db)
     }
 
-    /// The u8-quantised copy of this database (see [`Quantizer`]).
+    /// The u8-quantised copy of this database (see [`Quantizer`]), quantised with the fastest
+    /// kernels of this CPU (every instruction set gives the same codes).
     pub fn quantize(&self, quantizer: Quantizer) -> QuantizedDatabase {
+        self.quantize_with_isa(quantizer, Isa::detect())
+    }
+
+    /// [`Database::quantize`] on the kernels of `isa` (for tests and benchmarks).
+    pub fn quantize_with_isa(&self, quantizer: Quantizer, isa: Isa) -> QuantizedDatabase {
+        let kernels = Kernels::new(isa);
         let mut data = AlignedBuf::<u8>::zeroed(self.rows * self.stride);
         for (dst, src) in data
             .as_mut_slice()
             .chunks_exact_mut(self.stride)
             .zip(self.data.as_slice().chunks_exact(self.stride))
         {
-            quantizer.quantize_into(&src[..self.dim], dst);
+            quantizer.quantize_on(kernels, &src[..self.dim], dst);
         }
         QuantizedDatabase {
             dim: self.dim,
@@ -444,20 +452,20 @@ impl Quantizer {
     }
 
     /// Quantises a `src` descriptor into the row layout described above (`dst` ≥ src length),
-    /// with the fastest kernel of this CPU.
+    /// with the fastest kernels of this CPU (a [`crate::vpr::Matcher`] and
+    /// [`Database::quantize`] use the kernels they were built with).
     pub fn quantize_into(&self, src: &[f32], dst: &mut [u8]) {
-        self.quantize_into_with(Kernel::detect(), src, dst);
+        self.quantize_on(Kernels::detect(), src, dst);
     }
 
-    /// [`Quantizer::quantize_into`] on `kernel`: every kernel gives the codes of
-    /// [`Quantizer::quantize`] (see [`kernels::quantize_u8`]).
-    pub fn quantize_into_with(&self, kernel: Kernel, src: &[f32], dst: &mut [u8]) {
+    /// [`Quantizer::quantize_into`] on `kernels`: every instruction set gives the codes of
+    /// [`Quantizer::quantize`] (see [`Kernels::quantize_u8`]).
+    pub(crate) fn quantize_on(&self, kernels: Kernels, src: &[f32], dst: &mut [u8]) {
         let z_codes = |src: &[f32], dst: &mut [u8]| {
-            kernels::quantize_u8(kernel, src, dst, self.scale, self.offset);
+            kernels.quantize_u8(src, dst, self.scale, self.offset);
         };
         // round(v) clamped to 0..=255 is the z code with scale 1 and offset 0.
-        let raw_codes =
-            |src: &[f32], dst: &mut [u8]| kernels::quantize_u8(kernel, src, dst, 1.0, 0.0);
+        let raw_codes = |src: &[f32], dst: &mut [u8]| kernels.quantize_u8(src, dst, 1.0, 0.0);
         if self.raw_segment_start(src.len()).is_none() {
             return z_codes(src, dst);
         }
@@ -695,10 +703,10 @@ mod tests {
             scale: 1.0,
             ..q
         };
-        for k in Kernel::ALL {
+        for k in Kernels::all() {
             for (quantizer, what) in [(q, "z"), (raw, "raw")] {
                 let mut codes = vec![0u8; values.len()];
-                quantizer.quantize_into_with(k, &values, &mut codes);
+                quantizer.quantize_on(k, &values, &mut codes);
                 for (x, c) in values.iter().zip(codes) {
                     assert_eq!(c, quantizer.quantize(*x), "{k:?} {what} {x:e}");
                 }
@@ -724,10 +732,10 @@ mod tests {
         seed[64 * 86] = 105.0; // row 64: border
         let mut row = vec![0u8; 5632];
         q.quantize_into(&seed, &mut row);
-        for k in Kernel::ALL {
+        for k in Kernels::all() {
             let mut other = vec![7u8; 5632];
             other[5590..].fill(0);
-            q.quantize_into_with(k, &seed, &mut other);
+            q.quantize_on(k, &seed, &mut other);
             assert_eq!(other, row, "{k:?}");
         }
         assert!(row[..SEED_TILED].iter().all(|&c| c == 136));

@@ -2,9 +2,10 @@
 //! distances to every reference, top-1, top-k, batched queries sharing one pass over the
 //! database, a u8-quantised path, and the f64 parity distance matrix.
 
+use crate::simd::Isa;
 use crate::vpr::aligned::AlignedBuf;
 use crate::vpr::database::{Database, QuantizedDatabase, sum_of};
-use crate::vpr::kernels::{self, Kernel};
+use crate::vpr::kernels::Kernels;
 
 /// Queries handled per pass over the database by the batched functions.
 pub const BATCH: usize = 8;
@@ -78,26 +79,44 @@ pub const MAX_DISTANCE_ENTRIES: usize = 1 << 27;
 /// scratch has grown to the database size).
 #[derive(Debug, Clone)]
 pub struct Matcher {
-    kernel: Kernel,
+    kernels: Kernels,
     queries: AlignedBuf<f32>,
     qqueries: AlignedBuf<u8>,
     scores: Vec<f32>,
 }
 
+impl Default for Matcher {
+    /// [`Matcher::new`].
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl Matcher {
-    /// A matcher running `kernel`.
-    pub fn new(kernel: Kernel) -> Self {
+    /// A matcher running the fastest kernels of this CPU ([`Kernels::detect`]).
+    pub fn new() -> Self {
+        Self::with_kernels(Kernels::detect())
+    }
+
+    /// A matcher running the kernels of `isa` (for tests and benchmarks; see
+    /// [`Kernels::new`]).
+    pub fn with_isa(isa: Isa) -> Self {
+        Self::with_kernels(Kernels::new(isa))
+    }
+
+    /// A matcher running `kernels`.
+    pub(crate) fn with_kernels(kernels: Kernels) -> Self {
         Self {
-            kernel,
+            kernels,
             queries: AlignedBuf::default(),
             qqueries: AlignedBuf::default(),
             scores: Vec::new(),
         }
     }
 
-    /// The kernel in use.
-    pub fn kernel(&self) -> Kernel {
-        self.kernel
+    /// The kernels in use.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
     }
 
     fn check(dim: usize, queries: &[&[f32]], out: usize, needed: usize) -> Result<(), MatchError> {
@@ -137,7 +156,7 @@ impl Matcher {
         let q = &self.queries.as_slice()[..stride];
         let inv = db.dim() as f32;
         for (o, r) in out.iter_mut().zip(db.as_slice().chunks_exact(stride)) {
-            *o = kernels::sad_f32(self.kernel, r, q) / inv;
+            *o = self.kernels.sad_f32(r, q) / inv;
         }
         Ok(())
     }
@@ -150,7 +169,7 @@ impl Matcher {
     /// The pass computes Σ min(ref, query) rather than Σ |ref − query| (two vector
     /// instructions per element pair instead of three) and recovers the SAD as
     /// Σref + Σquery − 2 Σmin, with the row sums in f64 (see
-    /// [`kernels::min_sum_f32_x8_prefetch`]). The result agrees with [`Matcher::distances`] to
+    /// [`Kernels::min_sum_f32_x8_prefetch`]). The result agrees with [`Matcher::distances`] to
     /// f32 rounding of sums of magnitude Σ|ref| + Σ|query|; it is clamped at zero.
     pub fn distances_batch(
         &mut self,
@@ -179,7 +198,7 @@ impl Matcher {
                 for c in (0..stride).step_by(CHUNK) {
                     let end = (c + CHUNK).min(stride);
                     let qc: [&[f32]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                    let k = self.kernel;
+                    let k = self.kernels;
                     add_chunk_sums(
                         Rows {
                             block,
@@ -189,8 +208,8 @@ impl Matcher {
                         c..end,
                         qc,
                         &mut mins,
-                        |r, q, nx| kernels::min_sum_f32_2x8_prefetch(k, r, q, nx),
-                        |r, q, nx| kernels::min_sum_f32_x8_prefetch(k, r, q, nx),
+                        |r, q, nx| k.min_sum_f32_2x8_prefetch(r, q, nx),
+                        |r, q, nx| k.min_sum_f32_x8_prefetch(r, q, nx),
                     );
                 }
                 for (i, mins) in mins.iter().enumerate().take(block.len() / stride) {
@@ -207,18 +226,28 @@ impl Matcher {
         Ok(())
     }
 
+    /// [`distance_matrix_f64`] on this matcher's kernels.
+    pub fn distance_matrix_f64(
+        &self,
+        refs: &[f64],
+        queries: &[f64],
+        dim: usize,
+    ) -> Result<DistanceMatrix, MatchError> {
+        distance_matrix_on(self.kernels, refs, queries, dim)
+    }
+
     /// Quantises queries into zero-padded u8 rows with this matcher's kernel.
     fn stage_u8(&mut self, db: &QuantizedDatabase, queries: &[&[f32]]) {
         let stride = db.stride();
         self.qqueries.resize(BATCH * stride);
-        let (quantizer, kernel) = (db.quantizer(), self.kernel);
+        let (quantizer, kernels) = (db.quantizer(), self.kernels);
         for (dst, q) in self
             .qqueries
             .as_mut_slice()
             .chunks_exact_mut(stride)
             .zip(queries)
         {
-            quantizer.quantize_into_with(kernel, q, dst);
+            quantizer.quantize_on(kernels, q, dst);
             dst[q.len()..].fill(0);
         }
     }
@@ -237,8 +266,8 @@ impl Matcher {
         let split = split_of(db);
         let (scale, dim) = (db.quantizer().scale, db.dim() as f32);
         for (o, r) in out.iter_mut().zip(db.as_slice().chunks_exact(stride)) {
-            let z = kernels::sad_u8(self.kernel, &r[..split], &q[..split]);
-            let raw = kernels::sad_u8(self.kernel, &r[split..], &q[split..]);
+            let z = self.kernels.sad_u8(&r[..split], &q[..split]);
+            let raw = self.kernels.sad_u8(&r[split..], &q[split..]);
             *o = (z as f32 / scale + raw as f32) / dim;
         }
         Ok(())
@@ -275,7 +304,7 @@ impl Matcher {
                     for c in (lo..hi).step_by(CHUNK_U8) {
                         let end = (c + CHUNK_U8).min(hi);
                         let qc: [&[u8]; BATCH] = std::array::from_fn(|j| &q(pick(j))[c..end]);
-                        let k = self.kernel;
+                        let k = self.kernels;
                         add_chunk_sums(
                             Rows {
                                 block,
@@ -285,8 +314,8 @@ impl Matcher {
                             c..end,
                             qc,
                             &mut acc[seg],
-                            |r, q, nx| kernels::sad_u8_2x8_prefetch(k, r, q, nx),
-                            |r, q, nx| kernels::sad_u8_x8_prefetch(k, r, q, nx),
+                            |r, q, nx| k.sad_u8_2x8_prefetch(r, q, nx),
+                            |r, q, nx| k.sad_u8_x8_prefetch(r, q, nx),
                         );
                     }
                 }
@@ -500,9 +529,19 @@ impl DistanceMatrix {
 }
 
 /// The reference's f64 distance matrix: D[r, q] = (1/dim) Σ |ref_r − query_q|, for row-major
-/// descriptor sets of `dim` values (within ~1e-14 of numpy's pairwise sums).
+/// descriptor sets of `dim` values (within ~1e-14 of numpy's pairwise sums), with the fastest
+/// kernels of this CPU ([`Matcher::distance_matrix_f64`] runs a matcher's own).
 pub fn distance_matrix_f64(
-    kernel: Kernel,
+    refs: &[f64],
+    queries: &[f64],
+    dim: usize,
+) -> Result<DistanceMatrix, MatchError> {
+    distance_matrix_on(Kernels::detect(), refs, queries, dim)
+}
+
+/// [`distance_matrix_f64`] on `kernels`.
+fn distance_matrix_on(
+    kernels: Kernels,
     refs: &[f64],
     queries: &[f64],
     dim: usize,
@@ -526,8 +565,7 @@ pub fn distance_matrix_f64(
     for (b, block) in refs.chunks(16 * dim).enumerate() {
         for (q, query) in queries.chunks_exact(dim).enumerate() {
             for (i, r) in block.chunks_exact(dim).enumerate() {
-                values[(b * 16 + i) * n_query + q] =
-                    kernels::sad_f64(kernel, r, query) / dim as f64;
+                values[(b * 16 + i) * n_query + q] = kernels.sad_f64(r, query) / dim as f64;
             }
         }
     }

@@ -20,8 +20,9 @@ use super::database::{Database, DatabaseError, QuantizedDatabase, Quantizer};
 use super::descriptor::{DescriptorError, DescriptorExtractor, FramePlanes};
 use super::filters::OccupancyRule;
 use super::frames::{EventFrame, FrameBuilder, FrameConfig, FrameStats};
-use super::kernels::Kernel;
+use super::kernels::Kernels;
 use super::matcher::{Match, MatchError, Matcher, top_k_of};
+use crate::simd::Isa;
 
 /// Which descriptor a recognizer computes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -123,19 +124,35 @@ pub struct PlaceRecognizer {
 
 impl PlaceRecognizer {
     /// A recognizer cutting frames with `frames`, keeping those `occupancy` keeps, describing
-    /// them in `mode` on `kernel`, in [`Role::Describe`] with no references.
-    pub fn new(
+    /// them in `mode` with the fastest kernels of this CPU, in [`Role::Describe`] with no
+    /// references.
+    pub fn new(frames: FrameConfig, occupancy: OccupancyRule, mode: DescriptorMode) -> Self {
+        Self::with_kernels(frames, occupancy, mode, Kernels::detect())
+    }
+
+    /// [`PlaceRecognizer::new`] on the kernels of `isa` (for tests and benchmarks; every
+    /// instruction set gives the same places and descriptors).
+    pub fn with_isa(
         frames: FrameConfig,
         occupancy: OccupancyRule,
         mode: DescriptorMode,
-        kernel: Kernel,
+        isa: Isa,
+    ) -> Self {
+        Self::with_kernels(frames, occupancy, mode, Kernels::new(isa))
+    }
+
+    fn with_kernels(
+        frames: FrameConfig,
+        occupancy: OccupancyRule,
+        mode: DescriptorMode,
+        kernels: Kernels,
     ) -> Self {
         Self {
             builder: FrameBuilder::new(frames),
             occupancy,
             mode,
             role: Role::Describe,
-            extractor: DescriptorExtractor::new(kernel),
+            extractor: DescriptorExtractor::with_kernels(kernels),
             seed: vec![
                 0.0;
                 if mode == DescriptorMode::Seed {
@@ -156,7 +173,7 @@ impl PlaceRecognizer {
             room: 0,
             quantizer: None,
             quantized: None,
-            matcher: Matcher::new(kernel),
+            matcher: Matcher::with_kernels(kernels),
             scores: Vec::new(),
             top: Vec::new(),
             top_k: 1,
@@ -352,11 +369,11 @@ mod tests {
     }
 
     fn recognizer(mode: DescriptorMode) -> PlaceRecognizer {
-        PlaceRecognizer::new(
+        PlaceRecognizer::with_isa(
             FrameConfig::default(),
             OccupancyRule::default(),
             mode,
-            Kernel::Scalar,
+            Isa::Scalar,
         )
     }
 
@@ -364,7 +381,7 @@ mod tests {
     fn describe_gives_the_extractors_descriptor_for_every_kept_frame() {
         let ev = events(3);
         let mut r = recognizer(DescriptorMode::Seed);
-        let mut extractor = DescriptorExtractor::new(Kernel::Scalar);
+        let mut extractor = DescriptorExtractor::with_isa(Isa::Scalar);
         let mut n = 0;
         r.push_events(&ev, |p| {
             let Some(Descriptor::Seed(d)) = p.descriptor else {

@@ -15,7 +15,6 @@ use crate::aedat::{Aedat2Options, Aedat2Reader, Aedat2Stats};
 use crate::events::Event;
 use crate::groundtruth::{TfFrames, TfStats, Trajectory, read_rosbag_poses};
 use crate::vpr::frames::{EventFrame, FrameStats};
-use crate::vpr::kernels::Kernel;
 use crate::vpr::recognizer::{Descriptor, DescriptorMode, PlaceRecognizer};
 
 use super::DatasetError;
@@ -75,7 +74,6 @@ pub fn read_recording(
         options.rules.frames,
         options.rules.occupancy,
         DescriptorMode::Seed,
-        Kernel::detect(),
     );
     let mut run = TraversalRun::default();
     let mut batch: Vec<Event> = Vec::with_capacity(16_384);

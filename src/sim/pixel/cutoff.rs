@@ -70,18 +70,19 @@ impl CutoffTable {
     /// lane falls outside the table).
     #[inline(always)]
     pub(super) fn cutoff<V: Lanes>(&self, p: &StepParams, l0: V, l1: V) -> (V, V) {
-        self.cutoff_at(p, (l0 + l1) * V::splat(0.5))
+        self.cutoff_at(p, (l0 + l1) * V::splat(l0.token(), 0.5))
     }
 
     /// [`CutoffTable::cutoff`] at mean log intensity `lm`.
     #[inline(always)]
     fn cutoff_at<V: Lanes>(&self, p: &StepParams, lm: V) -> (V, V) {
-        let x = (lm - V::splat(Self::LOG_MIN)) * V::splat(Self::PER_LN);
+        let t = lm.token();
+        let x = (lm - V::splat(t, Self::LOG_MIN)) * V::splat(t, Self::PER_LN);
         let last = self.nodes.len().saturating_sub(1) as f32;
-        let inside = x.ge(V::splat(0.0)) & x.lt(V::splat(last));
+        let inside = x.ge(V::splat(t, 0.0)) & x.lt(V::splat(t, last));
         if inside != ALL_LANES {
             let (b, a) = cutoff_at(p, f32x8::new(lm.to_array()));
-            return (V::load(&b.to_array()), V::load(&a.to_array()));
+            return (V::load(t, &b.to_array()), V::load(t, &a.to_array()));
         }
         let i = x.trunc_int();
         let f = x - V::int_to_float(i);
@@ -90,7 +91,7 @@ impl CutoffTable {
             let flat = self.nodes.as_flattened();
             let k4 = V::int_add(i, i);
             let k4 = V::int_add(k4, k4);
-            let at = |field: i32| V::gather(flat, V::int_add(k4, V::int_splat(field)));
+            let at = |field: i32| V::gather(flat, V::int_add(k4, V::int_splat(t, field)));
             let beta = at(1).mul_add(f, at(0));
             let alpha = at(3).mul_add(f, at(2));
             return (beta, alpha);
@@ -101,8 +102,8 @@ impl CutoffTable {
             let [nb, ndb, na, nda] = self.nodes.get(k as usize).copied().unwrap_or_default();
             (b[lane], db[lane], a[lane], da[lane]) = (nb, ndb, na, nda);
         }
-        let beta = V::load(&db).mul_add(f, V::load(&b));
-        let alpha = V::load(&da).mul_add(f, V::load(&a));
+        let beta = V::load(t, &db).mul_add(f, V::load(t, &b));
+        let alpha = V::load(t, &da).mul_add(f, V::load(t, &a));
         (beta, alpha)
     }
 }

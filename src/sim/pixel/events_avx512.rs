@@ -10,12 +10,13 @@
 //! operations in the same order, so the result is bit-identical: the same events (in another
 //! order within the step, which the step's sort removes) and the same pixel state.
 //!
-//! Safety: everything here runs inside [`PixelState::run_deferred_avx512`], which is compiled
-//! with `#[target_feature(enable = "avx512f")]` and called only after
-//! [`crate::sim::lanes::PassKernel::is_native`] found AVX-512F (see [`crate::sim::lanes64`]).
+//! Safety: the lanes are made with an [`Avx512`] token, which only CPU detection mints (see
+//! [`crate::sim::lanes64`]); everything here runs inside
+//! [`PixelState::run_deferred_avx512_f`], compiled with `#[target_feature(enable = "avx512f")]`.
 
 use crate::events::{Event, Polarity, WIDTH};
 use crate::sim::lanes64::{F64Lanes, F64x16, Mask};
+use crate::simd::Avx512;
 
 use super::events::{
     DECAY_NEGLIGIBLE, DeferredLane, LAST_CROSSING_U, LEVEL_DONE, NEWTON_DONE_US, NEWTON_STEPS,
@@ -48,8 +49,9 @@ impl<V: F64Lanes> Trajectories<V> {
     /// [`Trajectory::y`] per lane.
     #[inline(always)]
     fn y(&self, u: V) -> V {
+        let s = |c| V::splat(u.token(), c);
         let x = u * self.inv_beta;
-        let decay = V::select(x.gt(V::splat(DECAY_NEGLIGIBLE)), V::splat(0.0), (-x).exp());
+        let decay = V::select(x.gt(s(DECAY_NEGLIGIBLE)), s(0.0), (-x).exp());
         let v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         if self.kicked == 0 {
             return v;
@@ -67,8 +69,9 @@ impl<V: F64Lanes> Trajectories<V> {
     /// [`Trajectory::y_and_slope`] per lane.
     #[inline(always)]
     fn y_and_slope(&self, u: V) -> (V, V) {
+        let s = |c| V::splat(u.token(), c);
         let x = u * self.inv_beta;
-        let decay = V::select(x.gt(V::splat(DECAY_NEGLIGIBLE)), V::splat(0.0), (-x).exp());
+        let decay = V::select(x.gt(s(DECAY_NEGLIGIBLE)), s(0.0), (-x).exp());
         let v = self.l0 + self.dl * u - self.beta * self.dl + self.a0 * decay;
         let d = self.dl - self.a0 * self.inv_beta * decay;
         if self.kicked == 0 {
@@ -85,7 +88,7 @@ impl<V: F64Lanes> Trajectories<V> {
     /// lanes' results are meaningless.
     #[inline(always)]
     fn crossing(&self, m: Mask, lo: V, y_lo: V, y_hi: V, level: V, up: Mask) -> V {
-        let s = V::splat;
+        let s = |c| V::splat(lo.token(), c);
         let sign = V::select(up, s(1.0), s(-1.0));
         let (fa, fb) = (sign * (y_lo - level), sign * (y_hi - level));
         let already = fa.ge(s(0.0));
@@ -134,10 +137,11 @@ impl PixelState {
     /// [`PixelState::run_deferred`] [`WIDTH_LANES`] lanes at a time (see the module doc).
     ///
     /// # Safety
-    /// The CPU must have AVX-512F.
+    /// The CPU must have AVX-512F (which `t` proves).
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn run_deferred_avx512(
+    pub(super) unsafe fn run_deferred_avx512_f(
         &mut self,
+        t: Avx512,
         p: &StepParams,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
@@ -152,7 +156,7 @@ impl PixelState {
                     }
                 }
             }
-            let lanes = self.gather_lanes::<F64x16>(p, chunk);
+            let lanes = self.gather_lanes::<F64x16>(t, p, chunk);
             self.group_events(p, &lanes, out, counts);
         }
         self.deferred = deferred;
@@ -162,7 +166,12 @@ impl PixelState {
     /// The inputs of up to [`WIDTH_LANES`] deferred lanes, transposed into lanes (unused lanes
     /// repeat the first, so they compute harmless values, and are masked off).
     #[inline(always)]
-    fn gather_lanes<V: F64Lanes>(&self, p: &StepParams, chunk: &[DeferredLane]) -> LaneGroup<V> {
+    fn gather_lanes<V: F64Lanes>(
+        &self,
+        t: Avx512,
+        p: &StepParams,
+        chunk: &[DeferredLane],
+    ) -> LaneGroup<V> {
         let n = V::LANES.min(WIDTH_LANES);
         let mut f = [[0f64; WIDTH_LANES]; 14];
         let mut q = [0usize; WIDTH_LANES];
@@ -200,7 +209,7 @@ impl PixelState {
             }
         }
         let t0 = Trajectory::of_lane(p, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0);
-        let l = |k: usize| V::from_slice(&f[k]);
+        let l = |k: usize| V::from_slice(t, &f[k]);
         LaneGroup {
             q,
             valid: ((1u64 << chunk.len().min(n)) - 1) as Mask,
@@ -213,9 +222,9 @@ impl PixelState {
                 kick: l(5),
                 alpha: l(6),
                 kicked,
-                kick_rate: V::splat(t0.kick_rate),
-                kick_decay: V::splat(t0.kick_decay),
-                h_us: V::splat(t0.h_us),
+                kick_rate: V::splat(t, t0.kick_rate),
+                kick_decay: V::splat(t, t0.kick_decay),
+                h_us: V::splat(t, t0.h_us),
             },
             rem_us: l(7),
             theta_on: l(8),
@@ -238,7 +247,7 @@ impl PixelState {
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        let s = V::splat;
+        let s = |c| V::splat(g.rem_us.token(), c);
         let tr = &g.traj;
         let mut u = s(0.0);
         let mut reference = g.reference;

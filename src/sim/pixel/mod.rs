@@ -36,6 +36,7 @@ use super::lanes::{Lanes, load};
 use super::physics::reset_residual;
 use super::rng::{hash3, normal_from_bits};
 use crate::events::PIXELS;
+use crate::simd::{Dispatch, Isa};
 
 /// Input change (ln units) above which a step is split into sub-steps.
 pub const SUBSTEP_LOG_CHANGE: f32 = 0.25;
@@ -94,6 +95,9 @@ pub struct PixelState {
     pub refr_factor: Vec<f32>,
     /// Lanes of the current step waiting for the scalar path (empty between steps).
     deferred: Vec<DeferredLane>,
+    /// The instruction set of the vector pass and the deferred lanes' path, resolved when the
+    /// state is built (see [`PixelState::set_isa`]).
+    dispatch: Dispatch,
 }
 
 /// The per-slot values only the scalar paths read, together in one cache line.
@@ -171,8 +175,9 @@ pub struct StepParams {
 
 /// Where the pixel pass gets the new input of each group of 8 slots.
 pub trait GroupInput {
-    /// Log photocurrent ln(I / 1 fA) at the step end of the 8 slots from `o` (a multiple of 8).
-    fn group<V: Lanes>(&mut self, o: usize) -> V;
+    /// Log photocurrent ln(I / 1 fA) at the step end of the 8 slots from `o` (a multiple of 8),
+    /// as lanes made with `t`.
+    fn group<V: Lanes>(&mut self, t: V::Token, o: usize) -> V;
 }
 
 /// Input read from a slice in slot order (length [`PIXELS`]).
@@ -181,8 +186,8 @@ pub struct SliceInput<'a>(pub &'a [f32]);
 
 impl GroupInput for SliceInput<'_> {
     #[inline(always)]
-    fn group<V: Lanes>(&mut self, o: usize) -> V {
-        load(self.0, o)
+    fn group<V: Lanes>(&mut self, t: V::Token, o: usize) -> V {
+        load(t, self.0, o)
     }
 }
 
@@ -261,6 +266,7 @@ impl PixelState {
                 })
                 .collect(),
             deferred: Vec::with_capacity(1 << 12),
+            dispatch: Dispatch::detect(),
         };
         s.set_refractory(0.0, 0.0);
         s.set_thresholds(0.2, 0.2);
@@ -271,6 +277,20 @@ impl PixelState {
             s.set_reference(q, s.lp[q] - 0.9 * d, 0.0);
         }
         s
+    }
+
+    /// The instruction set the per-step pass runs ([`Isa::detect`] unless set).
+    pub fn isa(&self) -> Isa {
+        self.dispatch.isa()
+    }
+
+    /// Runs the per-step pass on `isa` from now on (where the CPU lacks it, the code
+    /// [`Dispatch::new`] falls back to). Every instruction set gives the same events and state,
+    /// bit for bit; this is for testing and benchmarking them. The vector pass has AVX2 and
+    /// portable versions ([`Isa::Scalar`] runs the portable one); the deferred lanes' path has an
+    /// AVX-512 version and a scalar one.
+    pub fn set_isa(&mut self, isa: Isa) {
+        self.dispatch = Dispatch::new(isa);
     }
 
     /// Sets slot `q`'s memorised level (`reference`) and remaining refractory time

@@ -7,7 +7,9 @@ use wide::f32x8;
 use crate::events::{Event, PIXELS};
 #[cfg(target_arch = "x86_64")]
 use crate::sim::lanes::Avx2F32x8;
-use crate::sim::lanes::{Lanes, PassKernel, load, store};
+use crate::sim::lanes::{Lanes, load, store};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::{Avx2, Avx512, Dispatch};
 
 use super::cutoff::{CutoffTable, cutoff};
 use super::events::{DeferredLane, defer_lanes};
@@ -19,12 +21,12 @@ use super::{
 impl PixelState {
     /// Advances every pixel from `p.t0_us` by `p.h_us`, the input going linearly from
     /// `self.input` to the new input `input` gives for each group of 8 slots; signal events are
-    /// appended to `out` (unsorted). `kernel` picks the vector pass (all kernels give the same
-    /// bits; see [`crate::sim::lanes`]).
+    /// appended to `out` (unsorted). The vector pass runs the instruction set this state was
+    /// built with (all give the same bits; see [`PixelState::set_isa`] and
+    /// [`crate::sim::lanes`]).
     pub fn step<S: GroupInput>(
         &mut self,
         p: &StepParams,
-        kernel: PassKernel,
         input: &mut S,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
@@ -42,38 +44,59 @@ impl PixelState {
         } else {
             p
         };
-        match kernel {
-            #[cfg(target_arch = "x86_64")]
-            PassKernel::Avx2 | PassKernel::Avx512 if kernel.is_native() => {
-                // SAFETY: `is_native` checked that the CPU has AVX2 (AVX-512F implies it).
-                unsafe { self.pass_avx2(p, input, out, counts) }
-            }
-            _ => self.pass::<f32x8, S>(p, input, out, counts),
+        #[cfg(target_arch = "x86_64")]
+        if let Some(t) = self.dispatch.avx2() {
+            Self::pass_avx2(t, self, p, input, out, counts);
+        } else {
+            self.pass::<f32x8, S>((), p, input, out, counts);
         }
-        match kernel {
-            #[cfg(target_arch = "x86_64")]
-            PassKernel::Avx512 if kernel.is_native() => {
-                // SAFETY: `is_native` checked that the CPU has AVX-512F.
-                unsafe { self.run_deferred_avx512(p, out, counts) }
-            }
-            _ => self.run_deferred(p, out, counts),
+        #[cfg(not(target_arch = "x86_64"))]
+        self.pass::<f32x8, S>((), p, input, out, counts);
+        #[cfg(target_arch = "x86_64")]
+        if let Dispatch::Avx512(t) = self.dispatch {
+            Self::run_deferred_avx512(t, self, p, out, counts);
+            return;
         }
+        self.run_deferred(p, out, counts);
     }
 
-    /// [`PixelState::pass`] compiled for AVX2.
-    ///
-    /// # Safety
-    /// The CPU must have AVX2.
+    /// [`PixelState::pass`] compiled for AVX2; `t` proves that the CPU has it.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn pass_avx2<S: GroupInput>(
-        &mut self,
+    fn pass_avx2<S: GroupInput>(
+        t: Avx2,
+        s: &mut Self,
         p: &StepParams,
         input: &mut S,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
-        self.pass::<Avx2F32x8, S>(p, input, out, counts);
+        #[target_feature(enable = "avx2")]
+        fn pass<S: GroupInput>(
+            t: Avx2,
+            s: &mut PixelState,
+            p: &StepParams,
+            input: &mut S,
+            out: &mut Vec<Event>,
+            counts: &mut IntegratorCounts,
+        ) {
+            s.pass::<Avx2F32x8, S>(t, p, input, out, counts);
+        }
+        // SAFETY: the token proves that the CPU has AVX2.
+        unsafe { pass(t, s, p, input, out, counts) }
+    }
+
+    /// [`PixelState::run_deferred_avx512`] behind its token: `t` proves that the CPU has
+    /// AVX-512.
+    #[cfg(target_arch = "x86_64")]
+    fn run_deferred_avx512(
+        t: Avx512,
+        s: &mut Self,
+        p: &StepParams,
+        out: &mut Vec<Event>,
+        counts: &mut IntegratorCounts,
+    ) {
+        // SAFETY: the token proves that the CPU has AVX-512 F (and more).
+        unsafe { s.run_deferred_avx512_f(t, p, out, counts) }
     }
 
     /// The vector pass over all groups: new input, cutoff refresh, closed-form update and
@@ -82,13 +105,14 @@ impl PixelState {
     #[inline(always)]
     fn pass<V: Lanes, S: GroupInput>(
         &mut self,
+        t: V::Token,
         p: &StepParams,
         input: &mut S,
         out: &mut Vec<Event>,
         counts: &mut IntegratorCounts,
     ) {
         let mut from = 0;
-        while let Some((g, l0, dl)) = self.streams().run::<V, S>(from, p, input) {
+        while let Some((g, l0, dl)) = self.streams().run::<V, S>(t, from, p, input) {
             self.substeps(g * LANES, p, l0, dl, out, counts);
             from = g + 1;
         }
@@ -182,6 +206,7 @@ impl Streams<'_> {
     #[allow(clippy::type_complexity)]
     fn run<V: Lanes, S: GroupInput>(
         &mut self,
+        t: V::Token,
         from: usize,
         p: &StepParams,
         input: &mut S,
@@ -190,11 +215,11 @@ impl Streams<'_> {
         let period = p.cutoff_refresh_period.max(1);
         // The refresh phase runs through the groups: group g is at g mod period.
         let mut phase = (from % period as usize) as u32;
-        let sub_limit = V::splat(SUBSTEP_LOG_CHANGE);
+        let sub_limit = V::splat(t, SUBSTEP_LOG_CHANGE);
         for g in from..groups {
             let o = g * LANES;
-            let l1: V = input.group(o);
-            let l0: V = load(self.input, o);
+            let l1: V = input.group(t, o);
+            let l0: V = load(t, self.input, o);
             let dl = l1 - l0;
             store(self.input, o, l1);
             let refresh = p.cutoff_refresh_all || phase == p.cutoff_refresh_phase;
@@ -208,7 +233,7 @@ impl Streams<'_> {
                 store(self.alpha, o, a);
                 (b, a)
             } else {
-                (load(self.beta, o), load(self.alpha, o))
+                (load(t, self.beta, o), load(t, self.alpha, o))
             };
             let (bits, lp0, rem) = self.group_step(o, p, l0, l1, beta, alpha);
             if bits != 0 {
@@ -225,11 +250,12 @@ impl Streams<'_> {
     /// then records). Skipping the rest saves two exponentials and a division per group.
     #[inline(always)]
     fn cutoff_moved<V: Lanes>(&mut self, o: usize, p: &StepParams, l0: V, l1: V) -> bool {
-        let lm = (l0 + l1) * V::splat(0.5);
+        let t = l0.token();
+        let lm = (l0 + l1) * V::splat(t, 0.5);
         let moved = p.cutoff_refresh_all
-            || (lm - load::<V>(self.cutoff_log, o))
+            || (lm - load::<V>(t, self.cutoff_log, o))
                 .abs()
-                .gt(V::splat(CUTOFF_LOG_TOLERANCE))
+                .gt(V::splat(t, CUTOFF_LOG_TOLERANCE))
                 != 0;
         if moved {
             store(self.cutoff_log, o, lm);
@@ -251,17 +277,18 @@ impl Streams<'_> {
         beta: V,
         alpha: V,
     ) -> (u32, V, V) {
-        let lp0: V = load(self.lp, o);
+        let t = l0.token();
+        let lp0: V = load(t, self.lp, o);
         let bdl = beta * (l1 - l0);
         let lp1 = l1 - bdl + (lp0 - l0 + bdl) * alpha;
         store(self.lp, o, lp1);
-        let on_level: V = load(self.on_level, o);
-        let off_level: V = load(self.off_level, o);
+        let on_level: V = load(t, self.on_level, o);
+        let off_level: V = load(t, self.off_level, o);
         let mut bits = if p.kick0 != 0.0 {
             // A decaying kick is largest at the step start: test both ends.
-            let c: V = load(self.coupling, o);
-            let y0 = lp0 + c * V::splat(p.kick0);
-            let y1 = lp1 + c * V::splat(p.kick0 * p.kick_decay);
+            let c: V = load(t, self.coupling, o);
+            let y0 = lp0 + c * V::splat(t, p.kick0);
+            let y1 = lp1 + c * V::splat(t, p.kick0 * p.kick_decay);
             y0.ge(on_level) | y0.le(off_level) | y1.ge(on_level) | y1.le(off_level)
         } else {
             lp1.ge(on_level) | lp1.le(off_level)
@@ -269,13 +296,13 @@ impl Streams<'_> {
         let g = o / LANES;
         let refractory = self.refractory_lanes[g];
         if refractory == 0 {
-            return (bits, lp0, V::splat(0.0));
+            return (bits, lp0, V::splat(t, 0.0));
         }
         // Refractory lanes ignore their comparators; those whose period ends in this step take
         // the scalar path (release, then possibly new crossings).
-        let rem: V = load(self.refr_rem_us, o);
-        let rem1 = rem - V::splat(p.h_us as f32);
-        let zero = V::splat(0.0);
+        let rem: V = load(t, self.refr_rem_us, o);
+        let rem1 = rem - V::splat(t, p.h_us as f32);
+        let zero = V::splat(t, 0.0);
         store(self.refr_rem_us, o, rem1.max(zero));
         let release = rem1.le(zero) & refractory as u32;
         let still = refractory as u32 & !release;

@@ -4,7 +4,7 @@ use wide::f32x8;
 
 use super::*;
 use crate::events::{Event, PIXELS, Polarity};
-use crate::sim::lanes::PassKernel;
+use crate::simd::Isa;
 
 /// A state whose pixels all start at log intensity `l`, memorised level equal to it.
 fn flat(l: f32, theta: f64) -> PixelState {
@@ -23,7 +23,7 @@ fn flat(l: f32, theta: f64) -> PixelState {
 
 /// Names the pass kernels test `test` compares and those this CPU cannot run.
 fn announce(test: &str) {
-    eprintln!("{test}: {}", crate::sim::lanes::coverage_summary());
+    eprintln!("{test}: {}", crate::simd::coverage_summary());
 }
 
 /// One step of `s` with input `next`, by the portable kernel and (where the CPU has them) the
@@ -36,20 +36,25 @@ fn step_both(
     out: &mut Vec<Event>,
     c: &mut IntegratorCounts,
 ) {
-    let twins: Vec<_> = PassKernel::ALL[1..]
-        .iter()
+    let twins: Vec<_> = [Isa::Avx2, Isa::Avx512]
+        .into_iter()
         .filter(|k| k.is_native())
-        .map(|&k| (k, s.clone(), out.clone(), *c))
+        .map(|k| {
+            let mut t = s.clone();
+            t.set_isa(k);
+            (k, t, out.clone(), *c)
+        })
         .collect();
     let before = out.len();
-    s.step(p, PassKernel::Portable, &mut SliceInput(next), out, c);
+    s.set_isa(Isa::Portable);
+    s.step(p, &mut SliceInput(next), out, c);
     let sorted = |v: &[Event]| {
         let mut v = v.to_vec();
         v.sort_unstable_by_key(|e| (e.t_us, e.y, e.x, e.polarity as u8));
         v
     };
     for (kernel, mut t, mut t_out, mut t_c) in twins {
-        t.step(p, kernel, &mut SliceInput(next), &mut t_out, &mut t_c);
+        t.step(p, &mut SliceInput(next), &mut t_out, &mut t_c);
         assert_eq!(&t_out[..before], &out[..before]);
         assert_eq!(
             sorted(&t_out[before..]),
@@ -63,7 +68,7 @@ fn step_both(
 }
 
 /// Every field of two states agrees bit for bit.
-fn assert_same_state(a: &PixelState, b: &PixelState, kernel: PassKernel) {
+fn assert_same_state(a: &PixelState, b: &PixelState, kernel: Isa) {
     for (x, y) in [
         (&a.lp, &b.lp),
         (&a.input, &b.input),

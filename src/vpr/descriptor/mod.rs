@@ -19,7 +19,8 @@ mod seed_x86;
 pub use seed::{bgr_to_gray, equalize_hist, equalize_lut, histogram, resize_quarter_area};
 
 use crate::events::{HEIGHT, PIXELS, WIDTH};
-use crate::vpr::kernels::{self, Kernel};
+use crate::simd::Isa;
+use crate::vpr::kernels::{self, Kernels};
 use crate::vpr::{SEED_DESCRIPTOR_LEN, SMALL_HEIGHT, SMALL_WIDTH};
 
 /// Length of a full-resolution fast descriptor: 260 × 346 = 89,960.
@@ -90,35 +91,54 @@ impl From<kernels::KernelError> for DescriptorError {
 /// Computes descriptors with pre-allocated scratch (no allocation per frame).
 #[derive(Debug, Clone)]
 pub struct DescriptorExtractor {
-    kernel: Kernel,
+    kernels: Kernels,
     small: Vec<u8>,
     gray: Vec<u8>,
     planes: [Vec<u8>; 3],
 }
 
+impl Default for DescriptorExtractor {
+    /// [`DescriptorExtractor::new`].
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl DescriptorExtractor {
-    /// An extractor running patch normalisation on `kernel`.
-    pub fn new(kernel: Kernel) -> Self {
+    /// An extractor running the fastest kernels of this CPU ([`Kernels::detect`]).
+    pub fn new() -> Self {
+        Self::with_kernels(Kernels::detect())
+    }
+
+    /// An extractor running the kernels of `isa` (for tests and benchmarks; see
+    /// [`Kernels::new`]). Every instruction set gives the same descriptors.
+    pub fn with_isa(isa: Isa) -> Self {
+        Self::with_kernels(Kernels::new(isa))
+    }
+
+    /// An extractor running `kernels`.
+    pub(crate) fn with_kernels(kernels: Kernels) -> Self {
         Self {
-            kernel,
+            kernels,
             small: vec![0; SEED_DESCRIPTOR_LEN],
             gray: Vec::new(),
             planes: [Vec::new(), Vec::new(), Vec::new()],
         }
     }
 
-    /// The kernel in use.
-    pub fn kernel(&self) -> Kernel {
-        self.kernel
+    /// The kernels in use.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
     }
 
     /// The 86 × 65 grey image after equalisation, grey conversion and INTER_AREA downsampling.
     pub fn small_image(&mut self, planes: FramePlanes<'_>) -> Result<&[u8], DescriptorError> {
-        let luts = luts(self.kernel, planes)?;
+        let luts = luts(self.kernels, planes)?;
         match planes.g {
             #[cfg(target_arch = "x86_64")]
-            None if uses_avx2(self.kernel) => {
-                // SAFETY: the CPU supports AVX2 (checked by `uses_avx2`).
+            None if self.kernels.dispatch().avx2().is_some() => {
+                // SAFETY: the dispatch holds an AVX2 token (checked just above), which only
+                // detection mints.
                 unsafe { seed_x86::gray_resize_quarter(planes.b, planes.r, &luts, &mut self.small) }
             }
             _ => seed::gray_resize_quarter(planes, &luts, &mut self.small),
@@ -135,7 +155,8 @@ impl DescriptorExtractor {
     ) -> Result<(), DescriptorError> {
         check_out(out.len(), SEED_DESCRIPTOR_LEN)?;
         self.small_image(planes)?;
-        kernels::patch_norm_f64(self.kernel, &self.small, SMALL_WIDTH, SMALL_HEIGHT, out)?;
+        self.kernels
+            .patch_norm_f64(&self.small, SMALL_WIDTH, SMALL_HEIGHT, out)?;
         Ok(())
     }
 
@@ -148,7 +169,8 @@ impl DescriptorExtractor {
     ) -> Result<(), DescriptorError> {
         check_out(out.len(), SEED_DESCRIPTOR_LEN)?;
         self.small_image(planes)?;
-        kernels::patch_norm_f32(self.kernel, &self.small, SMALL_WIDTH, SMALL_HEIGHT, out)?;
+        self.kernels
+            .patch_norm_f32(&self.small, SMALL_WIDTH, SMALL_HEIGHT, out)?;
         Ok(())
     }
 
@@ -160,16 +182,11 @@ impl DescriptorExtractor {
         out: &mut [f32],
     ) -> Result<(), DescriptorError> {
         check_out(out.len(), FULL_DESCRIPTOR_LEN)?;
-        let luts = luts(self.kernel, planes)?;
+        let luts = luts(self.kernels, planes)?;
         self.gray.resize(PIXELS, 0);
         seed::gray_full(planes, &luts, &mut self.gray);
-        kernels::patch_norm_f32(
-            self.kernel,
-            &self.gray,
-            WIDTH as usize,
-            HEIGHT as usize,
-            out,
-        )?;
+        self.kernels
+            .patch_norm_f32(&self.gray, WIDTH as usize, HEIGHT as usize, out)?;
         Ok(())
     }
 
@@ -223,37 +240,31 @@ fn check_plane(plane: &'static str, p: &[u8]) -> Result<(), DescriptorError> {
     Ok(())
 }
 
-/// True when `kernel` is AVX2 or AVX-512 and the running CPU has AVX2 (the histogram has only
-/// an AVX2 version).
-#[cfg(target_arch = "x86_64")]
-fn uses_avx2(kernel: Kernel) -> bool {
-    matches!(kernel, Kernel::Avx2 | Kernel::Avx512) && Kernel::Avx2.is_native()
-}
-
-/// [`histogram`] on `kernel` (the AVX2 version gives the identical counts).
-fn histogram_on(kernel: Kernel, src: &[u8]) -> [u32; 256] {
+/// [`histogram`] on `kernels` (the AVX2 version gives the identical counts).
+fn histogram_on(kernels: Kernels, src: &[u8]) -> [u32; 256] {
     #[cfg(target_arch = "x86_64")]
-    if uses_avx2(kernel) {
-        // SAFETY: the CPU supports AVX2 (checked just above).
+    if kernels.dispatch().avx2().is_some() {
+        // SAFETY: the dispatch holds an AVX2 token (checked just above), which only detection
+        // mints.
         return unsafe { seed_x86::histogram(src) };
     }
-    let _ = kernel;
+    let _ = kernels;
     histogram(src)
 }
 
 /// Equalisation LUTs of the B, G, R planes (G identity when absent).
-fn luts(kernel: Kernel, planes: FramePlanes<'_>) -> Result<[[u8; 256]; 3], DescriptorError> {
+fn luts(kernels: Kernels, planes: FramePlanes<'_>) -> Result<[[u8; 256]; 3], DescriptorError> {
     check_plane("B", planes.b)?;
     check_plane("R", planes.r)?;
     let g = match planes.g {
         Some(g) => {
             check_plane("G", g)?;
-            equalize_lut(&histogram_on(kernel, g), g.len())
+            equalize_lut(&histogram_on(kernels, g), g.len())
         }
         None => std::array::from_fn(|i| i as u8),
     };
-    let b = equalize_lut(&histogram_on(kernel, planes.b), PIXELS);
-    let r = equalize_lut(&histogram_on(kernel, planes.r), PIXELS);
+    let b = equalize_lut(&histogram_on(kernels, planes.b), PIXELS);
+    let r = equalize_lut(&histogram_on(kernels, planes.r), PIXELS);
     Ok([b, g, r])
 }
 

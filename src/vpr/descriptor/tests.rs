@@ -1,5 +1,5 @@
 use super::*;
-use crate::vpr::kernels::Kernel;
+use crate::simd::Isa;
 
 #[test]
 fn equalize_known_answer() {
@@ -124,8 +124,8 @@ fn naive_seed(off: &[u8], on: &[u8]) -> Vec<f64> {
 fn seed_matches_the_step_by_step_definition_on_every_kernel() {
     let (off, on) = test_planes(11);
     let want = naive_seed(&off, &on);
-    for k in Kernel::ALL {
-        let mut ex = DescriptorExtractor::new(k);
+    for k in Isa::ALL {
+        let mut ex = DescriptorExtractor::with_isa(k);
         let mut got = vec![0.0; SEED_DESCRIPTOR_LEN];
         ex.seed(
             FramePlanes {
@@ -165,8 +165,8 @@ fn large_counts_and_dense_frames_match_the_definition_on_every_kernel() {
     let zeros = vec![0u8; PIXELS];
     for (off, on) in [(&off, &on), (&zeros, &zeros), (&on, &zeros)] {
         let want = naive_seed(off, on);
-        for k in Kernel::ALL {
-            let mut ex = DescriptorExtractor::new(k);
+        for k in Isa::ALL {
+            let mut ex = DescriptorExtractor::with_isa(k);
             let mut got = vec![0.0; SEED_DESCRIPTOR_LEN];
             let p = FramePlanes {
                 b: off,
@@ -180,7 +180,7 @@ fn large_counts_and_dense_frames_match_the_definition_on_every_kernel() {
                     .all(|(a, b)| a.to_bits() == b.to_bits()),
                 "{k:?}"
             );
-            assert_eq!(histogram_on(k, off), histogram(off), "{k:?}");
+            assert_eq!(histogram_on(Kernels::new(k), off), histogram(off), "{k:?}");
         }
     }
 }
@@ -193,7 +193,7 @@ fn interleaved_image_and_zero_green_plane_agree() {
     for (i, px) in img.chunks_exact_mut(3).enumerate() {
         px.copy_from_slice(&[off[i], 0, on[i]]);
     }
-    let mut ex = DescriptorExtractor::new(Kernel::detect());
+    let mut ex = DescriptorExtractor::new();
     let (mut a, mut b, mut c) = (vec![0.0; 5590], vec![0.0; 5590], vec![0.0; 5590]);
     ex.seed_from_image(&img, &mut a).unwrap();
     ex.seed(
@@ -230,7 +230,7 @@ fn fast_mode_is_within_f32_tolerance_of_seed() {
         g: None,
         r: &on,
     };
-    let mut ex = DescriptorExtractor::new(Kernel::detect());
+    let mut ex = DescriptorExtractor::new();
     let mut seed = vec![0.0; SEED_DESCRIPTOR_LEN];
     let mut fast = vec![9.0f32; 5632];
     ex.seed(planes, &mut seed).unwrap();
@@ -252,7 +252,7 @@ fn fast_mode_is_within_f32_tolerance_of_seed() {
 
 #[test]
 fn bad_sizes_are_errors() {
-    let mut ex = DescriptorExtractor::new(Kernel::Portable);
+    let mut ex = DescriptorExtractor::with_isa(Isa::Portable);
     let short = vec![0u8; 100];
     let ok = vec![0u8; PIXELS];
     let mut out = vec![0.0; 5590];

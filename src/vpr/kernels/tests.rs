@@ -25,7 +25,7 @@ impl Rng {
 
 /// Names the kernels test `test` runs and those this CPU cannot run.
 fn announce(test: &str) {
-    eprintln!("{test}: {}", coverage_summary());
+    eprintln!("{test}: {}", crate::simd::coverage_summary());
 }
 
 const LENS: [usize; 8] = [0, 1, 7, 8, 31, 33, 5590, 5632];
@@ -38,8 +38,8 @@ fn sad_f32_every_kernel_matches_scalar() {
         let a: Vec<f32> = rng.f32s(n);
         let b: Vec<f32> = (0..n + 3).map(|_| rng.f32()).collect();
         let want = f64::from(scalar::sad_f32(&a, &b));
-        for k in Kernel::ALL {
-            let got = f64::from(sad_f32(k, &a, &b));
+        for k in Kernels::all() {
+            let got = f64::from(k.sad_f32(&a, &b));
             assert!(
                 (got - want).abs() <= 1e-5 * want.max(1.0),
                 "{k:?} n={n}: {got} vs {want}"
@@ -56,8 +56,8 @@ fn sad_f32_x4_every_kernel_matches_single() {
         let r: Vec<f32> = rng.f32s(n);
         let q: Vec<Vec<f32>> = (0..4).map(|_| rng.f32s(n)).collect();
         let qs = [&q[0][..], &q[1][..], &q[2][..], &q[3][..]];
-        for k in Kernel::ALL {
-            let got = sad_f32_x4(k, &r, qs);
+        for k in Kernels::all() {
+            let got = k.sad_f32_x4(&r, qs);
             for (g, q) in got.iter().zip(qs) {
                 let want = scalar::sad_f32(&r, q);
                 assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
@@ -77,14 +77,14 @@ fn sad_x8_every_kernel_matches_single() {
         let ru: Vec<u8> = rng.u8s(n);
         let qu: Vec<Vec<u8>> = (0..8).map(|_| rng.u8s(n)).collect();
         let qus: [&[u8]; 8] = std::array::from_fn(|i| &qu[i][..]);
-        for k in Kernel::ALL {
-            let got = sad_f32_x8(k, &r, qs);
+        for k in Kernels::all() {
+            let got = k.sad_f32_x8(&r, qs);
             for (g, q) in got.iter().zip(qs) {
                 let want = scalar::sad_f32(&r, q);
                 assert!((g - want).abs() <= 1e-5 * want.max(1.0), "{k:?} n={n}");
             }
             let want = qus.map(|q| scalar::sad_u8(&ru, q));
-            assert_eq!(sad_u8_x8(k, &ru, qus), want, "{k:?} n={n}");
+            assert_eq!(k.sad_u8_x8(&ru, qus), want, "{k:?} n={n}");
         }
     }
 }
@@ -97,8 +97,8 @@ fn two_by_eight_kernels_match_the_scalar_definitions() {
         let r: Vec<Vec<f32>> = (0..2).map(|_| rng.f32s(n + 1)).collect();
         let q: Vec<Vec<f32>> = (0..8).map(|_| rng.f32s(n)).collect();
         let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
-        for k in Kernel::ALL {
-            let got = min_sum_f32_2x8_prefetch(k, [&r[0], &r[1]], qs, [&r[1], &[]]);
+        for k in Kernels::all() {
+            let got = k.min_sum_f32_2x8_prefetch([&r[0], &r[1]], qs, [&r[1], &[]]);
             for (g, r) in got.iter().zip(&r) {
                 for (g, q) in g.iter().zip(qs) {
                     let want = f64::from(scalar::min_sum_f32(r, q));
@@ -110,7 +110,7 @@ fn two_by_eight_kernels_match_the_scalar_definitions() {
             let ru: Vec<Vec<u8>> = (0..2).map(|_| rng.u8s(n + 1)).collect();
             let qu: Vec<Vec<u8>> = (0..8).map(|_| rng.u8s(n)).collect();
             let qus: [&[u8]; 8] = std::array::from_fn(|i| &qu[i][..]);
-            let got = sad_u8_2x8_prefetch(k, [&ru[0], &ru[1]], qus, [&ru[1], &[]]);
+            let got = k.sad_u8_2x8_prefetch([&ru[0], &ru[1]], qus, [&ru[1], &[]]);
             for (g, r) in got.iter().zip(&ru) {
                 let want = qus.map(|q| scalar::sad_u8(r, q));
                 assert_eq!(*g, want, "{k:?} n={n}");
@@ -128,16 +128,16 @@ fn sad_u8_every_kernel_is_exact() {
         let b: Vec<u8> = rng.u8s(n);
         let c: Vec<u8> = rng.u8s(n);
         let want = scalar::sad_u8(&a, &b);
-        for k in Kernel::ALL {
-            assert_eq!(sad_u8(k, &a, &b), want, "{k:?} n={n}");
-            let got = sad_u8_x4(k, &a, [&b, &a, &c, &b]);
+        for k in Kernels::all() {
+            assert_eq!(k.sad_u8(&a, &b), want, "{k:?} n={n}");
+            let got = k.sad_u8_x4(&a, [&b, &a, &c, &b]);
             assert_eq!(got, [want, 0, scalar::sad_u8(&a, &c), want], "{k:?} n={n}");
         }
     }
     // Worst case per byte: 255 everywhere, long enough to overflow any u16 lane if not flushed.
     let (a, b) = (vec![255u8; 70_000], vec![0u8; 70_000]);
-    for k in Kernel::ALL {
-        assert_eq!(sad_u8(k, &a, &b), 255 * 70_000);
+    for k in Kernels::all() {
+        assert_eq!(k.sad_u8(&a, &b), 255 * 70_000);
     }
 }
 
@@ -152,7 +152,11 @@ fn sad_u8_2x8_is_exact_at_its_bound_and_where_32_bits_would_wrap() {
     let wraps = (u32::MAX as usize / 255 + 1).next_multiple_of(64);
     let (a, b) = (vec![255u8; wraps], vec![0u8; wraps]);
     for n in [bound, wraps] {
-        let got = sad_u8_2x8_prefetch(Kernel::Avx512, [&a[..n], &b[..n]], [&b[..n]; 8], [&[]; 2]);
+        let got = Kernels::new(Isa::Avx512).sad_u8_2x8_prefetch(
+            [&a[..n], &b[..n]],
+            [&b[..n]; 8],
+            [&[]; 2],
+        );
         assert_eq!(got, [[255 * n as u64; 8], [0; 8]], "n={n}");
     }
 }
@@ -165,8 +169,8 @@ fn sad_f64_every_kernel_matches_scalar_closely() {
         let a: Vec<f64> = (0..n).map(|_| f64::from(rng.f32())).collect();
         let b: Vec<f64> = (0..n).map(|_| f64::from(rng.f32())).collect();
         let want = scalar::sad_f64(&a, &b);
-        for k in Kernel::ALL {
-            assert!((sad_f64(k, &a, &b) - want).abs() <= 1e-12 * want.max(1.0));
+        for k in Kernels::all() {
+            assert!((k.sad_f64(&a, &b) - want).abs() <= 1e-12 * want.max(1.0));
         }
     }
 }
@@ -188,10 +192,12 @@ fn patch_norm_f64_is_bit_identical_across_kernels() {
             img[r * w..r * w + 8].fill(42);
         }
         let mut want = vec![0.0; w * h];
-        patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
-        for k in Kernel::ALL {
+        Kernels::new(Isa::Scalar)
+            .patch_norm_f64(&img, w, h, &mut want)
+            .unwrap();
+        for k in Kernels::all() {
             let mut got = vec![1.0; w * h];
-            patch_norm_f64(k, &img, w, h, &mut got).unwrap();
+            k.patch_norm_f64(&img, w, h, &mut got).unwrap();
             assert!(
                 got.iter()
                     .zip(&want)
@@ -216,10 +222,12 @@ fn patch_norm_f64_is_bit_identical_on_many_tiles() {
             .map(|&v| v.saturating_add(offset))
             .collect();
         let mut want = vec![0.0; w * h];
-        patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
-        for k in Kernel::ALL {
+        Kernels::new(Isa::Scalar)
+            .patch_norm_f64(&img, w, h, &mut want)
+            .unwrap();
+        for k in Kernels::all() {
             let mut got = vec![1.0; w * h];
-            patch_norm_f64(k, &img, w, h, &mut got).unwrap();
+            k.patch_norm_f64(&img, w, h, &mut got).unwrap();
             let bad = got
                 .iter()
                 .zip(&want)
@@ -236,10 +244,12 @@ fn patch_norm_f32_matches_f64_definition() {
     let (w, h) = (86, 65);
     let img = random_image(&mut rng, w, h, 105);
     let mut want = vec![0.0; w * h];
-    patch_norm_f64(Kernel::Scalar, &img, w, h, &mut want).unwrap();
-    for k in Kernel::ALL {
+    Kernels::new(Isa::Scalar)
+        .patch_norm_f64(&img, w, h, &mut want)
+        .unwrap();
+    for k in Kernels::all() {
         let mut got = vec![0.0f32; w * h];
-        patch_norm_f32(k, &img, w, h, &mut got).unwrap();
+        k.patch_norm_f32(&img, w, h, &mut got).unwrap();
         for (g, w) in got.iter().zip(&want) {
             assert!((f64::from(*g) - w).abs() < 1e-5, "{k:?}: {g} vs {w}");
         }
@@ -249,7 +259,7 @@ fn patch_norm_f32_matches_f64_definition() {
 #[test]
 fn patch_norm_f32_avx512_is_bit_identical_to_avx2() {
     announce("patch_norm_f32_avx512_is_bit_identical_to_avx2");
-    if !(Kernel::Avx512.is_native() && Kernel::Avx2.is_native()) {
+    if !(Isa::Avx512.is_native() && Isa::Avx2.is_native()) {
         eprintln!(
             "patch_norm_f32_avx512_is_bit_identical_to_avx2: SKIPPED, needs AVX-512 and AVX2 on this CPU"
         );
@@ -265,8 +275,12 @@ fn patch_norm_f32_avx512_is_bit_identical_to_avx2() {
             random_image(&mut rng, w, h, 200)
         };
         let (mut a, mut b) = (vec![0.0f32; w * h], vec![0.0f32; w * h]);
-        patch_norm_f32(Kernel::Avx2, &img, w, h, &mut a).unwrap();
-        patch_norm_f32(Kernel::Avx512, &img, w, h, &mut b).unwrap();
+        Kernels::new(Isa::Avx2)
+            .patch_norm_f32(&img, w, h, &mut a)
+            .unwrap();
+        Kernels::new(Isa::Avx512)
+            .patch_norm_f32(&img, w, h, &mut b)
+            .unwrap();
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&a), bits(&b));
     }
@@ -288,9 +302,9 @@ fn patch_norm_known_answer() {
             }
         })
         .collect();
-    for k in Kernel::ALL {
+    for k in Kernels::all() {
         let mut out = vec![0.0; w * h];
-        patch_norm_f64(k, &img, w, h, &mut out).unwrap();
+        k.patch_norm_f64(&img, w, h, &mut out).unwrap();
         for (i, v) in out.iter().enumerate() {
             let want = if i % w == 8 {
                 77.0
@@ -309,7 +323,7 @@ fn patch_norm_rejects_short_buffers() {
     let img = [0u8; 10];
     let mut out = [0.0f64; 64];
     assert_eq!(
-        patch_norm_f64(Kernel::Portable, &img, 8, 8, &mut out),
+        Kernels::new(Isa::Portable).patch_norm_f64(&img, 8, 8, &mut out),
         Err(KernelError::ShortInput {
             needed: 64,
             got: 10
@@ -318,22 +332,21 @@ fn patch_norm_rejects_short_buffers() {
     let img = [0u8; 64];
     let mut out = [0.0f32; 3];
     assert_eq!(
-        patch_norm_f32(Kernel::Portable, &img, 8, 8, &mut out),
+        Kernels::new(Isa::Portable).patch_norm_f32(&img, 8, 8, &mut out),
         Err(KernelError::ShortOutput { needed: 64, got: 3 })
     );
 }
 
 #[test]
-fn kernel_names_say_which_path_runs() {
-    announce("kernel_names_say_which_path_runs");
-    assert_eq!(Kernel::Scalar.name(), "scalar");
-    assert!(Kernel::Portable.name().starts_with("wide-"));
-    assert_eq!(Kernel::Avx2.is_native(), Kernel::Avx2.name() == "avx2");
-    assert_eq!(
-        Kernel::Avx512.is_native(),
-        Kernel::Avx512.name() == "avx512"
-    );
-    assert!(Kernel::detect().is_native());
+fn kernels_run_the_resolved_instruction_set() {
+    for isa in Isa::ALL {
+        let k = Kernels::new(isa);
+        assert_eq!(k.isa(), Dispatch::new(isa).isa());
+        assert_eq!(k.isa() == isa, isa.is_native(), "{isa:?}");
+        assert_eq!(k.name(), k.isa().name());
+    }
+    assert_eq!(Kernels::detect().isa(), Isa::detect());
+    assert_eq!(Kernels::default(), Kernels::detect());
 }
 
 #[test]
@@ -345,8 +358,8 @@ fn min_sums_every_kernel_matches_scalar_and_give_the_sad() {
         let q: Vec<Vec<f32>> = (0..8).map(|_| rng.f32s(n)).collect();
         let qs: [&[f32]; 8] = std::array::from_fn(|i| &q[i][..]);
         let sum = |v: &[f32]| v.iter().map(|&x| f64::from(x)).sum::<f64>();
-        for k in Kernel::ALL {
-            let got = min_sum_f32_x8_prefetch(k, &r, qs, &q[0]);
+        for k in Kernels::all() {
+            let got = k.min_sum_f32_x8_prefetch(&r, qs, &q[0]);
             for (&g, q) in got.iter().zip(qs) {
                 let want = scalar::min_sum_f32(&r, q);
                 // Values in [−10, 10): sums of up to 5,632 terms of magnitude ≤ 10.
@@ -370,10 +383,10 @@ fn min_sum_of_a_row_with_itself_is_its_sum() {
     announce("min_sum_of_a_row_with_itself_is_its_sum");
     let mut rng = Rng(22);
     let r: Vec<f32> = rng.f32s(5590);
-    for k in Kernel::ALL {
-        let got = min_sum_f32_x8_prefetch(k, &r, [&r[..]; 8], &[]);
-        let pair = min_sum_f32_2x8_prefetch(k, [&r, &r], [&r[..]; 8], [&[], &[]]);
-        let sad = sad_f32(k, &r, &r);
+    for k in Kernels::all() {
+        let got = k.min_sum_f32_x8_prefetch(&r, [&r[..]; 8], &[]);
+        let pair = k.min_sum_f32_2x8_prefetch([&r, &r], [&r[..]; 8], [&[], &[]]);
+        let sad = k.sad_f32(&r, &r);
         assert_eq!(sad, 0.0, "{k:?}");
         for g in got.iter().chain(pair.iter().flatten()) {
             assert_eq!(

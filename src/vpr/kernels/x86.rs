@@ -1,5 +1,6 @@
 //! AVX2 kernels (`std::arch::x86_64`), compiled with `#[target_feature(enable = "avx2")]` so a
-//! default build carries them; callers check `is_x86_feature_detected!("avx2")` first.
+//! default build carries them; callers hold an AVX2 token (`crate::simd::Avx2`), which only
+//! detection mints.
 
 use std::arch::x86_64::*;
 

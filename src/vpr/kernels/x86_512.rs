@@ -1,6 +1,6 @@
 //! AVX-512 kernels (`std::arch::x86_64`), compiled with `#[target_feature]` so a default build
-//! carries them; callers check `is_x86_feature_detected!` for avx512f, avx512bw, avx512dq and
-//! avx512vl first. Tails use masked loads (masked-off lanes read as zero and never fault), so no
+//! carries them; callers hold an AVX-512 token (`crate::simd::Avx512`, or `Avx512Vnni` for the
+//! VNNI kernel), which only detection mints. Tails use masked loads (masked-off lanes read as zero and never fault), so no
 //! scalar remainder loop is needed.
 
 use std::arch::x86_64::*;
@@ -670,7 +670,7 @@ mod tests {
     }
 
     fn avx512() -> bool {
-        super::super::avx512_available()
+        crate::simd::Avx512::new().is_some()
     }
 
     /// `certified` on eight (d, q) lanes with one std.

@@ -37,8 +37,8 @@ fn single_and_batched_distances_match_naive_on_every_kernel() {
     let dim = 1100; // crosses chunk boundaries, not a multiple of 64
     let (db, rows) = db_of(&mut rng, 11, dim);
     let queries: Vec<Vec<f32>> = (0..11).map(|_| rng.vec(dim)).collect();
-    for k in Kernel::ALL {
-        let mut m = Matcher::new(k);
+    for k in Isa::ALL {
+        let mut m = Matcher::with_isa(k);
         for nq in [1, 3, 8, 11] {
             let qs: Vec<&[f32]> = queries[..nq].iter().map(|q| &q[..]).collect();
             let mut batch = vec![0.0; nq * db.len()];
@@ -83,8 +83,8 @@ fn batched_min_sum_distances_stay_accurate_on_large_values_and_exact_matches() {
         rows[0].iter().map(|v| v + 0.5).collect(),
     ];
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
-    for k in Kernel::ALL {
-        let mut m = Matcher::new(k);
+    for k in Isa::ALL {
+        let mut m = Matcher::with_isa(k);
         let mut batch = vec![0.0; qs.len() * db.len()];
         m.distances_batch(&db, &qs, &mut batch).unwrap();
         for (qi, q) in qs.iter().enumerate() {
@@ -121,8 +121,8 @@ fn quantized_distances_are_exact_on_grid_values_and_batch_agrees() {
     let qdb = db.quantize(Quantizer::default());
     let queries: Vec<Vec<f32>> = (0..6).map(|_| (0..dim).map(|_| grid()).collect()).collect();
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
-    for k in Kernel::ALL {
-        let mut m = Matcher::new(k);
+    for k in Isa::ALL {
+        let mut m = Matcher::with_isa(k);
         let mut batch = vec![0.0; qs.len() * qdb.len()];
         m.distances_batch_quantized(&qdb, &qs, &mut batch).unwrap();
         for (qi, q) in qs.iter().enumerate() {
@@ -147,8 +147,8 @@ fn batched_quantized_distances_equal_single_across_chunks_and_odd_blocks() {
     let qdb = db.quantize(Quantizer::default());
     let queries: Vec<Vec<f32>> = (0..9).map(|_| rng.vec(dim)).collect();
     let qs: Vec<&[f32]> = queries.iter().map(|q| &q[..]).collect();
-    for k in Kernel::ALL {
-        let mut m = Matcher::new(k);
+    for k in Isa::ALL {
+        let mut m = Matcher::with_isa(k);
         let mut batch = vec![0.0; qs.len() * qdb.len()];
         m.distances_batch_quantized(&qdb, &qs, &mut batch).unwrap();
         for (qi, q) in qs.iter().enumerate() {
@@ -190,7 +190,7 @@ fn top1_and_top_k_order_and_ties() {
 
     let mut rng = Rng(3);
     let (db, rows) = db_of(&mut rng, 20, 64);
-    let mut m = Matcher::new(Kernel::detect());
+    let mut m = Matcher::new();
     assert_eq!(m.top1(&db, &rows[7]).unwrap().map(|m| m.reference), Some(7));
     m.top_k(&db, &rows[7], 4, &mut out).unwrap();
     assert_eq!(
@@ -208,7 +208,7 @@ fn top1_and_top_k_order_and_ties() {
 fn wrong_sizes_are_errors() {
     let mut rng = Rng(4);
     let (db, _) = db_of(&mut rng, 3, 10);
-    let mut m = Matcher::new(Kernel::Portable);
+    let mut m = Matcher::with_isa(Isa::Portable);
     let mut out = vec![0.0; 3];
     assert_eq!(
         m.distances(&db, &[0.0; 9], &mut out),
@@ -235,8 +235,10 @@ fn f64_distance_matrix_matches_naive_and_layout() {
     let mut rng = Rng(8);
     let refs: Vec<f64> = (0..17 * dim).map(|_| f64::from(rng.f32())).collect();
     let queries: Vec<f64> = (0..3 * dim).map(|_| f64::from(rng.f32())).collect();
-    for k in Kernel::ALL {
-        let d = distance_matrix_f64(k, &refs, &queries, dim).unwrap();
+    for k in Isa::ALL {
+        let d = Matcher::with_isa(k)
+            .distance_matrix_f64(&refs, &queries, dim)
+            .unwrap();
         assert_eq!((d.n_ref(), d.n_query()), (17, 3));
         for r in 0..17 {
             for q in 0..3 {
@@ -247,7 +249,7 @@ fn f64_distance_matrix_matches_naive_and_layout() {
             }
         }
     }
-    assert!(distance_matrix_f64(Kernel::Scalar, &refs[1..], &queries, dim).is_err());
+    assert!(distance_matrix_f64(&refs[1..], &queries, dim).is_err());
     let m = DistanceMatrix::from_query_major(2, 2, &[1.0, 2.0, 3.0, 0.5]).unwrap();
     assert_eq!((m.get(1, 0), m.get(0, 1)), (2.0, 3.0));
     assert_eq!(m.top1(1), Some((1, 0.5)));
@@ -257,7 +259,7 @@ fn f64_distance_matrix_matches_naive_and_layout() {
 fn distance_matrix_over_the_entry_limit_is_an_error() {
     // 2^14 × 2^14 one-value descriptors: 2^28 entries, twice the limit, from 256 KiB of input.
     let refs = vec![0.0f64; 1 << 14];
-    let e = distance_matrix_f64(Kernel::Scalar, &refs, &refs, 1).unwrap_err();
+    let e = distance_matrix_f64(&refs, &refs, 1).unwrap_err();
     assert_eq!(
         e.to_string(),
         "16384 references × 16384 queries exceed the distance-matrix limit of 134217728 entries"
