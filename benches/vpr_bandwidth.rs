@@ -96,15 +96,15 @@ fn bench(c: &mut Criterion) {
         });
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if fastslow::simd::Avx2::new().is_some() {
                 g.bench_function(format!("{mib}MiB/avx2"), |b| {
-                    // SAFETY: the CPU supports AVX2 (checked above).
+                    // SAFETY: the AVX2 token (checked above) proves AVX2.
                     b.iter(|| unsafe { simd::sum_avx2(black_box(&data)) })
                 });
             }
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            if fastslow::simd::Avx512::new().is_some() {
                 g.bench_function(format!("{mib}MiB/avx512"), |b| {
-                    // SAFETY: the CPU supports AVX-512F (checked above).
+                    // SAFETY: the AVX-512 token (checked above) proves AVX-512 F.
                     b.iter(|| unsafe { simd::sum_avx512::<false>(black_box(&data)) })
                 });
                 g.bench_function(format!("{mib}MiB/avx512-pf"), |b| {

@@ -46,8 +46,8 @@ const CACHED_REFS_U8: usize = 256;
 /// eight-lane loop).
 fn stream_read(words: &[u64]) -> u64 {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU supports AVX-512F (checked just above).
+    if fastslow::simd::Avx512::new().is_some() {
+        // SAFETY: the AVX-512 token (checked just above) proves AVX-512 F.
         return unsafe { stream::simd::sum_avx512::<true>(words) };
     }
     stream::sum_u64(words)

@@ -63,13 +63,14 @@ fn sad_pairs(iters: usize) -> i32 {
 /// AVX-512 VNNI (or off x86-64).
 pub fn cycles_per_pair() -> Option<(f64, f64)> {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512bw")
-        && std::arch::is_x86_feature_detected!("avx512vnni")
+    if fastslow::simd::Avx512::new()
+        .and_then(|t| t.vnni())
+        .is_some()
     {
         const ITERS: usize = 10_000_000;
         let ghz = clock_ghz();
         let t = Instant::now();
-        // SAFETY: the CPU has AVX-512 F/BW/VNNI (checked just above).
+        // SAFETY: the VNNI token (checked just above) proves AVX-512 F/BW/VNNI.
         std::hint::black_box(unsafe { sad_pairs(ITERS) });
         let s = t.elapsed().as_secs_f64();
         return Some((s * ghz * 1e9 / (ITERS as f64 * 16.0), ghz));

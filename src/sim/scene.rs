@@ -155,17 +155,24 @@ impl SceneSampler {
         pos: &Position,
         offset: f32,
     ) -> V {
-        let inv: V = lanes::load(t, &self.inv_texel, o);
-        let ahead: V = lanes::load(t, &self.ahead_texels, o);
-        let u = V::splat(t, *pos).mul_add(inv, ahead);
-        let i0 = u.trunc_int();
-        let f = u - V::int_to_float(i0);
+        let (i0, f) = self.texel_coordinate::<V>(t, o, pos);
         if !V::int_all_eq(i0, V::load_int(t, lanes::lanes_of(&cache.along, o))) {
             cache.fill(self, o, &V::int_to_array(i0));
         }
         let a: V = lanes::load(t, &cache.first, o);
         let d: V = lanes::load(t, &cache.slope, o);
         d.mul_add(f, a) + V::splat(t, offset)
+    }
+
+    /// The along-route texel coordinate of the 8 slots from `o` at `pos`: its integer part
+    /// (relative to each slot's line) and its fraction, as the vector lookups lerp them.
+    #[inline(always)]
+    fn texel_coordinate<V: Lanes>(&self, t: V::Token, o: usize, pos: &Position) -> (V::Int, V) {
+        let inv: V = lanes::load(t, &self.inv_texel, o);
+        let ahead: V = lanes::load(t, &self.ahead_texels, o);
+        let u = V::splat(t, *pos).mul_add(inv, ahead);
+        let i0 = u.trunc_int();
+        (i0, u - V::int_to_float(i0))
     }
 
     /// Like [`SceneSampler::sample_group`], bit for bit, with the texel loads as two gathers
@@ -178,11 +185,7 @@ impl SceneSampler {
         pos: &Position,
         offset: f32,
     ) -> V {
-        let inv: V = lanes::load(t, &self.inv_texel, o);
-        let ahead: V = lanes::load(t, &self.ahead_texels, o);
-        let u = V::splat(t, *pos).mul_add(inv, ahead);
-        let i0 = u.trunc_int();
-        let f = u - V::int_to_float(i0);
+        let (i0, f) = self.texel_coordinate::<V>(t, o, pos);
         let k = V::int_add(V::load_uint_bits(t, lanes::lanes_of(&self.base, o)), i0);
         let (a, b) = V::gather_pair(t, &self.tex, k);
         (b - a).mul_add(f, a) + V::splat(t, offset)
