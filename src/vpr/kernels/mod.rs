@@ -87,6 +87,7 @@ impl Kernels {
     }
 
     /// The resolved dispatch (for the descriptor's own AVX2 code).
+    #[cfg(target_arch = "x86_64")]
     pub(crate) fn dispatch(self) -> Dispatch {
         self.dispatch
     }
