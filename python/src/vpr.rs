@@ -4,7 +4,6 @@ use fastslow::events::{HEIGHT, PIXELS, WIDTH};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::DescriptorExtractor;
 use fastslow::vpr::frames::{CountMode, FrameBuilder, FrameConfig, reference_frames};
-use fastslow::vpr::kernels::Kernel;
 use fastslow::vpr::matcher::distance_matrix_f64;
 use numpy::ndarray::{Array1, Array2, Array4};
 use numpy::{PyArray1, PyArray2, PyArray4, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
@@ -39,7 +38,7 @@ pub fn descriptors<'py>(
     let mut rw = out.readwrite();
     let values = rw.as_slice_mut().map_err(err)?;
     py.detach(|| {
-        let mut extractor = DescriptorExtractor::new(Kernel::detect());
+        let mut extractor = DescriptorExtractor::new();
         for (i, (image, desc)) in images
             .chunks_exact(FRAME_BYTES)
             .zip(values.chunks_exact_mut(SEED_DESCRIPTOR_LEN))
@@ -109,7 +108,7 @@ pub fn distances<'py>(
     };
     let (r0, q0) = (skip(refs, "reference")?, skip(queries, "query")?);
     let d = py
-        .detach(|| distance_matrix_f64(Kernel::detect(), &refs[r0..], &queries[q0..], dr))
+        .detach(|| distance_matrix_f64(&refs[r0..], &queries[q0..], dr))
         .map_err(err)?;
     let (n_ref, n_query) = (d.n_ref(), d.n_query());
     let values = d.into_values();

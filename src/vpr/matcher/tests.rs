@@ -270,7 +270,7 @@ fn distance_matrix_over_the_entry_limit_is_an_error() {
 fn into_values_hands_over_the_row_major_matrix() {
     let refs = [0.0, 1.0, 2.0, 4.0];
     let queries = [1.0, 1.0, 0.0, 0.0, 3.0, 3.0];
-    let d = distance_matrix_f64(Kernel::Scalar, &refs, &queries, 2).unwrap();
+    let d = distance_matrix_f64(&refs, &queries, 2).unwrap();
     let copy = d.values().to_vec();
     assert_eq!((d.n_ref(), d.n_query()), (2, 3));
     assert_eq!(d.get(1, 2), 1.0);
