@@ -268,6 +268,12 @@ typedef struct FsMatchResult {
    */
   uint32_t len;
   /**
+   * True when the frame overlapped a loss before the matcher (camera FIFO, host ring,
+   * decoder resync or matcher queue): matched from part of its events. A caller that wants
+   * only complete frames skips these results.
+   */
+  bool incomplete;
+  /**
    * The closest references, closest first (`top[0..len]`).
    */
   struct FsCandidate top[FS_MAX_TOP_K];
@@ -394,6 +400,56 @@ typedef struct FsStats {
    * Camera time of the latest decoded data, µs.
    */
   uint64_t device_time_us;
+  /**
+   * Bulk transfers the host's USB ring could not take (no free buffer): raw bytes lost before
+   * decoding.
+   */
+  uint64_t host_dropped_transfers;
+  /**
+   * Bytes of those transfers.
+   */
+  uint64_t host_dropped_bytes;
+  /**
+   * DVS events the camera dropped itself on full FIFOs, as of the latest read of its counters.
+   */
+  uint64_t device_dropped_events;
+  /**
+   * External-input events the camera dropped, as of the latest read.
+   */
+  uint64_t device_extinput_dropped;
+  /**
+   * Reads of the camera's drop counters made.
+   */
+  uint64_t device_stats_reads;
+  /**
+   * Reads of the camera's drop counters that failed (the next read catches up).
+   */
+  uint64_t device_stats_failures;
+  /**
+   * Events the decoder dropped (out-of-range X words, words discarded while resynchronising).
+   */
+  uint64_t decoder_dropped_events;
+  /**
+   * Resynchronisations of the decoder's time base after a host-side loss.
+   */
+  uint64_t decoder_resyncs;
+  /**
+   * Of those, the ones whose timestamp-wrap count was a guess.
+   */
+  uint64_t decoder_uncertain_resyncs;
+  /**
+   * Frames that overlapped a loss before the matcher: matched anyway and flagged
+   * (`FsMatchResult::incomplete`).
+   */
+  uint64_t incomplete_frames;
+  /**
+   * APS frames decoded (only with APS on).
+   */
+  uint64_t aps_frames;
+  /**
+   * IMU samples decoded (only with the IMU on).
+   */
+  uint64_t imu_samples;
 } FsStats;
 
 #ifdef __cplusplus
