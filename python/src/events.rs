@@ -175,6 +175,8 @@ fn read_all(path: &PathBuf, format: &str) -> Result<Recording, String> {
                     Some(RecordRef::BiasWrite { t_us, bias, word }) => {
                         bias_writes.push((t_us, bias.name().to_owned(), word));
                     }
+                    // A host-side loss: resynchronise the time base, as `fastslow decode` does.
+                    Some(RecordRef::Gap(gap)) => decoder.note_loss(gap),
                 }
             }
         }
