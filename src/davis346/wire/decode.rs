@@ -532,7 +532,7 @@ impl Decoder {
     /// 0) after a gap: whole wraps nearest the estimate, never before the time before the gap.
     fn resolve_time(&mut self, rs: &mut Resync, r: &mut Regs, low: u64) {
         let target = rs.estimate_us.unwrap_or(rs.before_us).max(rs.before_us);
-        let wraps = (target.saturating_sub(low) + WRAP_US / 2) / WRAP_US;
+        let wraps = target.saturating_sub(low).saturating_add(WRAP_US / 2) / WRAP_US;
         let mut t = wraps.saturating_mul(WRAP_US).saturating_add(low);
         while t < rs.before_us {
             t = t.saturating_add(WRAP_US);
@@ -765,5 +765,26 @@ mod tests {
             d.decode(b, &mut out, &mut side);
         }
         assert!(d.stats().gaps > 0);
+    }
+
+    #[test]
+    fn a_gap_claiming_the_longest_time_resolves_near_it_without_overflow() {
+        // The wrap count nearest an estimate at the top of u64 must saturate, not wrap round
+        // to a time just after the gap (the fuzzer's `gaps-hostile-values.fsrec`).
+        let (_, transfers) = stream(100_000, 40);
+        let mut d = Decoder::default();
+        let (mut out, mut side) = (Vec::new(), Sideband::default());
+        d.decode(&transfers[0].0, &mut out, &mut side);
+        let before = out.len();
+        d.note_loss(StreamGap {
+            transfers: 1,
+            bytes: 1,
+            elapsed_us: Some(u64::MAX),
+        });
+        for (b, _) in &transfers[1..] {
+            d.decode(b, &mut out, &mut side);
+        }
+        assert!(out.len() > before);
+        assert!(out[before].t_us > u64::MAX / 2, "{:?}", out[before]);
     }
 }
