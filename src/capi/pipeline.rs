@@ -418,6 +418,37 @@ fn empty(p: &Pipeline) -> FsStatus {
     }
 }
 
+/// The shared body of the poll and wait calls: takes one item from the running pipeline with
+/// `recv` and writes it to `*out` as `O`; `FS_NONE`/`FS_STOPPED` when there was none.
+///
+/// # Safety
+/// As the calls it serves: `pipeline` is null or a live, unaliased handle, `out` is null or
+/// valid for writing one `O`.
+unsafe fn deliver<T, O>(
+    pipeline: *mut FsPipeline,
+    out: *mut O,
+    recv: impl FnOnce(&mut Pipeline) -> Option<T>,
+) -> FsStatus
+where
+    O: for<'a> From<&'a T>,
+{
+    guard(|| {
+        // SAFETY: `pipeline` is null or a live, unaliased handle by the caller's guarantee.
+        let p = unsafe { arg_mut(pipeline, "pipeline") }?.running()?;
+        if out.is_null() {
+            return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
+        }
+        match recv(p) {
+            Some(item) => {
+                // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
+                unsafe { write_out(out, O::from(&item), "out") }?;
+                Ok(FsStatus::FsOk)
+            }
+            None => Ok(empty(p)),
+        }
+    })
+}
+
 /// Takes the next match result, if one is waiting, into `*out` (a struct the caller owns).
 /// Never blocks, allocates or locks.
 ///
@@ -432,21 +463,8 @@ pub unsafe extern "C" fn fs_pipeline_poll_match(
     pipeline: *mut FsPipeline,
     out: *mut FsMatchResult,
 ) -> FsStatus {
-    guard(|| {
-        // SAFETY: `pipeline` is null or a live, unaliased handle by the caller's guarantee.
-        let p = unsafe { arg_mut(pipeline, "pipeline") }?.running()?;
-        if out.is_null() {
-            return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
-        }
-        match p.try_recv_match() {
-            Some(m) => {
-                // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
-                unsafe { write_out(out, FsMatchResult::from(&m), "out") }?;
-                Ok(FsStatus::FsOk)
-            }
-            None => Ok(empty(p)),
-        }
-    })
+    // SAFETY: the caller's guarantees on `pipeline` and `out` are `deliver`'s.
+    unsafe { deliver(pipeline, out, |p| p.try_recv_match()) }
 }
 
 /// Waits up to `timeout_us` µs (at most `FS_MAX_TIMEOUT_US`) for the next match result and
@@ -465,21 +483,8 @@ pub unsafe extern "C" fn fs_pipeline_wait_match(
     timeout_us: u64,
     out: *mut FsMatchResult,
 ) -> FsStatus {
-    guard(|| {
-        // SAFETY: `pipeline` is null or a live, unaliased handle by the caller's guarantee.
-        let p = unsafe { arg_mut(pipeline, "pipeline") }?.running()?;
-        if out.is_null() {
-            return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
-        }
-        match p.recv_match_timeout(timeout(timeout_us)) {
-            Some(m) => {
-                // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
-                unsafe { write_out(out, FsMatchResult::from(&m), "out") }?;
-                Ok(FsStatus::FsOk)
-            }
-            None => Ok(empty(p)),
-        }
-    })
+    // SAFETY: the caller's guarantees on `pipeline` and `out` are `deliver`'s.
+    unsafe { deliver(pipeline, out, |p| p.recv_match_timeout(timeout(timeout_us))) }
 }
 
 /// Takes the next controller update (one per closed 300 ms window), if one is waiting, into
@@ -496,21 +501,8 @@ pub unsafe extern "C" fn fs_pipeline_poll_control(
     pipeline: *mut FsPipeline,
     out: *mut FsControlUpdate,
 ) -> FsStatus {
-    guard(|| {
-        // SAFETY: `pipeline` is null or a live, unaliased handle by the caller's guarantee.
-        let p = unsafe { arg_mut(pipeline, "pipeline") }?.running()?;
-        if out.is_null() {
-            return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
-        }
-        match p.try_recv_control() {
-            Some(u) => {
-                // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
-                unsafe { write_out(out, FsControlUpdate::from(&u), "out") }?;
-                Ok(FsStatus::FsOk)
-            }
-            None => Ok(empty(p)),
-        }
-    })
+    // SAFETY: the caller's guarantees on `pipeline` and `out` are `deliver`'s.
+    unsafe { deliver(pipeline, out, |p| p.try_recv_control()) }
 }
 
 /// Waits up to `timeout_us` µs (at most `FS_MAX_TIMEOUT_US`) for the next controller update
@@ -527,21 +519,12 @@ pub unsafe extern "C" fn fs_pipeline_wait_control(
     timeout_us: u64,
     out: *mut FsControlUpdate,
 ) -> FsStatus {
-    guard(|| {
-        // SAFETY: `pipeline` is null or a live, unaliased handle by the caller's guarantee.
-        let p = unsafe { arg_mut(pipeline, "pipeline") }?.running()?;
-        if out.is_null() {
-            return Err(CapiError::new(FsStatus::FsErrNull, "out is null"));
-        }
-        match p.recv_control_timeout(timeout(timeout_us)) {
-            Some(u) => {
-                // SAFETY: `out` is non-null and valid for one write by the caller's guarantee.
-                unsafe { write_out(out, FsControlUpdate::from(&u), "out") }?;
-                Ok(FsStatus::FsOk)
-            }
-            None => Ok(empty(p)),
-        }
-    })
+    // SAFETY: the caller's guarantees on `pipeline` and `out` are `deliver`'s.
+    unsafe {
+        deliver(pipeline, out, |p| {
+            p.recv_control_timeout(timeout(timeout_us))
+        })
+    }
 }
 
 /// Writes the pipeline's counters to `*out`: live while it runs, the final ones after
