@@ -3,50 +3,19 @@
 //! decoder resynchronises so that every event it emits has exactly the time, address and
 //! polarity the camera produced.
 
+mod common;
+
 use std::collections::HashSet;
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use fastslow::davis346::bias::BiasAddress;
-use fastslow::davis346::emulated::{
-    EmulatorConfig, Faults, Pacing, SyntheticConfig, SyntheticSource, emulate,
-};
+use fastslow::davis346::emulated::{EmulatorConfig, Faults, Pacing, emulate};
 use fastslow::davis346::usb::{BulkConfig, Driver, DriverOptions, StartSleeps};
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
 use fastslow::runtime::report::{RunContext, summary_markdown};
 use fastslow::runtime::{Pipeline, Placements};
-use fastslow::source::EventSource;
 
-/// Wraps a source and records everything it produced: the ground truth.
-pub struct Tee {
-    inner: SyntheticSource,
-    events: Arc<Mutex<Vec<Event>>>,
-}
-
-impl EventSource for Tee {
-    fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool {
-        let start = out.len();
-        let more = self.inner.produce(until_us, out);
-        self.events.lock().unwrap().extend_from_slice(&out[start..]);
-        more
-    }
-    fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
-        self.inner.apply_bias(t_us, bias, word);
-    }
-}
-
-fn tee(rate_hz: u64) -> (Box<Tee>, Arc<Mutex<Vec<Event>>>) {
-    let events = Arc::new(Mutex::new(Vec::new()));
-    let src = Tee {
-        inner: SyntheticSource::new(SyntheticConfig {
-            rate_hz,
-            ..Default::default()
-        }),
-        events: Arc::clone(&events),
-    };
-    (Box::new(src), events)
-}
+use common::tee::tee;
 
 fn lossy(every: u64) -> EmulatorConfig {
     EmulatorConfig {

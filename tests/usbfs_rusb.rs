@@ -5,13 +5,13 @@
 
 mod usbfs;
 
-use std::sync::{Arc, Mutex};
+mod common;
+
 use std::time::{Duration, Instant};
 
 use fastslow::davis346::bias::{BiasAddress, BiasSet};
 use fastslow::davis346::emulated::{
-    EmulatorConfig, LoggedRequest, Pacing, RequestOutcome, SyntheticConfig, SyntheticSource,
-    emulate,
+    EmulatorConfig, LoggedRequest, Pacing, RequestOutcome, emulate,
 };
 use fastslow::davis346::usb::{
     CameraFilter, Driver, DriverError, DriverOptions, RusbOptions, StartSleeps, Transport,
@@ -19,37 +19,8 @@ use fastslow::davis346::usb::{
 };
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
-use fastslow::source::EventSource;
 
-/// Wraps a source and records everything it produced.
-struct Tee {
-    inner: SyntheticSource,
-    events: Arc<Mutex<Vec<Event>>>,
-}
-
-impl EventSource for Tee {
-    fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool {
-        let start = out.len();
-        let more = self.inner.produce(until_us, out);
-        self.events.lock().unwrap().extend_from_slice(&out[start..]);
-        more
-    }
-    fn apply_bias(&mut self, t_us: u64, bias: BiasAddress, word: u16) {
-        self.inner.apply_bias(t_us, bias, word);
-    }
-}
-
-fn tee(rate_hz: u64) -> (Box<Tee>, Arc<Mutex<Vec<Event>>>) {
-    let events = Arc::new(Mutex::new(Vec::new()));
-    let src = Tee {
-        inner: SyntheticSource::new(SyntheticConfig {
-            rate_hz,
-            ..Default::default()
-        }),
-        events: Arc::clone(&events),
-    };
-    (Box::new(src), events)
-}
+use common::tee::tee;
 
 fn fast() -> EmulatorConfig {
     EmulatorConfig {
