@@ -3,7 +3,8 @@
 //! decoder resynchronises so that every event it emits has exactly the time, address and
 //! polarity the camera produced.
 
-mod common;
+#[path = "common/tee.rs"]
+mod tee;
 
 use std::collections::HashSet;
 use std::time::Duration;
@@ -15,7 +16,7 @@ use fastslow::events::Event;
 use fastslow::runtime::report::{RunContext, summary_markdown};
 use fastslow::runtime::{Pipeline, Placements};
 
-use common::tee::tee;
+use tee::tee;
 
 fn lossy(every: u64) -> EmulatorConfig {
     EmulatorConfig {

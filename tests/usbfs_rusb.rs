@@ -5,7 +5,8 @@
 
 mod usbfs;
 
-mod common;
+#[path = "common/tee.rs"]
+mod tee;
 
 use std::time::{Duration, Instant};
 
@@ -20,7 +21,7 @@ use fastslow::davis346::usb::{
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
 
-use common::tee::tee;
+use tee::tee;
 
 fn fast() -> EmulatorConfig {
     EmulatorConfig {
