@@ -34,8 +34,9 @@
 //! ## Layout, along the data flow
 //!
 //! - camera → events: [`davis346`] (USB driver, wire codec, bias words, configuration
-//!   requests, the emulated camera), [`events`] (the event record and batches), [`aedat`] and
-//!   [`recording`] (files);
+//!   requests, the emulated camera), [`events`] (the event record and batches), [`formats`]
+//!   (every file read or written: the fastslow recording, AEDAT 2.0 / 4.0, `.npy`, the
+//!   reference database, ROS1 bags and ground-truth CSV; one format enum, one detector);
 //! - events → rate → controller → biases: [`control`];
 //! - events → frames → descriptors → matches: [`vpr`];
 //! - the threads, queues and latency histograms that join them: [`runtime`].
@@ -43,14 +44,13 @@
 //! ## Features
 //!
 //! The core above needs no feature. `sim` adds the bias-aware DAVIS346 simulator, `plots` the
-//! PR-curve and trace plots, `groundtruth` the ROS1 bag and CSV ground-truth readers, `eval` the
+//! PR-curve and trace plots, `groundtruth` the ROS1 bag and CSV ground-truth readers (`formats::groundtruth`), `eval` the
 //! paper's evaluation (all three), `cli` (a default) the `fastslow` command-line tool, and `capi`
 //! (a default) the C API ([`capi`]; the C libraries are built by the `fastslow-capi` crate).
 //! A robot depends on `fastslow = { version = "0.1", default-features = false }`.
 #![forbid(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
 
-pub mod aedat;
 #[cfg(feature = "capi")]
 pub mod capi;
 pub mod control;
@@ -58,9 +58,7 @@ pub mod davis346;
 #[cfg(feature = "eval")]
 pub mod eval;
 pub mod events;
-#[cfg(feature = "groundtruth")]
-pub mod groundtruth;
-pub mod recording;
+pub mod formats;
 pub mod recycle;
 pub mod runtime;
 #[cfg(feature = "sim")]

@@ -1,8 +1,9 @@
 //! AEDAT 2.0: writer → reader round trips and robustness against mutated or truncated files.
 
-use fastslow::aedat::aedat2::encode_dvs_address;
-use fastslow::aedat::{Aedat2Reader, Aedat2Writer, AedatErrorKind, Format, detect_format};
 use fastslow::events::{Event, Polarity};
+use fastslow::formats::aedat::aedat2::encode_dvs_address;
+use fastslow::formats::aedat::{Aedat2Reader, Aedat2Writer, AedatErrorKind};
+use fastslow::formats::{Format, detect};
 use proptest::prelude::*;
 
 /// Events with increasing timestamps (steps below 2³¹ µs, so wraps are unambiguous).
@@ -40,7 +41,7 @@ proptest! {
     #[test]
     fn write_then_read_round_trips((_, events) in events_strategy(), creation_ms in 0u64..4_000_000_000_000) {
         let bytes = write(&events, creation_ms);
-        prop_assert_eq!(detect_format(&bytes), Some(Format::Aedat2));
+        prop_assert_eq!(detect(&bytes), Some(Format::Aedat2));
         let mut reader = Aedat2Reader::from_bytes(&bytes).unwrap();
         prop_assert_eq!(reader.header().creation_time_ms, Some(creation_ms));
         let mut got = Vec::new();

@@ -4,9 +4,10 @@
 
 use std::path::PathBuf;
 
-use fastslow::aedat::aedat4::{Compression, StreamKind};
-use fastslow::aedat::{Aedat4Reader, Format, detect_format};
 use fastslow::events::Polarity;
+use fastslow::formats::aedat::Aedat4Reader;
+use fastslow::formats::aedat::aedat4::{Compression, StreamKind};
+use fastslow::formats::{Format, detect};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 
@@ -59,7 +60,7 @@ fn real_davis346_recording_matches_expected_statistics() {
     let path = data_dir().join("davis346.aedat4");
     let bytes = std::fs::read(&path).unwrap();
     assert_eq!(bytes.len() as u64, u(&exp["bytes"]));
-    assert_eq!(detect_format(&bytes[..16]), Some(Format::Aedat4));
+    assert_eq!(detect(&bytes[..16]), Some(Format::Aedat4));
 
     let mut reader = Aedat4Reader::open(&path).unwrap();
     let header = reader.header().clone();

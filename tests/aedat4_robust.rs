@@ -4,9 +4,9 @@
 
 use std::io::Read;
 
-use fastslow::aedat::Aedat4Reader;
-use fastslow::aedat::aedat4::Compression;
 use fastslow::events::Event;
+use fastslow::formats::aedat::Aedat4Reader;
+use fastslow::formats::aedat::aedat4::Compression;
 use proptest::prelude::*;
 
 /// End of the first three packets (EVTS, TRIG, FRME) of the real file.
@@ -52,7 +52,7 @@ fn small_uncompressed(end: usize) -> Vec<u8> {
     out
 }
 
-fn decode(bytes: &[u8]) -> fastslow::aedat::Result<(Vec<Event>, u64, u64)> {
+fn decode(bytes: &[u8]) -> fastslow::formats::aedat::Result<(Vec<Event>, u64, u64)> {
     let mut r = Aedat4Reader::from_bytes(bytes)?;
     let mut events = Vec::new();
     r.read_to_end(&mut events)?;

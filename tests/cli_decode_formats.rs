@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use fastslow::aedat::Aedat2Writer;
 use fastslow::davis346::bias::BiasAddress;
 use fastslow::davis346::wire::{DecoderConfig, Encoder, StreamGap};
 use fastslow::events::{Event, Polarity};
-use fastslow::recording::RecordingWriter;
+use fastslow::formats::aedat::Aedat2Writer;
+use fastslow::formats::recording::RecordingWriter;
 
 fn decode(args: &[&str]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_fastslow"))

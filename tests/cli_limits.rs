@@ -7,7 +7,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
-use fastslow::vpr::npy::write_npy_f64;
+use fastslow::formats::npy::write_npy_f64;
 
 const BIN: &str = env!("CARGO_BIN_EXE_fastslow");
 

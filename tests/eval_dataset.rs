@@ -14,11 +14,11 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use common::rosbag::pose_bag;
-use fastslow::aedat::Aedat2Writer;
 use fastslow::eval::dataset::{DatasetConfig, DatasetError, run_dataset};
 use fastslow::eval::report;
 use fastslow::eval::{Condition, Method};
 use fastslow::events::{Event, Polarity};
+use fastslow::formats::aedat::Aedat2Writer;
 
 /// Wall texture resolution: pixels per metre of robot travel.
 const PX_PER_M: f64 = 40.0;
@@ -236,7 +236,7 @@ fn recall_follows_appearance_and_the_report_has_the_tables() {
     }
     // Reading statistics: every event of every file decoded, stationary frames none (the robot
     // never stops), the last frame always dropped.
-    for (key, stats) in &out.recordings {
+    for (key, stats) in &out.traversals {
         assert!(stats.aedat.dvs_events > 100_000, "{key:?}");
         assert_eq!(stats.frames_outside_ground_truth, 0, "{key:?}");
         assert!(
@@ -410,8 +410,8 @@ fn the_cli_runs_on_the_dataset() {
 
 #[test]
 fn frames_and_ground_truth_follow_the_reference_windowing() {
-    use fastslow::aedat::Aedat2Reader;
-    use fastslow::eval::dataset::{RecordingOptions, read_recording};
+    use fastslow::eval::dataset::{TraversalOptions, read_traversal};
+    use fastslow::formats::aedat::Aedat2Reader;
     use fastslow::vpr::frames::{CountMode, reference_frames};
     let dir_guard = temp_dir("windowing");
     let dir = dir_guard.path();
@@ -423,12 +423,12 @@ fn frames_and_ground_truth_follow_the_reference_windowing() {
     t.write_aedat(&aedat);
     t.write_bag(&bag);
     let c = config();
-    let options = RecordingOptions {
+    let options = TraversalOptions {
         rules: c.rules,
         aedat: c.aedat,
         tf_frames: c.tf_frames,
     };
-    let (run, stats) = read_recording(&aedat, &bag, &options).unwrap();
+    let (run, stats) = read_traversal(&aedat, &bag, &options).unwrap();
     // The reference's offline windowing of the same events (the whole file in memory here).
     let events: Vec<Event> = Aedat2Reader::open(&aedat)
         .unwrap()

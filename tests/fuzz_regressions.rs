@@ -5,12 +5,12 @@
 
 use std::path::PathBuf;
 
-use fastslow::aedat::{Aedat2Reader, Aedat4Reader};
 use fastslow::davis346::wire::{Decoder, Sideband};
-use fastslow::groundtruth::{TfFrames, read_csv_from, read_rosbag_poses_from};
-use fastslow::recording::{RecordRef, RecordingReader};
+use fastslow::formats::aedat::{Aedat2Reader, Aedat4Reader};
+use fastslow::formats::groundtruth::{TfFrames, read_csv_from, read_rosbag_poses_from};
+use fastslow::formats::npy::read_npy_from;
+use fastslow::formats::recording::{RecordRef, RecordingReader};
 use fastslow::vpr::database::Database;
-use fastslow::vpr::npy::read_npy_from;
 
 /// The files kept for `target`, with their contents.
 fn inputs(target: &str) -> Vec<(PathBuf, Vec<u8>)> {

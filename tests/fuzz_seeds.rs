@@ -9,14 +9,14 @@ mod common;
 
 use std::path::PathBuf;
 
-use fastslow::aedat::{Aedat2Reader, Aedat2Writer, Aedat4Reader};
 use fastslow::davis346::bias::BiasAddress;
 use fastslow::davis346::wire::{Decoder, DecoderConfig, Sideband, example::example_stream};
 use fastslow::events::{Event, Polarity};
-use fastslow::groundtruth::{TfFrames, read_csv_from, read_rosbag_poses_from};
-use fastslow::recording::{RecordingReader, RecordingWriter};
+use fastslow::formats::aedat::{Aedat2Reader, Aedat2Writer, Aedat4Reader};
+use fastslow::formats::groundtruth::{TfFrames, read_csv_from, read_rosbag_poses_from};
+use fastslow::formats::npy::{Dtype, read_npy_from, write_header};
+use fastslow::formats::recording::{RecordingReader, RecordingWriter};
 use fastslow::vpr::database::Database;
-use fastslow::vpr::npy::{Dtype, read_npy_from, write_header};
 
 /// Bytes of the real AEDAT 4.0 recording kept as its seed: the 3,126-byte IOHeader and the
 /// start of the first packet (libFuzzer's default maximum input length is 4,096 bytes).

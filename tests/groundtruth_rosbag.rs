@@ -4,7 +4,7 @@
 mod common;
 
 use common::rosbag::{bag_with_chunk, connection, message, tf_message, transform};
-use fastslow::groundtruth::{
+use fastslow::formats::groundtruth::{
     GroundTruthErrorKind, Pose, TfFrames, Trajectory, read_rosbag_poses, read_rosbag_poses_from,
 };
 use proptest::prelude::*;

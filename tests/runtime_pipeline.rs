@@ -120,7 +120,7 @@ fn a_recording_replays_through_the_pipeline() {
         .unwrap();
     assert!(status.success());
     let p = Pipeline::builder()
-        .recording(&path)
+        .replay_file(&path)
         .placements(Placements::unpinned())
         .start()
         .unwrap();

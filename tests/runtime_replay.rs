@@ -6,10 +6,11 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use fastslow::aedat::Aedat2Writer;
 use fastslow::davis346::emulated::Pacing;
 use fastslow::events::{Event, Polarity};
-use fastslow::runtime::{Pipeline, PipelineReport, Placements, RecordedSource, RecordingFormat};
+use fastslow::formats::Format;
+use fastslow::formats::aedat::Aedat2Writer;
+use fastslow::runtime::{FileSource, Pipeline, PipelineReport, Placements};
 
 /// A 1 s AEDAT 2.0 file: 100 k events/s spread over the array.
 fn one_second_aedat2() -> (PathBuf, u64) {
@@ -42,7 +43,7 @@ fn one_second_aedat2() -> (PathBuf, u64) {
 /// the events the replay handed over, and the pipeline's report.
 fn replay(path: &Path, pacing: Pacing) -> (Duration, u64, PipelineReport) {
     let p = Pipeline::builder()
-        .recording_paced(path, pacing)
+        .replay_file_paced(path, pacing)
         .placements(Placements::unpinned())
         .start()
         .unwrap();
@@ -63,10 +64,7 @@ fn replay(path: &Path, pacing: Pacing) -> (Duration, u64, PipelineReport) {
 #[test]
 fn aedat2_replays_paced_and_as_fast_as_possible() {
     let (path, n) = one_second_aedat2();
-    assert_eq!(
-        RecordedSource::open(&path).unwrap().format(),
-        RecordingFormat::Aedat2
-    );
+    assert_eq!(FileSource::open(&path).unwrap().format(), Format::Aedat2);
     let (paced, events, report) = replay(&path, Pacing::RealTime);
     assert_eq!(events, n);
     assert!(
@@ -88,10 +86,7 @@ fn aedat2_replays_paced_and_as_fast_as_possible() {
 #[test]
 fn the_real_aedat4_recording_replays_as_fast_as_possible() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/aedat4/davis346.aedat4");
-    assert_eq!(
-        RecordedSource::open(&path).unwrap().format(),
-        RecordingFormat::Aedat4
-    );
+    assert_eq!(FileSource::open(&path).unwrap().format(), Format::Aedat4);
     // 78,830 events over 2.36 s of camera time (expected.json).
     let (wall, events, report) = replay(&path, Pacing::AsFastAsPossible);
     assert_eq!(events, 78_830);
@@ -102,7 +97,7 @@ fn the_real_aedat4_recording_replays_as_fast_as_possible() {
 #[test]
 fn an_unreadable_recording_is_a_start_error_naming_the_file() {
     let e = Pipeline::builder()
-        .recording("/nonexistent/rec.aedat")
+        .replay_file("/nonexistent/rec.aedat")
         .placements(Placements::unpinned())
         .start()
         .err()

@@ -10,7 +10,8 @@ use fastslow::davis346::emulated::{
 };
 use fastslow::davis346::usb::{BiasWritten, Driver, DriverOptions, StartSleeps, decoder_config};
 use fastslow::davis346::wire::{Decoder, Sideband};
-use fastslow::recording::{Record, RecordingReader, RecordingWriter, is_recording};
+use fastslow::formats::recording::{Record, RecordingReader, RecordingWriter};
+use fastslow::formats::{Format, detect};
 
 #[test]
 fn recorded_stream_decodes_to_the_live_events() {
@@ -53,7 +54,7 @@ fn recorded_stream_decodes_to_the_live_events() {
     }
     driver.stop().unwrap();
     let bytes = writer.finish().unwrap();
-    assert!(is_recording(&bytes));
+    assert_eq!(detect(&bytes), Some(Format::Recording));
 
     let mut decoder = Decoder::new(decoder_config(driver.info()));
     let (mut replayed, mut side) = (Vec::new(), Sideband::default());

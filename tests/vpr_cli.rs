@@ -4,10 +4,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use fastslow::events::PIXELS;
+use fastslow::formats::npy::{NpyArray, NpyData, read_npy, write_npy_f64, write_npy_u8};
 use fastslow::simd::Isa;
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::DescriptorExtractor;
-use fastslow::vpr::npy::{NpyArray, NpyData, read_npy, write_npy_f64, write_npy_u8};
 
 fn temp_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("fastslow-cli-{tag}-{}", std::process::id()));

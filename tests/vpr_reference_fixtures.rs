@@ -9,13 +9,13 @@
 
 use std::path::{Path, PathBuf};
 
+use fastslow::formats::npy::{NpyData, read_npy};
 use fastslow::simd::Isa;
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::{
     DescriptorExtractor, FramePlanes, bgr_to_gray, equalize_hist, resize_quarter_area,
 };
 use fastslow::vpr::matcher::Matcher;
-use fastslow::vpr::npy::{NpyData, read_npy};
 
 /// Frame height, pixels.
 const H: usize = 260;

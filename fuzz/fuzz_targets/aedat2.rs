@@ -2,7 +2,7 @@
 //! panic, and report at most one error, last.
 #![no_main]
 
-use fastslow::aedat::Aedat2Reader;
+use fastslow::formats::aedat::Aedat2Reader;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

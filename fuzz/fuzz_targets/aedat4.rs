@@ -2,7 +2,7 @@
 //! must return events or an error, never panic.
 #![no_main]
 
-use fastslow::aedat::Aedat4Reader;
+use fastslow::formats::aedat::Aedat4Reader;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

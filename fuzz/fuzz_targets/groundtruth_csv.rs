@@ -2,7 +2,7 @@
 //! naming a line, never a panic.
 #![no_main]
 
-use fastslow::groundtruth::read_csv_from;
+use fastslow::formats::groundtruth::read_csv_from;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

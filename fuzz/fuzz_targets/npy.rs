@@ -2,7 +2,7 @@
 //! shape, or an error; never panic, never allocate more than the input's size.
 #![no_main]
 
-use fastslow::vpr::npy::{NpyData, read_header, read_npy_from};
+use fastslow::formats::npy::{NpyData, read_header, read_npy_from};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

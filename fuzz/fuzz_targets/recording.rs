@@ -4,7 +4,7 @@
 #![no_main]
 
 use fastslow::davis346::wire::{Decoder, DecoderConfig, Sideband};
-use fastslow::recording::{RecordRef, RecordingReader};
+use fastslow::formats::recording::{RecordRef, RecordingReader};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

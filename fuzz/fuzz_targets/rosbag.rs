@@ -3,8 +3,8 @@
 //! decompression within the reader's limit.
 #![no_main]
 
-use fastslow::groundtruth::rosbag::BagReader;
-use fastslow::groundtruth::{TfFrames, read_rosbag_poses_from};
+use fastslow::formats::groundtruth::rosbag::BagReader;
+use fastslow::formats::groundtruth::{TfFrames, read_rosbag_poses_from};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

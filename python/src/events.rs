@@ -5,10 +5,11 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read};
 use std::path::PathBuf;
 
-use fastslow::aedat::{self, Aedat2Options, Aedat2Reader, Aedat2Writer, Aedat4Reader};
+use fastslow::formats::aedat::{Aedat2Options, Aedat2Reader, Aedat2Writer, Aedat4Reader};
 use fastslow::davis346::wire::{Decoder, DecoderConfig, Sideband};
 use fastslow::events::{Event, Polarity};
-use fastslow::recording::{self, RecordRef, RecordingReader};
+use fastslow::formats::recording::{RecordRef, RecordingReader};
+use fastslow::formats::{self, Format};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -101,27 +102,21 @@ fn read_all(path: &PathBuf, format: &str) -> Result<Recording, String> {
     let name = path.display().to_string();
     let file = File::open(path).map_err(|e| format!("{name}: cannot open: {e}"))?;
     let mut input = BufReader::with_capacity(1 << 20, file);
-    let mut head = Vec::with_capacity(16);
-    (&mut input)
-        .take(16)
-        .read_to_end(&mut head)
-        .map_err(|e| format!("{name}: {e}"))?;
-    let detected = if recording::is_recording(&head) {
-        Some("fastslow")
-    } else {
-        match aedat::detect_format(&head) {
-            Some(aedat::Format::Aedat2) => Some("aedat2"),
-            Some(aedat::Format::Aedat4) => Some("aedat4"),
-            None => None,
-        }
+    let head = formats::read_head(&mut input).map_err(|e| format!("{name}: {e}"))?;
+    let detected = match formats::detect(&head) {
+        Some(Format::Recording) => Some("fastslow"),
+        Some(Format::Aedat2) => Some("aedat2"),
+        Some(Format::Aedat4) => Some("aedat4"),
+        _ => None,
     };
     let format: &'static str = match (format, detected) {
         ("auto", Some(f)) => f,
         ("auto", None) => {
             return Err(format!(
-                "{name}: offset 0: unknown signature {:?}; expected a fastslow recording, \
-                 AEDAT 2.0 or AEDAT 4.0 (raw camera bytes need format=\"raw\")",
-                String::from_utf8_lossy(&head[..head.len().min(12)])
+                "{name}: offset 0: {} {}; expected {} (raw camera bytes need format=\"raw\")",
+                formats::detect(&head).map_or("unknown signature", Format::name),
+                formats::preview_head(&head),
+                formats::expected_signatures(&Format::EVENT_STREAMS)
             ));
         }
         ("raw", _) => "raw",

@@ -199,7 +199,7 @@ impl Pipeline {
                 });
                 builder.emulated(config, Box::new(camera))
             }
-            ("recording", Some(path)) => builder.recording_paced(
+            ("recording", Some(path)) => builder.replay_file_paced(
                 path,
                 if realtime {
                     Pacing::RealTime

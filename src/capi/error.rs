@@ -74,7 +74,7 @@ impl From<PipelineError> for CapiError {
             PipelineError::Usb(_) | PipelineError::Driver { .. } => FsStatus::FsErrCamera,
             PipelineError::Control(_) => FsStatus::FsErrController,
             PipelineError::Recording(_) => FsStatus::FsErrIo,
-            PipelineError::Config(m) if m.starts_with("recording") => FsStatus::FsErrIo,
+            PipelineError::Config(m) if m.starts_with("replay file") => FsStatus::FsErrIo,
             PipelineError::Config(_) => FsStatus::FsErrInvalidArgument,
             PipelineError::Panicked(_) => FsStatus::FsErrPanic,
             _ => FsStatus::FsErrPipeline,

@@ -327,7 +327,7 @@ fn builder_for(config: &FsConfig) -> Result<crate::PipelineBuilder, CapiError> {
             };
             b.emulated(emulator, simulator(options)?)
         }
-        SourceDesc::Recording(path, pacing) => b.recording_paced(path, *pacing),
+        SourceDesc::Recording(path, pacing) => b.replay_file_paced(path, *pacing),
     })
 }
 

@@ -27,11 +27,12 @@ use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use fastslow::aedat::{self, Aedat2Options, Aedat2Reader, Aedat4Reader};
 use fastslow::davis346::bias::BiasAddress;
 use fastslow::davis346::wire::{Decoder, DecoderConfig, Sideband, TimeBase};
 use fastslow::events::Event;
-use fastslow::recording::{self, RecordRef, RecordingReader};
+use fastslow::formats::aedat::{Aedat2Options, Aedat2Reader, Aedat4Reader};
+use fastslow::formats::recording::{self, RecordRef, RecordingReader};
+use fastslow::formats::{self, Format};
 
 /// Transfer size used when `--transfer-sizes` is not given, bytes.
 pub const DEFAULT_TRANSFER_BYTES: usize = 8192;
@@ -94,10 +95,8 @@ enum TimeBaseArg {
     Device,
 }
 
-/// Bytes read from the start of the input to tell its format.
-const HEAD_BYTES: usize = 16;
-
-/// Opens the input (file or `-` for stdin) as a stream and reads its first [`HEAD_BYTES`] bytes
+/// Opens the input (file or `-` for stdin) as a stream and reads its first
+/// [`formats::DETECT_BYTES`] bytes
 /// for format detection; the returned reader yields the whole input, head included. Recordings
 /// and AEDAT files are decoded from this stream, so multi-gigabyte files are never held in memory.
 fn open_input(path: &Path) -> Result<(Vec<u8>, Box<dyn Read>)> {
@@ -107,11 +106,8 @@ fn open_input(path: &Path) -> Result<(Vec<u8>, Box<dyn Read>)> {
         let file = File::open(path).with_context(|| format!("reading {}", path.display()))?;
         Box::new(BufReader::with_capacity(1 << 20, file))
     };
-    let mut head = Vec::with_capacity(HEAD_BYTES);
-    (&mut source)
-        .take(HEAD_BYTES as u64)
-        .read_to_end(&mut head)
-        .with_context(|| format!("reading {}", path.display()))?;
+    let head =
+        formats::read_head(&mut source).with_context(|| format!("reading {}", path.display()))?;
     let stream = std::io::Cursor::new(head.clone()).chain(source);
     Ok((head, Box::new(stream)))
 }
@@ -227,47 +223,21 @@ fn push_decimal(buf: &mut Vec<u8>, mut v: u64) {
     buf.extend_from_slice(&digits[n..]);
 }
 
-/// What `INPUT` holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum InputFormat {
-    /// Raw bulk-endpoint bytes (only with `--format raw`).
-    Raw,
-    /// A fastslow recording (`fastslow record`): transfers plus bias writes.
-    Recording,
-    /// jAER AEDAT 2.0.
-    Aedat2,
-    /// iniVation DV AEDAT 4.0.
-    Aedat4,
-}
-
-/// The format of an input whose first bytes are `head`, or `None` for an unknown signature.
-fn detect(head: &[u8]) -> Option<InputFormat> {
-    if recording::is_recording(head) {
-        return Some(InputFormat::Recording);
-    }
-    match aedat::detect_format(head) {
-        Some(aedat::Format::Aedat2) => Some(InputFormat::Aedat2),
-        Some(aedat::Format::Aedat4) => Some(InputFormat::Aedat4),
-        None => None,
-    }
-}
-
-/// The format `--format` asks for, detecting it for `auto`; `name` labels the error for an
-/// unknown signature.
-fn choose_format(arg: FormatArg, head: &[u8], name: &str) -> Result<InputFormat> {
+/// The format `--format` asks for, detecting it for `auto` ([`formats::detect`]); `name`
+/// labels the error for an unknown signature or a file that holds no events.
+fn choose_format(arg: FormatArg, head: &[u8], name: &str) -> Result<Format> {
     Ok(match arg {
-        FormatArg::Raw => InputFormat::Raw,
-        FormatArg::Recording => InputFormat::Recording,
-        FormatArg::Aedat2 => InputFormat::Aedat2,
-        FormatArg::Aedat4 => InputFormat::Aedat4,
-        FormatArg::Auto => match detect(head) {
-            Some(f) => f,
-            None => bail!(
-                "{name}: offset 0: unknown signature {:?}; expected a fastslow recording \
-                 (\"{}\"), AEDAT 2.0 (\"#!AER-DAT2.0\") or AEDAT 4.0 (\"#!AER-DAT4.0\"); \
-                 raw camera bytes need --format raw",
-                String::from_utf8_lossy(&head[..head.len().min(12)]),
-                String::from_utf8_lossy(&recording::MAGIC)
+        FormatArg::Raw => Format::Raw,
+        FormatArg::Recording => Format::Recording,
+        FormatArg::Aedat2 => Format::Aedat2,
+        FormatArg::Aedat4 => Format::Aedat4,
+        FormatArg::Auto => match formats::detect(head) {
+            Some(f) if f.is_event_stream() => f,
+            other => bail!(
+                "{name}: offset 0: {} {}; expected {}; raw camera bytes need --format raw",
+                other.map_or("unknown signature", Format::name),
+                formats::preview_head(head),
+                formats::expected_signatures(&Format::EVENT_STREAMS)
             ),
         },
     })
@@ -344,7 +314,7 @@ pub fn run(args: Args) -> Result<()> {
     let (head, input) = open_input(&args.input)?;
     let name = args.input.display().to_string();
     let format = choose_format(args.format, &head, &name)?;
-    if format != InputFormat::Raw && args.transfer_sizes.is_some() {
+    if format != Format::Raw && args.transfer_sizes.is_some() {
         bail!("{name}: --transfer-sizes applies to raw bulk bytes, but this is a {format:?} file");
     }
     let stdout = std::io::stdout();
@@ -366,7 +336,7 @@ pub fn run(args: Args) -> Result<()> {
         TimeBaseArg::Device => TimeBase::Device,
     };
     let summary = match format {
-        InputFormat::Raw => {
+        Format::Raw => {
             let sizes = args
                 .transfer_sizes
                 .as_deref()
@@ -374,8 +344,8 @@ pub fn run(args: Args) -> Result<()> {
                 .transpose()?;
             decode_raw(input, &name, sizes, time_base, &mut out)?
         }
-        InputFormat::Recording => decode_recording(input, &name, time_base, &mut out)?,
-        InputFormat::Aedat2 => {
+        Format::Recording => decode_recording(input, &name, time_base, &mut out)?,
+        Format::Aedat2 => {
             let mut reader = Aedat2Reader::with_options(input, &name, Aedat2Options::default())?;
             // AEDAT 2.0 stamps are the camera's µs; print them as stored (unwrapped to 64 bit).
             // The reader's events start at 0; the first raw stamp is known once a batch is read.
@@ -393,7 +363,7 @@ pub fn run(args: Args) -> Result<()> {
             }
             format!("{:?}", reader.stats())
         }
-        InputFormat::Aedat4 => {
+        Format::Aedat4 => {
             let mut reader = Aedat4Reader::new(input, &name)?;
             let mut events = Vec::with_capacity(1 << 16);
             loop {
@@ -405,6 +375,7 @@ pub fn run(args: Args) -> Result<()> {
             }
             format!("{:?}", reader.stats())
         }
+        other => bail!("{name}: a {other} file holds no camera events"),
     };
     out.flush()?;
     eprintln!("decode: {summary}");
@@ -576,7 +547,7 @@ mod tests {
     #[test]
     fn unknown_signature_is_refused_naming_the_expected_ones() {
         let e = choose_format(FormatArg::Auto, b"\x23!AER-DAT4.0\r\n", "x").unwrap();
-        assert_eq!(e, InputFormat::Aedat4);
+        assert_eq!(e, Format::Aedat4);
         let e = choose_format(FormatArg::Auto, b"$!AER-DAT4.0\r\n", "x.aedat4")
             .unwrap_err()
             .to_string();
@@ -586,9 +557,16 @@ mod tests {
                 && e.contains("--format raw"),
             "{e}"
         );
+        let e = choose_format(FormatArg::Auto, b"\x93NUMPY\x01\x00v\x00{", "x.npy")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("x.npy: offset 0: NumPy .npy ") && e.contains("#!AER-DAT2.0"),
+            "{e}"
+        );
         assert_eq!(
             choose_format(FormatArg::Raw, b"$!AER", "x").unwrap(),
-            InputFormat::Raw
+            Format::Raw
         );
     }
 }

@@ -15,7 +15,7 @@ use fastslow::davis346::usb::{
     BiasWritten, CameraFilter, Driver, DriverOptions, RusbOptions, Transport, open_camera,
 };
 use fastslow::davis346::wire::Sideband;
-use fastslow::recording::RecordingWriter;
+use fastslow::formats::recording::RecordingWriter;
 
 /// Longest recording accepted, seconds (one year): far beyond any real session, and small enough
 /// that the deadline it sets cannot overflow the clock.
@@ -23,7 +23,7 @@ pub const MAX_RECORD_SECONDS: f64 = 365.0 * 24.0 * 3600.0;
 
 /// Records the raw bulk stream (transfer boundaries kept), every bias write with its device
 /// time, and a gap record for every transfer the host could not take, in fastslow's recording
-/// format (see `fastslow::recording`).
+/// format (see `fastslow::formats::recording`).
 #[derive(Debug, Parser)]
 pub struct Args {
     /// Output file.

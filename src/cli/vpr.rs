@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use clap::{Args as ClapArgs, Subcommand};
 use fastslow::events::{HEIGHT, WIDTH};
+use fastslow::formats::npy::{self, Dtype, NpyData};
 use fastslow::vpr::SEED_DESCRIPTOR_LEN;
 use fastslow::vpr::descriptor::DescriptorExtractor;
 use fastslow::vpr::matcher::distance_matrix_f64;
-use fastslow::vpr::npy::{self, Dtype, NpyData};
 
 /// Arguments of `fastslow vpr`.
 #[derive(Debug, ClapArgs)]

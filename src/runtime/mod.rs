@@ -12,17 +12,18 @@
 //! - [`pool`]: recycled, pre-allocated event batches (free ring + full ring per consumer);
 //! - [`pipeline`]: the embedding API ([`Pipeline::builder`]);
 //! - [`replay`]: pre-generated events looped in time (benchmarks);
-//! - [`recorded`]: AEDAT 2.0 / AEDAT 4.0 / raw recordings streamed into the emulated camera;
+//! - [`file_source`]: AEDAT 2.0 / AEDAT 4.0 files and fastslow recordings streamed into the
+//!   emulated camera;
 //! - [`report`]: the latency report written to `latency-reports/`.
 
 pub mod control_stage;
+pub mod file_source;
 pub mod ingest;
 pub mod latency;
 pub mod match_stage;
 pub mod pipeline;
 pub mod placement;
 pub mod pool;
-pub mod recorded;
 pub mod replay;
 #[doc(hidden)] // the latency-report writer of the bench example, not API
 pub mod report;
@@ -30,12 +31,12 @@ pub mod stats;
 
 use std::sync::Arc;
 
+pub use file_source::{FileSource, FileSourceError, ReplayStatus};
 pub use ingest::DEVICE_DROPS_PERIOD;
 pub use latency::LatencyHistogram;
 pub use match_stage::{MatcherMode, MatcherOutput, MatcherSettings};
 pub use pipeline::{Pipeline, PipelineBuilder, PipelineHistograms, PipelineReport, Placements};
 pub use placement::{PlacementOutcome, Priority, ThreadPlacement, apply_to_current_thread};
-pub use recorded::{RecordedSource, RecordingFormat, ReplayStatus};
 pub use replay::ReplaySource;
 pub use stats::{ControlUpdate, MAX_TOP_K, MatchResult, PipelineError, PipelineStats, Stage};
 

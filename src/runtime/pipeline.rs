@@ -52,13 +52,13 @@ use crate::vpr::database::Database;
 
 use super::SteadyHook;
 use super::control_stage::{ControlStage, ControllerHistograms};
+use super::file_source::{FileSource, ReplayStatus};
 use super::ingest::{DEVICE_DROPS_PERIOD, Ingest, IngestHistograms};
 use super::match_stage::{
     MatchCallback, MatchStage, MatcherHistograms, MatcherMode, MatcherOutput, MatcherSettings,
 };
 use super::placement::{PlacementOutcome, ThreadPlacement, apply_to_current_thread};
 use super::pool::batch_channel;
-use super::recorded::{RecordedSource, ReplayStatus};
 use super::stats::{
     ControlUpdate, Counters, ErrorSlot, MatchResult, PipelineError, PipelineStats, Stage,
 };
@@ -105,7 +105,7 @@ enum SourceSpec {
         bool,
     ),
     Camera(CameraFilter),
-    Recording(PathBuf, Pacing),
+    File(PathBuf, Pacing),
 }
 
 enum ControllerSpec {
@@ -233,18 +233,19 @@ impl PipelineBuilder {
         self
     }
 
-    /// Events of a recording — jAER AEDAT 2.0, DV AEDAT 4.0 or a raw `fastslow record` file,
-    /// detected from its first bytes — streamed once through the emulated camera in real time.
-    /// Bias writes reach the emulated device but cannot change a recording.
-    pub fn recording(self, path: impl Into<PathBuf>) -> Self {
-        self.recording_paced(path, Pacing::RealTime)
+    /// Events of a file — jAER AEDAT 2.0, DV AEDAT 4.0 or a fastslow recording (`fastslow
+    /// record`), detected by signature ([`crate::runtime::FileSource`]) — streamed once through
+    /// the emulated camera in real time. Bias writes reach the emulated device but cannot
+    /// change a file.
+    pub fn replay_file(self, path: impl Into<PathBuf>) -> Self {
+        self.replay_file_paced(path, Pacing::RealTime)
     }
 
-    /// [`PipelineBuilder::recording`] with a choice of pacing: [`Pacing::RealTime`] plays the
-    /// recording at its own speed, [`Pacing::AsFastAsPossible`] as fast as the pipeline takes
-    /// it (nothing dropped). Watch the replay with [`Pipeline::replay_status`].
-    pub fn recording_paced(mut self, path: impl Into<PathBuf>, pacing: Pacing) -> Self {
-        self.source = Some(SourceSpec::Recording(path.into(), pacing));
+    /// [`PipelineBuilder::replay_file`] with a choice of pacing: [`Pacing::RealTime`] plays the
+    /// file at its own speed, [`Pacing::AsFastAsPossible`] as fast as the pipeline takes it
+    /// (nothing dropped). Watch the replay with [`Pipeline::replay_status`].
+    pub fn replay_file_paced(mut self, path: impl Into<PathBuf>, pacing: Pacing) -> Self {
+        self.source = Some(SourceSpec::File(path.into(), pacing));
         self
     }
 
@@ -294,7 +295,7 @@ impl PipelineBuilder {
     /// Which of the camera's producers to switch on (default [`Producers::DVS_ONLY`]: the
     /// pipeline uses DVS events only, and APS frames and IMU samples would cost USB bandwidth
     /// and ingest time for nothing). Applies to [`PipelineBuilder::camera`],
-    /// [`PipelineBuilder::emulated`] and recordings; [`PipelineBuilder::transport`] uses the
+    /// [`PipelineBuilder::emulated`] and replayed files; [`PipelineBuilder::transport`] uses the
     /// producers of the options it is given. APS frames and IMU samples that arrive are decoded
     /// and recycled on the ingest thread without allocating, and counted
     /// ([`PipelineStats::aps_frames`], [`PipelineStats::imu_samples`]).
@@ -326,7 +327,7 @@ impl PipelineBuilder {
     /// Opens the camera, starts streaming and spawns the three threads.
     pub fn start(self) -> Result<Pipeline, PipelineError> {
         let source = self.source.ok_or_else(|| {
-            PipelineError::Config("no event source (camera, emulated or recording)".into())
+            PipelineError::Config("no event source (camera, emulated or file)".into())
         })?;
         let mut replay_status = None;
         let producers = self.producers;
@@ -351,9 +352,9 @@ impl PipelineBuilder {
                     true,
                 )
             }
-            SourceSpec::Recording(path, pacing) => {
-                let replay = RecordedSource::open(&path)
-                    .map_err(|e| PipelineError::Config(format!("recording {e}")))?;
+            SourceSpec::File(path, pacing) => {
+                let replay = FileSource::open(&path)
+                    .map_err(|e| PipelineError::Config(format!("replay file {e}")))?;
                 replay_status = Some(replay.status());
                 let config = EmulatorConfig {
                     pacing,
@@ -573,8 +574,8 @@ impl Pipeline {
         self.stop.load(Ordering::Acquire)
     }
 
-    /// Progress of the replayed recording (events handed to the camera, finished, read
-    /// error); `None` unless the source is [`PipelineBuilder::recording`].
+    /// Progress of the replayed file (events handed to the camera, finished, read error);
+    /// `None` unless the source is [`PipelineBuilder::replay_file`].
     pub fn replay_status(&self) -> Option<&ReplayStatus> {
         self.replay.as_deref()
     }

@@ -1,6 +1,6 @@
 //! [`ReplaySource`]: pre-generated events replayed in an endless loop, shifted in time by the
 //! loop length each pass — how the latency benchmark sustains rates (12 M events/s) that live
-//! simulation cannot. Recording files are streamed by [`super::recorded::RecordedSource`].
+//! simulation cannot. Event files are streamed by [`super::file_source::FileSource`].
 
 use std::sync::Arc;
 

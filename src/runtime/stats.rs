@@ -10,7 +10,7 @@ use thiserror::Error;
 use crate::control::{ControlError, WindowReport};
 use crate::davis346::bias::BiasSet;
 use crate::davis346::usb::{DriverError, UsbError};
-use crate::recording::RecordingError;
+use crate::formats::recording::RecordingError;
 use crate::vpr::database::DatabaseError;
 use crate::vpr::descriptor::DescriptorError;
 use crate::vpr::matcher::{Match, MatchError};

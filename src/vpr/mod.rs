@@ -12,7 +12,7 @@
 //!    mean-absolute-difference matching (top-1, top-k, batched, optional u8 quantisation);
 //!    [`sequence`] adds SeqSLAM-style diagonal matching.
 //! 5. [`metrics`] + [`plot`]: Recall@N, the reference's precision–recall curve, recall at 99 %
-//!    precision, and a PNG plot. [`npy`] reads and writes NumPy arrays for interop.
+//!    precision, and a PNG plot. NumPy arrays for interop are [`crate::formats::npy`].
 //!
 //! [`recognizer`] is steps 1, 3, 4 (and the occupancy rule of 2) as one threadless core, events
 //! in and places out, driven by the runtime's matcher thread and the evaluation alike.
@@ -29,7 +29,6 @@ pub mod frames;
 pub mod kernels;
 pub mod matcher;
 pub mod metrics;
-pub mod npy;
 #[cfg(feature = "plots")]
 pub mod plot;
 pub mod recognizer;

@@ -1,5 +1,5 @@
 //! The QCR-Fast-and-Slow directory layout (vpr-pipeline.md §1): which experiment directories
-//! exist, their iterations, and the recording pair (AEDAT 2.0 events + ROS1 bag ground truth) of
+//! exist, their iterations, and the file pair (AEDAT 2.0 events + ROS1 bag ground truth) of
 //! every traversal the protocol needs.
 
 use std::path::{Path, PathBuf};
@@ -85,7 +85,7 @@ pub fn dataset_experiments() -> Vec<DatasetExperiment> {
 
 /// One traversal's files.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RecordingFiles {
+pub struct TraversalFiles {
     /// Index into the scanned experiments.
     pub experiment: usize,
     /// Iteration number as on disk (1-based).
@@ -106,7 +106,7 @@ pub struct Layout {
     /// Iterations found per experiment (same index), ascending.
     pub iterations: Vec<Vec<usize>>,
     /// Every traversal to process, grouped by (experiment, iteration), roles in protocol order.
-    pub recordings: Vec<RecordingFiles>,
+    pub traversals: Vec<TraversalFiles>,
     /// What was absent and skipped, one line each (e.g. `PxTh: no directory <root>/PxTh`).
     pub skipped: Vec<String>,
 }
@@ -123,7 +123,7 @@ pub fn scan(root: &Path, experiments: Vec<DatasetExperiment>) -> Result<Layout, 
     let mut layout = Layout {
         iterations: Vec::with_capacity(experiments.len()),
         experiments,
-        recordings: Vec::new(),
+        traversals: Vec::new(),
         skipped: Vec::new(),
     };
     for (i, e) in layout.experiments.iter().enumerate() {
@@ -154,13 +154,13 @@ pub fn scan(root: &Path, experiments: Vec<DatasetExperiment>) -> Result<Layout, 
             let iter_dir = dir.join(k.to_string());
             for role in e.roles() {
                 layout
-                    .recordings
-                    .push(recording_files(&iter_dir, e, i, k, role)?);
+                    .traversals
+                    .push(traversal_files(&iter_dir, e, i, k, role)?);
             }
         }
         layout.iterations.push(found);
     }
-    if layout.recordings.is_empty() {
+    if layout.traversals.is_empty() {
         let names: Vec<&str> = layout.experiments.iter().map(|e| e.dir_name).collect();
         return Err(DatasetError::Layout {
             path: root.display().to_string(),
@@ -194,13 +194,13 @@ fn iteration_dirs(dir: &Path) -> Result<Vec<usize>, DatasetError> {
     Ok(found)
 }
 
-fn recording_files(
+fn traversal_files(
     iter_dir: &Path,
     e: &DatasetExperiment,
     experiment: usize,
     iteration: usize,
     role: Role,
-) -> Result<RecordingFiles, DatasetError> {
+) -> Result<TraversalFiles, DatasetError> {
     let stem = e.stem(role);
     let need = |sub: &str, ext: &str| -> Result<PathBuf, DatasetError> {
         let d = iter_dir.join(sub);
@@ -223,7 +223,7 @@ fn recording_files(
         }
         Ok(p)
     };
-    Ok(RecordingFiles {
+    Ok(TraversalFiles {
         experiment,
         iteration,
         role,

@@ -1,19 +1,19 @@
 //! The paper's evaluation on the recorded QCR-Fast-and-Slow dataset (`fastslow eval --dataset`).
 //!
 //! [`layout`] finds the experiments and iterations present under the dataset root;
-//! [`recording`] turns each recorded traversal (AEDAT 2.0 + ROS1 bag) into its place set with
-//! the reference pipeline's steps; the scheduler here runs recordings in parallel and scores each
+//! [`reader`] turns each recorded traversal (AEDAT 2.0 + ROS1 bag) into its place set with
+//! the reference pipeline's steps; the scheduler here runs traversals in parallel and scores each
 //! (reference, query) pair of an iteration with [`score_pair`] as soon as the iteration is
 //! complete, filling an [`EvalResults`] keyed like the simulator's (experiment → the matching
 //! method's [`Method::key`](super::Method::key), iteration k → repetition k − 1), so
 //! [`report::write_report`](super::report::write_report) writes the same tables and figures.
 //!
-//! Memory: events are streamed; a recording holds one 45 KB descriptor (5,590 f64) per frame
+//! Memory: events are streamed; a traversal holds one 45 KB descriptor (5,590 f64) per frame
 //! that passes the keep rule until its iteration is scored (a 100 m traverse of ~5,000 frames
 //! ≈ 220 MB), and scoring one pair builds an n_ref × n_query f64 distance matrix.
 
 pub mod layout;
-pub mod recording;
+pub mod reader;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
@@ -23,8 +23,8 @@ use std::time::Instant;
 
 use thiserror::Error;
 
-use crate::aedat::{Aedat2Options, AedatError};
-use crate::groundtruth::{GroundTruthError, TfFrames};
+use crate::formats::aedat::{Aedat2Options, AedatError};
+use crate::formats::groundtruth::{GroundTruthError, TfFrames};
 use crate::vpr::frames::{CountMode, FrameConfig};
 
 use super::protocol::{EvalConfig, Experiment, Role};
@@ -33,8 +33,8 @@ use super::sweep::{EvalResults, Progress, TraversalInfo, TraversalKey};
 use super::traversal::{PlaceRules, Places};
 use super::{EvalError, PairScore};
 
-pub use layout::{DatasetExperiment, Layout, RecordingFiles, dataset_experiments, scan};
-pub use recording::{RecordingOptions, RecordingStats, read_recording};
+pub use layout::{DatasetExperiment, Layout, TraversalFiles, dataset_experiments, scan};
+pub use reader::{TraversalOptions, TraversalStats, read_traversal};
 
 /// Why a dataset evaluation could not run. Every message names the file or directory.
 #[derive(Debug, Error)]
@@ -65,7 +65,7 @@ pub enum DatasetError {
         /// The bag.
         path: String,
     },
-    /// A recording left no places after filtering.
+    /// A traversal left no places after filtering.
     #[error("{path}: no places left after filtering ({frames} frames built)")]
     NoPlaces {
         /// The AEDAT file.
@@ -126,8 +126,8 @@ pub struct DatasetResults {
     pub results: EvalResults,
     /// Absent experiments and iterations, one line each.
     pub skipped: Vec<String>,
-    /// Per-recording reading statistics.
-    pub recordings: BTreeMap<TraversalKey, RecordingStats>,
+    /// Per-traversal reading statistics.
+    pub traversals: BTreeMap<TraversalKey, TraversalStats>,
 }
 
 /// The experiments of `config` (all when the filter is empty); unknown names are an error.
@@ -168,11 +168,11 @@ pub fn run_dataset(
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         n => n,
     }
-    .min(layout.recordings.len().max(1));
+    .min(layout.traversals.len().max(1));
     progress(Progress::Planned {
-        traversals: layout.recordings.len(),
+        traversals: layout.traversals.len(),
     });
-    let options = RecordingOptions {
+    let options = TraversalOptions {
         rules: config.rules,
         aedat: config.aedat,
         tf_frames: config.tf_frames.clone(),
@@ -188,7 +188,7 @@ pub fn run_dataset(
             shards: 1,
             source: None,
         },
-        recordings: BTreeMap::new(),
+        traversals: BTreeMap::new(),
     });
     let ctx = Ctx {
         config,
@@ -200,14 +200,14 @@ pub fn run_dataset(
     };
     // Jobs in layout order: groups complete one after the other, so only a few place sets are
     // held at once.
-    super::jobs::run_jobs(layout.recordings.len(), workers, |i| ctx.job(i))?;
+    super::jobs::run_jobs(layout.traversals.len(), workers, |i| ctx.job(i))?;
     let mut state = state.into_inner().unwrap_or_else(|p| p.into_inner());
     state.results.wall_s = started.elapsed().as_secs_f64();
-    state.results.source = Some(describe(root, config, &layout, &state.recordings));
+    state.results.source = Some(describe(root, config, &layout, &state.traversals));
     Ok(DatasetResults {
         results: state.results,
         skipped: layout.skipped,
-        recordings: state.recordings,
+        traversals: state.traversals,
     })
 }
 
@@ -246,7 +246,7 @@ fn describe(
     root: &Path,
     config: &DatasetConfig,
     layout: &Layout,
-    recordings: &BTreeMap<TraversalKey, RecordingStats>,
+    traversals: &BTreeMap<TraversalKey, TraversalStats>,
 ) -> String {
     let mut s = format!(
         "QCR-Fast-and-Slow recordings under `{}`: AEDAT 2.0 events, `/tf` ground truth \
@@ -275,12 +275,12 @@ fn describe(
             );
         }
     }
-    let camera_s: f64 = recordings.values().map(|r| r.camera_s).sum();
-    let events: u64 = recordings.values().map(|r| r.aedat.dvs_events).sum();
+    let camera_s: f64 = traversals.values().map(|r| r.camera_s).sum();
+    let events: u64 = traversals.values().map(|r| r.aedat.dvs_events).sum();
     let _ = writeln!(
         s,
         "\n{} recordings, {camera_s:.0} s of camera time, {events} DVS events.",
-        recordings.len()
+        traversals.len()
     );
     let ablations = layout
         .experiments
@@ -303,24 +303,24 @@ fn describe(
     s
 }
 
-/// One (experiment, iteration): indices of its recordings in the layout.
+/// One (experiment, iteration): indices of its traversals in the layout.
 struct Group {
     experiment: usize,
     iteration: usize,
-    recordings: Vec<usize>,
+    traversals: Vec<usize>,
 }
 
 fn groups_of(layout: &Layout) -> Vec<Group> {
     let mut groups: Vec<Group> = Vec::new();
-    for (i, r) in layout.recordings.iter().enumerate() {
+    for (i, r) in layout.traversals.iter().enumerate() {
         match groups.last_mut() {
             Some(g) if g.experiment == r.experiment && g.iteration == r.iteration => {
-                g.recordings.push(i);
+                g.traversals.push(i);
             }
             _ => groups.push(Group {
                 experiment: r.experiment,
                 iteration: r.iteration,
-                recordings: vec![i],
+                traversals: vec![i],
             }),
         }
     }
@@ -331,12 +331,12 @@ struct State {
     /// Place sets of groups not yet complete, by group index.
     places: BTreeMap<usize, BTreeMap<Role, Places>>,
     results: EvalResults,
-    recordings: BTreeMap<TraversalKey, RecordingStats>,
+    traversals: BTreeMap<TraversalKey, TraversalStats>,
 }
 
 struct Ctx<'a> {
     config: &'a DatasetConfig,
-    options: &'a RecordingOptions,
+    options: &'a TraversalOptions,
     layout: &'a Layout,
     groups: &'a [Group],
     state: &'a Mutex<State>,
@@ -349,14 +349,14 @@ impl Ctx<'_> {
     }
 
     fn job(&self, i: usize) -> Result<(), DatasetError> {
-        let Some(files) = self.layout.recordings.get(i) else {
+        let Some(files) = self.layout.traversals.get(i) else {
             return Ok(());
         };
-        let Some(g) = self.groups.iter().position(|g| g.recordings.contains(&i)) else {
+        let Some(g) = self.groups.iter().position(|g| g.traversals.contains(&i)) else {
             return Ok(());
         };
         let started = Instant::now();
-        let (run, stats) = read_recording(&files.aedat, &files.bag, self.options)?;
+        let (run, stats) = read_traversal(&files.aedat, &files.bag, self.options)?;
         let summary = run.summary;
         let (places, filters) = run.into_places(&self.config.rules);
         if places.is_empty() {
@@ -379,10 +379,10 @@ impl Ctx<'_> {
                     wall_s,
                 },
             );
-            st.recordings.insert(key, stats);
+            st.traversals.insert(key, stats);
             let sets = st.places.entry(g).or_default();
             sets.insert(files.role, places);
-            let n = self.groups[g].recordings.len();
+            let n = self.groups[g].traversals.len();
             (sets.len() == n).then(|| st.places.remove(&g)).flatten()
         };
         (self.progress)(Progress::TraversalDone {

@@ -1,10 +1,6 @@
 //! The reference database: descriptors stored as one contiguous, 64-byte-aligned array of rows
-//! padded to a multiple of 64 values (5,590 → 5,632), their u8-quantised copy, and (in
-//! [`format`]) the binary file format they are saved in.
-
-pub mod format;
-
-pub use format::{ELEMENT_F32, HEADER_LEN, MAGIC, MAX_DESCRIPTOR_LEN, VERSION};
+//! padded to a multiple of 64 values (5,590 → 5,632) and their u8-quantised copy. The binary
+//! file they are saved in is [`crate::formats::database`].
 
 use crate::simd::Isa;
 use crate::vpr::aligned::AlignedBuf;
@@ -89,12 +85,14 @@ pub fn padded_len(dim: usize) -> usize {
 /// f32 reference descriptors, one aligned padded row each.
 #[derive(Debug, Clone)]
 pub struct Database {
-    dim: usize,
-    stride: usize,
-    rows: usize,
-    data: AlignedBuf<f32>,
+    // The fields are crate-visible for the file reader (`formats::database`), which fills rows
+    // in place.
+    pub(crate) dim: usize,
+    pub(crate) stride: usize,
+    pub(crate) rows: usize,
+    pub(crate) data: AlignedBuf<f32>,
     /// Σ of each row's values in f64 (the batched matcher's SAD = Σr + Σq − 2 Σmin needs them).
-    sums: Vec<f64>,
+    pub(crate) sums: Vec<f64>,
 }
 
 /// Σ of `values` in f64: eight interleaved partial sums (so the adds vectorise instead of

@@ -63,11 +63,6 @@ pub const GAP_BYTES: usize = 24;
 /// The gap record's `elapsed_us` when the elapsed time is unknown.
 pub const GAP_ELAPSED_UNKNOWN: u64 = u64::MAX;
 
-/// True when `first_bytes` (the start of a file, at least 8 bytes) is a fastslow recording.
-pub fn is_recording(first_bytes: &[u8]) -> bool {
-    first_bytes.starts_with(&MAGIC)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -116,7 +111,7 @@ mod tests {
         #[test]
         fn round_trip(records in proptest::collection::vec(arb_record(), 0..40)) {
             let bytes = write_all(&records);
-            prop_assert!(is_recording(&bytes));
+            prop_assert_eq!(crate::formats::detect(&bytes), Some(crate::formats::Format::Recording));
             let back: Result<Vec<Record>, _> = RecordingReader::new(&bytes[..]).unwrap().collect();
             prop_assert_eq!(back.unwrap(), records);
         }
@@ -137,7 +132,7 @@ mod tests {
 
     #[test]
     fn header_errors_name_the_problem() {
-        assert!(!is_recording(b"FSLOW"));
+        assert_eq!(crate::formats::detect(b"FSLOW"), None);
         let e = RecordingReader::new(&b"NOTARECORDING..."[..]).unwrap_err();
         assert_eq!(
             e.to_string(),

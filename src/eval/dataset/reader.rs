@@ -11,18 +11,18 @@
 
 use std::path::Path;
 
-use crate::aedat::{Aedat2Options, Aedat2Reader, Aedat2Stats};
 use crate::events::Event;
-use crate::groundtruth::{TfFrames, TfStats, Trajectory, read_rosbag_poses};
+use crate::formats::aedat::{Aedat2Options, Aedat2Reader, Aedat2Stats};
+use crate::formats::groundtruth::{TfFrames, TfStats, Trajectory, read_rosbag_poses};
 use crate::vpr::frames::{EventFrame, FrameStats};
 use crate::vpr::recognizer::{Descriptor, DescriptorMode, PlaceRecognizer};
 
 use super::DatasetError;
 use crate::eval::traversal::{PlaceRules, TraversalRun};
 
-/// How a recording is read.
+/// How a dataset traversal is read.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RecordingOptions {
+pub struct TraversalOptions {
     /// Frames → places (parity: 66 ms, counts wrapping mod 256, occupancy, burst 3σ, 200 dropped).
     pub rules: PlaceRules,
     /// AEDAT 2.0 decoding choices.
@@ -31,9 +31,9 @@ pub struct RecordingOptions {
     pub tf_frames: TfFrames,
 }
 
-/// What reading one recording counted.
+/// What reading one dataset traversal counted.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct RecordingStats {
+pub struct TraversalStats {
     /// The AEDAT reader's counters (records, DVS events, skipped kinds, wraps).
     pub aedat: Aedat2Stats,
     /// The frame builder's counters (frames, events counted, late or out-of-bounds drops).
@@ -49,20 +49,20 @@ pub struct RecordingStats {
     pub frames_outside_ground_truth: u64,
 }
 
-/// Reads the recording `aedat` with ground truth `bag` into the frames that pass the keep rule,
+/// Reads the traversal recorded in `aedat` with ground truth `bag` into the frames that pass the keep rule,
 /// with their descriptors and positions; [`TraversalRun::into_places`] then applies the offline
-/// filters. The run's trace is empty (a recording has no bias trace) and its summary counts
+/// filters. The run's trace is empty (a dataset traversal has no bias trace) and its summary counts
 /// only the events.
-pub fn read_recording(
+pub fn read_traversal(
     aedat: &Path,
     bag: &Path,
-    options: &RecordingOptions,
-) -> Result<(TraversalRun, RecordingStats), DatasetError> {
+    options: &TraversalOptions,
+) -> Result<(TraversalRun, TraversalStats), DatasetError> {
     let (poses, tf) = read_rosbag_poses(bag, options.tf_frames.clone())?;
-    let mut stats = RecordingStats {
+    let mut stats = TraversalStats {
         tf,
         poses: poses.len(),
-        ..RecordingStats::default()
+        ..TraversalStats::default()
     };
     let trajectory = Trajectory::new(poses)
         .filter(|t| !t.poses().is_empty())

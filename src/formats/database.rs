@@ -1,4 +1,5 @@
-//! The database file format (version 1, little-endian):
+//! The reference database file (version 1, little-endian), read and written by
+//! [`Database`]'s methods:
 //!
 //! | Offset | Size | Field |
 //! | --- | --- | --- |
@@ -17,7 +18,7 @@
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
-use super::{Database, DatabaseError, sum_of};
+use crate::vpr::database::{Database, DatabaseError, sum_of};
 
 /// The file magic.
 pub const MAGIC: [u8; 8] = *b"FSVPRDB\0";
@@ -183,8 +184,15 @@ fn read_full(r: &mut impl Read, buf: &mut [u8], name: &str) -> Result<usize, Dat
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::sample;
     use super::*;
+
+    /// Two 5-value descriptors.
+    fn sample() -> Database {
+        let mut db = Database::new(5);
+        db.push(&[1.0, -2.0, 3.5, 0.0, 7.25]).unwrap();
+        db.push_f64(&[0.5, 0.25, -0.125, 1e-3, 9.0]).unwrap();
+        db
+    }
 
     fn bytes_of(db: &Database) -> Vec<u8> {
         let mut v = Vec::new();

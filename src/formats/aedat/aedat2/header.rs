@@ -2,7 +2,7 @@
 
 use std::io::BufRead;
 
-use crate::aedat::error::{AedatError, AedatErrorKind, Result, preview};
+use crate::formats::aedat::error::{AedatError, AedatErrorKind, Result, preview};
 
 /// Signature line that opens every AEDAT 2.0 file.
 pub const AEDAT2_SIGNATURE: &str = "#!AER-DAT2.0";

@@ -4,7 +4,7 @@ use std::io::Read;
 
 use super::flatbuf::Table;
 use super::info::{StreamInfo, parse_streams};
-use crate::aedat::error::{AedatError, AedatErrorKind, Result, preview};
+use crate::formats::aedat::error::{AedatError, AedatErrorKind, Result, preview};
 
 /// Signature that opens every AEDAT 4.0 file (14 bytes, CR LF included).
 pub const AEDAT4_SIGNATURE: &[u8] = b"#!AER-DAT4.0\r\n";

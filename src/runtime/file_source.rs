@@ -1,5 +1,5 @@
-//! [`RecordedSource`]: a recording file — jAER AEDAT 2.0, DV AEDAT 4.0 or a raw `fastslow
-//! record` file, detected from its first bytes — streamed as an [`EventSource`], so it can be
+//! [`FileSource`]: an event file — jAER AEDAT 2.0, DV AEDAT 4.0 or a fastslow recording
+//! (`fastslow record`), detected by [`formats::detect`] — streamed as an [`EventSource`], so it can be
 //! replayed through the emulated camera into the real-time pipeline, paced in real time or as
 //! fast as the pipeline takes it (the pacing is the emulator's, [`Pacing`]).
 //!
@@ -16,35 +16,25 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use crate::aedat::{Aedat2Reader, Aedat4Reader, Format, detect_format};
 use crate::davis346::bias::BiasAddress;
 use crate::davis346::wire::{Decoder, DecoderConfig, Sideband};
 use crate::events::Event;
-use crate::recording::{RecordRef, RecordingReader};
+use crate::formats::aedat::{Aedat2Reader, Aedat4Reader};
+use crate::formats::recording::{RecordRef, RecordingReader};
+use crate::formats::{self, Format};
 use crate::source::EventSource;
 
-/// The kind of recording file, from its first bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum RecordingFormat {
-    /// jAER AEDAT 2.0 (`#!AER-DAT2.0`).
-    Aedat2,
-    /// iniVation DV AEDAT 4.0 (`#!AER-DAT4.0`).
-    Aedat4,
-    /// A raw `fastslow record` file (USB transfers and bias writes).
-    Fastslow,
-}
-
-/// A recording could not be opened or read; the message names the file.
+/// An event file could not be opened or read; the message names the file.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: {what}")]
-pub struct RecordedError {
+pub struct FileSourceError {
     /// The file.
     pub path: String,
     /// What failed (with the byte offset where the reader knows it).
     pub what: String,
 }
 
-impl RecordedError {
+impl FileSourceError {
     fn new(path: &Path, what: impl ToString) -> Self {
         Self {
             path: path.display().to_string(),
@@ -101,8 +91,8 @@ impl<R: Read + Send> BatchReader for Aedat4Reader<R> {
     }
 }
 
-/// A raw recording, decoded one USB transfer at a time.
-struct FastslowBatches {
+/// A fastslow recording, decoded one USB transfer at a time.
+struct RecordingBatches {
     path: PathBuf,
     reader: RecordingReader<BufReader<File>>,
     decoder: Decoder,
@@ -110,7 +100,7 @@ struct FastslowBatches {
     buf: Vec<u8>,
 }
 
-impl BatchReader for FastslowBatches {
+impl BatchReader for RecordingBatches {
     fn read_batch(&mut self, out: &mut Vec<Event>) -> Result<usize, String> {
         let before = out.len();
         while out.len() == before {
@@ -137,30 +127,30 @@ impl BatchReader for FastslowBatches {
     }
 }
 
-/// The format of the recording at `path`.
-pub fn detect_recording_format(path: &Path) -> Result<RecordingFormat, RecordedError> {
-    let mut file = File::open(path).map_err(|e| RecordedError::new(path, e))?;
-    let mut head = [0u8; 12];
-    let mut got = 0;
-    while got < head.len() {
-        match file.read(&mut head[got..]) {
-            Ok(0) => break,
-            Ok(n) => got += n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(RecordedError::new(path, e)),
-        }
+/// The format of the event file at `path`, by signature: a fastslow recording, AEDAT 2.0 or
+/// AEDAT 4.0. Anything else (including another of [`Format`]'s formats) is an error naming the
+/// signatures expected. Raw camera bytes are not accepted: they carry no clock to replay by
+/// and no signature to tell them from a corrupt file.
+pub fn detect_event_file(path: &Path) -> Result<Format, FileSourceError> {
+    let mut file = File::open(path).map_err(|e| FileSourceError::new(path, e))?;
+    let head = formats::read_head(&mut file).map_err(|e| FileSourceError::new(path, e))?;
+    match formats::detect(&head) {
+        Some(f @ (Format::Recording | Format::Aedat2 | Format::Aedat4)) => Ok(f),
+        other => Err(FileSourceError::new(
+            path,
+            format!(
+                "offset 0: {} ({}); expected {}",
+                other.map_or("unknown signature", Format::name),
+                formats::preview_head(&head),
+                formats::expected_signatures(&[Format::Recording, Format::Aedat2, Format::Aedat4])
+            ),
+        )),
     }
-    Ok(match detect_format(&head[..got]) {
-        Some(Format::Aedat2) => RecordingFormat::Aedat2,
-        Some(Format::Aedat4) => RecordingFormat::Aedat4,
-        // Anything else must be a raw recording; its reader checks the magic.
-        None => RecordingFormat::Fastslow,
-    })
 }
 
-/// A recording file streamed as an event source (played once).
-pub struct RecordedSource {
-    format: RecordingFormat,
+/// An event file streamed as an event source (played once).
+pub struct FileSource {
+    format: Format,
     reader: Box<dyn BatchReader>,
     batch: Vec<Event>,
     next: usize,
@@ -173,32 +163,34 @@ pub struct RecordedSource {
     bias_writes: u64,
 }
 
-impl std::fmt::Debug for RecordedSource {
+impl std::fmt::Debug for FileSource {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RecordedSource")
+        f.debug_struct("FileSource")
             .field("format", &self.format)
             .field("status", &self.status)
             .finish_non_exhaustive()
     }
 }
 
-impl RecordedSource {
-    /// Opens the recording at `path` (format auto-detected); errors name the file.
-    pub fn open(path: impl AsRef<Path>) -> Result<Self, RecordedError> {
+impl FileSource {
+    /// Opens the event file at `path` (format detected by [`detect_event_file`]); errors name
+    /// the file.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, FileSourceError> {
         let path = path.as_ref();
-        let format = detect_recording_format(path)?;
+        let format = detect_event_file(path)?;
         let reader: Box<dyn BatchReader> = match format {
-            RecordingFormat::Aedat2 => {
-                Box::new(Aedat2Reader::open(path).map_err(|e| RecordedError::new(path, e))?)
+            Format::Aedat2 => {
+                Box::new(Aedat2Reader::open(path).map_err(|e| FileSourceError::new(path, e))?)
             }
-            RecordingFormat::Aedat4 => {
-                Box::new(Aedat4Reader::open(path).map_err(|e| RecordedError::new(path, e))?)
+            Format::Aedat4 => {
+                Box::new(Aedat4Reader::open(path).map_err(|e| FileSourceError::new(path, e))?)
             }
-            RecordingFormat::Fastslow => {
-                let file = File::open(path).map_err(|e| RecordedError::new(path, e))?;
+            // Format::Recording, the one other format `detect_event_file` returns.
+            _ => {
+                let file = File::open(path).map_err(|e| FileSourceError::new(path, e))?;
                 let reader = RecordingReader::new(BufReader::new(file))
-                    .map_err(|e| RecordedError::new(path, e))?;
-                Box::new(FastslowBatches {
+                    .map_err(|e| FileSourceError::new(path, e))?;
+                Box::new(RecordingBatches {
                     path: path.to_path_buf(),
                     reader,
                     decoder: Decoder::new(DecoderConfig::default()),
@@ -221,7 +213,7 @@ impl RecordedSource {
     }
 
     /// The detected format.
-    pub fn format(&self) -> RecordingFormat {
+    pub fn format(&self) -> Format {
         self.format
     }
 
@@ -265,7 +257,7 @@ impl RecordedSource {
     }
 }
 
-impl EventSource for RecordedSource {
+impl EventSource for FileSource {
     fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool {
         loop {
             let rest = self.batch.get(self.next..).unwrap_or(&[]);
@@ -295,22 +287,22 @@ impl EventSource for RecordedSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::aedat::Aedat2Writer;
     use crate::events::Polarity;
+    use crate::formats::aedat::Aedat2Writer;
 
     #[test]
     fn an_aedat2_file_streams_from_zero_in_order() {
         let path =
-            std::env::temp_dir().join(format!("fastslow-recorded-{}.aedat", std::process::id()));
+            std::env::temp_dir().join(format!("fastslow-file-source-{}.aedat", std::process::id()));
         let mut w = Aedat2Writer::new(File::create(&path).unwrap(), 1_700_000_000_000).unwrap();
         for (i, t) in [1000u32, 1010, 1005, 3000].into_iter().enumerate() {
             w.write_event(&Event::new(u64::from(t), i as u16, 2, Polarity::On))
                 .unwrap();
         }
         w.finish().unwrap();
-        let mut s = RecordedSource::open(&path).unwrap();
+        let mut s = FileSource::open(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
-        assert_eq!(s.format(), RecordingFormat::Aedat2);
+        assert_eq!(s.format(), Format::Aedat2);
         let status = s.status();
         let mut out = Vec::new();
         assert!(s.produce(11, &mut out));
@@ -327,16 +319,23 @@ mod tests {
 
     #[test]
     fn a_missing_or_foreign_file_is_named() {
-        let e = RecordedSource::open("/nonexistent/x.aedat").unwrap_err();
+        let e = FileSource::open("/nonexistent/x.aedat").unwrap_err();
         assert!(e.to_string().starts_with("/nonexistent/x.aedat: "), "{e}");
         let path =
-            std::env::temp_dir().join(format!("fastslow-recorded-{}.txt", std::process::id()));
+            std::env::temp_dir().join(format!("fastslow-file-source-{}.txt", std::process::id()));
         std::fs::write(&path, b"hello, world").unwrap();
-        let e = RecordedSource::open(&path).unwrap_err();
+        let e = FileSource::open(&path).unwrap_err();
         std::fs::remove_file(&path).unwrap();
+        let msg = e.to_string();
+        assert!(msg.starts_with(&path.display().to_string()), "{e}");
         assert!(
-            e.to_string().starts_with(&path.display().to_string()),
+            msg.ends_with(r##": offset 0: unknown signature ("hello, world"); expected fastslow recording ("FSLOWRAW"), AEDAT 2.0 ("#!AER-DAT2.0") or AEDAT 4.0 ("#!AER-DAT4.0")"##),
             "{e}"
         );
+        // A known format that carries no events is named as what it is.
+        std::fs::write(&path, b"\x93NUMPY\x01\x00").unwrap();
+        let e = FileSource::open(&path).unwrap_err();
+        std::fs::remove_file(&path).unwrap();
+        assert!(e.to_string().contains("offset 0: NumPy .npy ("), "{e}");
     }
 }

@@ -11,7 +11,8 @@
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
-const MAGIC: &[u8; 6] = b"\x93NUMPY";
+/// The signature every `.npy` file starts with.
+pub const MAGIC: &[u8; 6] = b"\x93NUMPY";
 
 /// Largest header dictionary accepted, bytes (1 MiB). NumPy pads the dictionary to 64 bytes and
 /// writes a few dozen; a megabyte leaves room for any real shape while bounding what a corrupt

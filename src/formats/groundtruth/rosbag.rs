@@ -10,7 +10,7 @@ use std::path::Path;
 use super::error::{GroundTruthError, GroundTruthErrorKind, Location, Result};
 
 /// The line that opens every v2.0 bag.
-pub const ROSBAG_SIGNATURE: &[u8] = b"#ROSBAG V2.0\n";
+pub const ROSBAG_SIGNATURE: &[u8] = crate::formats::ROSBAG_SIGNATURE;
 /// Largest record header or data accepted, bytes (1 GiB). Record buffers grow with the bytes
 /// actually read, so a lying length costs at most the file's length; the limit stops a corrupt
 /// length from making a pipe or a huge file look like one record.
@@ -417,7 +417,7 @@ impl<R: Read> BagReader<R> {
 /// The integration tests' bag builder, shared with the unit tests rather than copied.
 #[cfg(test)]
 #[allow(dead_code)]
-#[path = "../../tests/common/rosbag.rs"]
+#[path = "../../../tests/common/rosbag.rs"]
 mod test_bag;
 
 #[cfg(test)]
