@@ -7,7 +7,12 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
+use fastslow::formats::ROSBAG_SIGNATURE;
 use fastslow::formats::npy::write_npy_f64;
+
+#[path = "common/rosbag.rs"]
+#[allow(dead_code)]
+mod rosbag;
 
 const BIN: &str = env!("CARGO_BIN_EXE_fastslow");
 
@@ -322,4 +327,94 @@ fn run_and_eval_numbers_out_of_range_are_refused_before_any_work() {
     let out = run(&["eval", "--quick", "--step-us", "0"], None);
     let line = one_line_error(&out, &["step 0 µs is outside 100..=10000"]);
     assert_eq!(line.matches("outside").count(), 1, "{line}");
+}
+
+/// A ROS1 bag of one chunk compressed with `compression` (`lz4` or `bz2`) that inflates to
+/// `zeros` zero bytes but declares `size`.
+fn bomb_bag(compression: &str, zeros: usize, size: u32) -> Vec<u8> {
+    let block = vec![0u8; 1 << 20];
+    let data = match compression {
+        "lz4" => {
+            let mut e = lz4_flex::frame::FrameEncoder::new(Vec::new());
+            for _ in 0..zeros / block.len() {
+                e.write_all(&block).unwrap();
+            }
+            e.finish().unwrap()
+        }
+        _ => {
+            let mut e = bzip2::write::BzEncoder::new(Vec::new(), bzip2::Compression::fast());
+            for _ in 0..zeros / block.len() {
+                e.write_all(&block).unwrap();
+            }
+            e.finish().unwrap()
+        }
+    };
+    let mut bag = ROSBAG_SIGNATURE.to_vec();
+    bag.extend(rosbag::record(
+        &[
+            rosbag::field("op", &[0x05]),
+            rosbag::field("compression", compression.as_bytes()),
+            rosbag::field("size", &size.to_le_bytes()),
+        ],
+        &data,
+    ));
+    bag
+}
+
+/// `fastslow eval --dataset` on one RfPr iteration whose five ground-truth bags are `bag` (the
+/// bag is read before the events, so the AEDAT files may be empty); returns the run's output.
+/// The dataset lives in a temporary directory removed on return.
+fn eval_dataset_with_bag(bag: &[u8]) -> Output {
+    let root = tempfile::Builder::new()
+        .prefix("fastslow-bag-bomb-")
+        .tempdir()
+        .unwrap();
+    let dir = root.path().join("RfPr").join("1");
+    std::fs::create_dir_all(dir.join("aedats")).unwrap();
+    std::fs::create_dir_all(dir.join("bags")).unwrap();
+    for stem in ["h_ref", "l_ref", "h_qry", "m_qry", "l_qry"] {
+        std::fs::write(dir.join("aedats").join(format!("lr_{stem}.aedat")), b"").unwrap();
+        std::fs::write(dir.join("bags").join(format!("lr_{stem}.bag")), bag).unwrap();
+    }
+    let out = root.path().join("out");
+    let args = [
+        "eval",
+        "--dataset",
+        s(root.path()),
+        "--dataset-experiments",
+        "RfPr",
+    ];
+    run(&[&args[..], &["--out", s(&out)]].concat(), None)
+}
+
+#[test]
+fn bag_chunk_declaring_4_gib_is_refused_by_eval_dataset_before_decompressing() {
+    // 256 MiB of zeros in about 1 MB of LZ4, declaring 0xFFFFFFFF bytes.
+    let out = eval_dataset_with_bag(&bomb_bag("lz4", 256 << 20, u32::MAX));
+    one_line_error(
+        &out,
+        &[
+            ".bag: byte 61: chunk decompression failed: lz4: declared size 4294967295 exceeds \
+             the limit of 67108864 bytes",
+        ],
+    );
+    let out = eval_dataset_with_bag(&bomb_bag("bz2", 16 << 20, u32::MAX));
+    one_line_error(
+        &out,
+        &["bz2: declared size 4294967295 exceeds the limit of 67108864 bytes"],
+    );
+}
+
+#[test]
+fn bag_chunk_inflating_past_its_declared_size_stops_there_in_eval_dataset() {
+    let out = eval_dataset_with_bag(&bomb_bag("lz4", 256 << 20, 1 << 20));
+    one_line_error(
+        &out,
+        &["lz4: 1048577 bytes instead of the declared 1048576"],
+    );
+    let out = eval_dataset_with_bag(&bomb_bag("bz2", 16 << 20, 1 << 20));
+    one_line_error(
+        &out,
+        &["bz2: 1048577 bytes instead of the declared 1048576"],
+    );
 }

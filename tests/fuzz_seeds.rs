@@ -2,8 +2,10 @@
 //! with the crate's own writers (and, for AEDAT 4.0, the header of the real test recording), so
 //! that a short fuzzing run starts past each format's signature and header instead of spending
 //! its time guessing magic bytes. Every seed must be read without error by the reader its target
-//! exercises — a format change that breaks a seed fails here. With `FASTSLOW_FUZZ_SEEDS=DIR` the
-//! seeds are also written to `DIR/<target>/seed` (what `.ci/fuzz` does before fuzzing).
+//! exercises — a format change that breaks a seed fails here. The `formats` target (the one
+//! detector and the reader it picks) starts from the seed of every format with a signature.
+//! With `FASTSLOW_FUZZ_SEEDS=DIR` the seeds are also written to `DIR/<target>/seed-<n>` (what
+//! `.ci/fuzz` does before fuzzing).
 
 mod common;
 
@@ -16,6 +18,7 @@ use fastslow::formats::aedat::{Aedat2Reader, Aedat2Writer, Aedat4Reader};
 use fastslow::formats::groundtruth::{TfFrames, read_csv_from, read_rosbag_poses_from};
 use fastslow::formats::npy::{Dtype, read_npy_from, write_header};
 use fastslow::formats::recording::{RecordingReader, RecordingWriter};
+use fastslow::formats::{Format, detect};
 use fastslow::vpr::database::Database;
 
 /// Bytes of the real AEDAT 4.0 recording kept as its seed: the 3,126-byte IOHeader and the
@@ -88,9 +91,9 @@ fn groundtruth_csv_seed() -> Vec<u8> {
     b"t,x,y\n0.0,0.0,0.0\n0.5,0.4,0.1\n1.0,0.9,0.1\n".to_vec()
 }
 
-/// Every fuzz target's seed.
+/// Every fuzz target's seeds.
 fn seeds() -> Vec<(&'static str, Vec<u8>)> {
-    vec![
+    let mut seeds = vec![
         ("npy", npy_seed()),
         ("database", database_seed()),
         ("decode", raw_seed()),
@@ -99,7 +102,14 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
         ("aedat4", aedat4_seed()),
         ("rosbag", rosbag_seed()),
         ("groundtruth_csv", groundtruth_csv_seed()),
-    ]
+    ];
+    let signed: Vec<Vec<u8>> = seeds
+        .iter()
+        .filter(|(_, bytes)| detect(bytes).is_some())
+        .map(|(_, bytes)| bytes.clone())
+        .collect();
+    seeds.extend(signed.into_iter().map(|bytes| ("formats", bytes)));
+    seeds
 }
 
 #[test]
@@ -142,14 +152,15 @@ fn every_seed_is_a_valid_input_of_its_reader() {
                 assert_eq!(poses.unwrap().0.len(), 3);
             }
             "groundtruth_csv" => assert_eq!(read_csv_from(&bytes[..], "seed").unwrap().len(), 3),
+            "formats" => assert!(detect(&bytes).is_some()),
             other => panic!("no reader for seed {other}"),
         }
     }
     if let Some(dir) = std::env::var_os("FASTSLOW_FUZZ_SEEDS") {
-        for (target, bytes) in seeds() {
+        for (n, (target, bytes)) in seeds().into_iter().enumerate() {
             let d = PathBuf::from(&dir).join(target);
             std::fs::create_dir_all(&d).unwrap();
-            std::fs::write(d.join("seed"), bytes).unwrap();
+            std::fs::write(d.join(format!("seed-{n}")), bytes).unwrap();
         }
     }
 }
@@ -169,5 +180,21 @@ fn there_is_a_seed_for_every_fuzz_target() {
     let mut targets = targets;
     targets.sort_unstable();
     seeded.sort_unstable();
+    seeded.dedup();
     assert_eq!(targets, seeded);
+}
+
+#[test]
+fn the_formats_target_starts_from_every_format_with_a_signature() {
+    let mut found: Vec<Format> = seeds()
+        .iter()
+        .filter(|(t, _)| *t == "formats")
+        .filter_map(|(_, bytes)| detect(bytes))
+        .collect();
+    found.sort_by_key(|f| Format::ALL.iter().position(|g| g == f));
+    let signed: Vec<Format> = Format::ALL
+        .into_iter()
+        .filter(|f| f.signature().is_some())
+        .collect();
+    assert_eq!(found, signed);
 }
