@@ -234,6 +234,14 @@ fn unknown_signature_is_refused_and_raw_needs_its_flag() {
         ],
     );
     assert!(out.stdout.is_empty(), "{err}");
+    // A file of a known format that holds no events is named as what it is.
+    let npy_file = temp("descriptors.npy");
+    write_npy_f64(&npy_file, &[1, 2], &[0.5, 1.5]).unwrap();
+    let out = run(&["decode", s(&npy_file)], None);
+    one_line_error(
+        &out,
+        &["descriptors.npy: offset 0: a NumPy .npy file; expected fastslow recording"],
+    );
     // The same bytes as raw camera data, asked for explicitly.
     let out = run(&["decode", "--format", "raw", s(&f)], None);
     assert!(out.status.success());

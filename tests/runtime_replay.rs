@@ -95,7 +95,7 @@ fn the_real_aedat4_recording_replays_as_fast_as_possible() {
 }
 
 #[test]
-fn an_unreadable_recording_is_a_start_error_naming_the_file() {
+fn an_unreadable_file_is_a_start_error_naming_the_file() {
     let e = Pipeline::builder()
         .replay_file("/nonexistent/rec.aedat")
         .placements(Placements::unpinned())
@@ -103,4 +103,33 @@ fn an_unreadable_recording_is_a_start_error_naming_the_file() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("/nonexistent/rec.aedat"), "{e}");
+}
+
+#[test]
+fn a_file_of_unknown_signature_is_refused_at_start_naming_the_expected_ones() {
+    // The real AEDAT 4.0 test file with its first byte flipped: not replayed as anything.
+    let mut bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/aedat4/davis346.aedat4"
+    ))
+    .unwrap();
+    bytes[0] ^= 0x01;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("flipped.aedat4");
+    std::fs::write(&path, &bytes).unwrap();
+    let e = Pipeline::builder()
+        .replay_file(&path)
+        .placements(Placements::unpinned())
+        .start()
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains(&format!(
+            "{}: offset 0: unknown signature \"\\\"!AER-DAT4.0\"; expected fastslow recording \
+             (\"FSLOWRAW\"), AEDAT 2.0 (\"#!AER-DAT2.0\") or AEDAT 4.0 (\"#!AER-DAT4.0\")",
+            path.display()
+        )),
+        "{e}"
+    );
 }

@@ -113,10 +113,8 @@ fn read_all(path: &PathBuf, format: &str) -> Result<Recording, String> {
         ("auto", Some(f)) => f,
         ("auto", None) => {
             return Err(format!(
-                "{name}: offset 0: {} {}; expected {} (raw camera bytes need format=\"raw\")",
-                formats::detect(&head).map_or("unknown signature", Format::name),
-                formats::preview_head(&head),
-                formats::expected_signatures(&Format::EVENT_STREAMS)
+                "{name}: {} (raw camera bytes need format=\"raw\")",
+                formats::refusal(&head, &Format::EVENT_STREAMS)
             ));
         }
         ("raw", _) => "raw",

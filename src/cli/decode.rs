@@ -233,11 +233,9 @@ fn choose_format(arg: FormatArg, head: &[u8], name: &str) -> Result<Format> {
         FormatArg::Aedat4 => Format::Aedat4,
         FormatArg::Auto => match formats::detect(head) {
             Some(f) if f.is_event_stream() => f,
-            other => bail!(
-                "{name}: offset 0: {} {}; expected {}; raw camera bytes need --format raw",
-                other.map_or("unknown signature", Format::name),
-                formats::preview_head(head),
-                formats::expected_signatures(&Format::EVENT_STREAMS)
+            _ => bail!(
+                "{name}: {}; raw camera bytes need --format raw",
+                formats::refusal(head, &Format::EVENT_STREAMS)
             ),
         },
     })
@@ -561,7 +559,8 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.starts_with("x.npy: offset 0: NumPy .npy ") && e.contains("#!AER-DAT2.0"),
+            e.starts_with("x.npy: offset 0: a NumPy .npy file; expected ")
+                && e.contains("#!AER-DAT2.0"),
             "{e}"
         );
         assert_eq!(

@@ -183,6 +183,20 @@ pub fn preview_head(head: &[u8]) -> String {
     format!("{:?}", String::from_utf8_lossy(&head[..head.len().min(12)]))
 }
 
+/// Why a reader that takes only `accepted` refuses a file whose first bytes are `head`, as
+/// one line: `offset 0: unknown signature "…"; expected …`, or, for a file of another known
+/// format, `offset 0: a NumPy .npy file; expected …`.
+pub fn refusal(head: &[u8], accepted: &[Format]) -> String {
+    let what = match detect(head) {
+        Some(f) => format!("a {} file", f.name()),
+        None => format!("unknown signature {}", preview_head(head)),
+    };
+    format!(
+        "offset 0: {what}; expected {}",
+        expected_signatures(accepted)
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -244,6 +258,19 @@ mod tests {
             r#"NumPy .npy ("\x93NUMPY")"#
         );
         assert_eq!(expected_signatures(&[Format::Raw]), "");
+    }
+
+    #[test]
+    fn refusal_names_the_signature_found_and_those_expected() {
+        let accepted = [Format::Aedat2, Format::Aedat4];
+        assert_eq!(
+            refusal(b"$!AER-DAT4.0\r\n", &accepted),
+            r##"offset 0: unknown signature "$!AER-DAT4.0"; expected AEDAT 2.0 ("#!AER-DAT2.0") or AEDAT 4.0 ("#!AER-DAT4.0")"##
+        );
+        assert_eq!(
+            refusal(b"FSVPRDB\0\x01\0\0\0", &accepted),
+            r##"offset 0: a reference database file; expected AEDAT 2.0 ("#!AER-DAT2.0") or AEDAT 4.0 ("#!AER-DAT4.0")"##
+        );
     }
 
     #[test]

@@ -136,14 +136,9 @@ pub fn detect_event_file(path: &Path) -> Result<Format, FileSourceError> {
     let head = formats::read_head(&mut file).map_err(|e| FileSourceError::new(path, e))?;
     match formats::detect(&head) {
         Some(f @ (Format::Recording | Format::Aedat2 | Format::Aedat4)) => Ok(f),
-        other => Err(FileSourceError::new(
+        _ => Err(FileSourceError::new(
             path,
-            format!(
-                "offset 0: {} ({}); expected {}",
-                other.map_or("unknown signature", Format::name),
-                formats::preview_head(&head),
-                formats::expected_signatures(&[Format::Recording, Format::Aedat2, Format::Aedat4])
-            ),
+            formats::refusal(&head, &[Format::Recording, Format::Aedat2, Format::Aedat4]),
         )),
     }
 }
@@ -329,13 +324,17 @@ mod tests {
         let msg = e.to_string();
         assert!(msg.starts_with(&path.display().to_string()), "{e}");
         assert!(
-            msg.ends_with(r##": offset 0: unknown signature ("hello, world"); expected fastslow recording ("FSLOWRAW"), AEDAT 2.0 ("#!AER-DAT2.0") or AEDAT 4.0 ("#!AER-DAT4.0")"##),
+            msg.ends_with(r##": offset 0: unknown signature "hello, world"; expected fastslow recording ("FSLOWRAW"), AEDAT 2.0 ("#!AER-DAT2.0") or AEDAT 4.0 ("#!AER-DAT4.0")"##),
             "{e}"
         );
         // A known format that carries no events is named as what it is.
         std::fs::write(&path, b"\x93NUMPY\x01\x00").unwrap();
         let e = FileSource::open(&path).unwrap_err();
         std::fs::remove_file(&path).unwrap();
-        assert!(e.to_string().contains("offset 0: NumPy .npy ("), "{e}");
+        assert!(
+            e.to_string()
+                .contains("offset 0: a NumPy .npy file; expected "),
+            "{e}"
+        );
     }
 }
