@@ -29,7 +29,7 @@
 
 /**
  * Pacing of an emulated camera: camera time advances as fast as the pipeline takes events,
- * nothing is dropped (tests, map building from a recording, a simulator slower than real time).
+ * nothing is dropped (tests, map building from a file, a simulator slower than real time).
  */
 #define FS_PACING_AS_FAST_AS_POSSIBLE 1
 
@@ -108,7 +108,7 @@ typedef enum FsStatus {
    */
   FS_NONE = 1,
   /**
-   * The pipeline has stopped (a stage failed, the recording ended, or it was stopped) and
+   * The pipeline has stopped (a stage failed, the replayed file ended, or it was stopped) and
    * nothing is left in the queue.
    */
   FS_STOPPED = 2,
@@ -563,10 +563,10 @@ enum FsStatus fs_config_source_simulator(struct FsConfig *config,
                                          uint32_t pacing_mode);
 
 /**
- * Source: a recording (jAER AEDAT 2.0, DV AEDAT 4.0 or a raw `fastslow record` file, detected
- * from its first bytes) streamed once through the emulated camera with `pacing`. When it has
- * all been played the pipeline stops (polls then return `FS_STOPPED`). The file must exist now;
- * its format is checked by [`fs_pipeline_start`].
+ * Source: an event file (jAER AEDAT 2.0, DV AEDAT 4.0 or a fastslow recording from `fastslow
+ * record`, detected by signature; anything else is refused) streamed once through the emulated
+ * camera with `pacing`. When it has all been played the pipeline stops (polls then return
+ * `FS_STOPPED`). The file must exist now; its format is checked by [`fs_pipeline_start`].
  *
  * Returns `FS_OK`, `FS_ERR_NULL`, `FS_ERR_INVALID_ARGUMENT` (pacing, path not UTF-8) or
  * `FS_ERR_IO` (no such file).
@@ -574,9 +574,9 @@ enum FsStatus fs_config_source_simulator(struct FsConfig *config,
  * # Safety
  * `config` is null or a live handle; `path` is null or a NUL-terminated string.
  */
-enum FsStatus fs_config_source_recording(struct FsConfig *config,
-                                         const char *path,
-                                         uint32_t pacing_mode);
+enum FsStatus fs_config_source_file(struct FsConfig *config,
+                                    const char *path,
+                                    uint32_t pacing_mode);
 
 /**
  * The bias controller by preset name, as the command line's `--controller`: `fast-slow` (the
@@ -735,7 +735,7 @@ const char *fs_version(void);
  *
  * Ownership: the caller owns `*out` and frees it with [`fs_pipeline_free`]. Returns `FS_OK`,
  * `FS_ERR_NULL`, `FS_ERR_STATE` (no source), `FS_ERR_INVALID_ARGUMENT` (simulator options),
- * `FS_ERR_IO` (recording unreadable or of an unknown format), `FS_ERR_CAMERA` (no camera
+ * `FS_ERR_IO` (event file unreadable or of an unknown format), `FS_ERR_CAMERA` (no camera
  * matched, or it refused a request), `FS_ERR_CONTROLLER` or `FS_ERR_PIPELINE`. Blocks until
  * the threads run (up to a few seconds for a camera; building a simulated corridor takes about
  * a second). Thread safety: any thread.
@@ -816,7 +816,7 @@ enum FsStatus fs_pipeline_stats(const struct FsPipeline *pipeline, struct FsStat
 
 /**
  * Whether the pipeline runs: `FS_OK` while it does; `FS_STOPPED` once a stage failed, it was
- * stopped, or (for a recording) the whole file has been handed to the camera — results of
+ * stopped, or (for an event file) the whole file has been handed to the camera — results of
  * the last frames may still arrive through the polls until they return `FS_NONE`.
  * `FS_ERR_NULL` for a null handle.
  *

@@ -121,7 +121,7 @@ fn null_pointers_are_refused_with_the_argument_named() {
             "database",
         );
         assert_err(
-            fs_config_source_recording(config, null(), 0),
+            fs_config_source_file(config, null(), 0),
             FsStatus::FsErrNull,
             "path",
         );
@@ -300,12 +300,12 @@ fn bad_names_constants_and_paths_are_refused_with_one_line_messages() {
             "garbage.bin",
         );
         assert_err(
-            fs_config_source_recording(config, missing.as_ptr(), FS_PACING_REAL_TIME),
+            fs_config_source_file(config, missing.as_ptr(), FS_PACING_REAL_TIME),
             FsStatus::FsErrIo,
             "no-such-map.fsdb",
         );
         assert_eq!(
-            fs_config_source_recording(config, garbage.as_ptr(), FS_PACING_REAL_TIME),
+            fs_config_source_file(config, garbage.as_ptr(), FS_PACING_REAL_TIME),
             FsStatus::FsOk
         );
         assert_err(
@@ -559,7 +559,7 @@ fn a_recording_replays_through_the_c_api_and_the_state_says_when_it_is_played() 
     // SAFETY: live handle, NUL-terminated path.
     unsafe {
         assert_eq!(
-            fs_config_source_recording(config, c_path.as_ptr(), FS_PACING_AS_FAST_AS_POSSIBLE),
+            fs_config_source_file(config, c_path.as_ptr(), FS_PACING_AS_FAST_AS_POSSIBLE),
             FsStatus::FsOk
         );
         assert_eq!(fs_config_set_unpinned(config, true), FsStatus::FsOk);

@@ -28,8 +28,8 @@ __all__ = [
     "FRAME_WINDOW_US",
     "KERNEL",
     "FastslowError",
-    "Recording",
-    "read_recording",
+    "EventFile",
+    "read_event_file",
     "read_events",
     "write_aedat2",
     "as_events",
@@ -102,8 +102,8 @@ def _event_bytes(events: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class Recording:
-    """A recording read into memory."""
+class EventFile:
+    """An event file read into memory."""
 
     #: Events (:data:`EVENT_DTYPE`), timestamps as ``fastslow decode`` prints them.
     events: np.ndarray
@@ -113,18 +113,18 @@ class Recording:
     bias_writes: List[Tuple[int, str, int]] = field(default_factory=list)
 
 
-def read_recording(path: PathLike, format: str = "auto") -> Recording:
-    """Reads a recording file: a fastslow raw recording (``fastslow record``), jAER AEDAT 2.0
+def read_event_file(path: PathLike, format: str = "auto") -> EventFile:
+    """Reads an event file: a fastslow raw recording (``fastslow record``), jAER AEDAT 2.0
     or DV AEDAT 4.0, detected from its first bytes (``format="auto"``; an unknown signature is
     an error), or raw bulk-endpoint bytes with ``format="raw"``. The events and their
     timestamps equal what ``fastslow decode FILE`` prints."""
-    r = _fastslow.read_recording(os.fspath(path), format)
-    return Recording(_events_view(r["events"]), r["format"], list(r["bias_writes"]))
+    r = _fastslow.read_event_file(os.fspath(path), format)
+    return EventFile(_events_view(r["events"]), r["format"], list(r["bias_writes"]))
 
 
 def read_events(path: PathLike, format: str = "auto") -> np.ndarray:
-    """The events of a recording file (see :func:`read_recording`)."""
-    return read_recording(path, format).events
+    """The events of an event file (see :func:`read_event_file`)."""
+    return read_event_file(path, format).events
 
 
 def write_aedat2(path: PathLike, events: np.ndarray, creation_time_ms: int = 0) -> int:
@@ -326,7 +326,7 @@ def control(
     )
 
 
-#: The real-time pipeline on the emulated camera or a recording (see its docstring).
+#: The real-time pipeline on the emulated camera or a replayed event file (see its docstring).
 Pipeline = _fastslow.Pipeline
 
 __version__ = "0.1.0"

@@ -18,7 +18,7 @@ DESCRIPTOR_LEN: int
 FRAME_WINDOW_US: int
 KERNEL: str
 
-def read_recording(path: str, format: str = "auto") -> Dict[str, Any]:
+def read_event_file(path: str, format: str = "auto") -> Dict[str, Any]:
     """{"events": uint8 event bytes, "format": str, "bias_writes": [(t_us, name, word)]}."""
 
 def write_aedat2(
@@ -118,7 +118,7 @@ class Match:
         """Query mode: their mean absolute differences, same order."""
 
 class Pipeline:
-    """The real-time pipeline on the emulated camera or a recording; iterate for matches."""
+    """The real-time pipeline on the emulated camera or a replayed event file; iterate for matches."""
 
     def __init__(
         self,
@@ -133,7 +133,7 @@ class Pipeline:
         brightness: str = "high",
         seed: int = 1,
         world_seed: int = 1,
-        recording: Optional[str] = None,
+        file: Optional[str] = None,
         synthetic_rate_hz: int = 1000000,
         iter_timeout: float = 10.0,
     ) -> None: ...

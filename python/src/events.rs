@@ -5,9 +5,9 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read};
 use std::path::PathBuf;
 
-use fastslow::formats::aedat::{Aedat2Options, Aedat2Reader, Aedat2Writer, Aedat4Reader};
 use fastslow::davis346::wire::{Decoder, DecoderConfig, Sideband};
 use fastslow::events::{Event, Polarity};
+use fastslow::formats::aedat::{Aedat2Options, Aedat2Reader, Aedat2Writer, Aedat4Reader};
 use fastslow::formats::recording::{RecordRef, RecordingReader};
 use fastslow::formats::{self, Format};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
@@ -88,8 +88,9 @@ pub fn for_each_chunk(
 /// A bias write of a fastslow recording: camera time µs, bias name, 16-bit word.
 type BiasWrite = (u64, String, u16);
 
-/// What a recording held: events, the format read, and bias writes (fastslow recordings only).
-struct Recording {
+/// What an event file held: events, the format read, and bias writes (fastslow recordings
+/// only).
+struct EventFile {
     events: Vec<Event>,
     format: &'static str,
     bias_writes: Vec<BiasWrite>,
@@ -98,7 +99,7 @@ struct Recording {
 /// Raw bulk bytes are cut into transfers of this size, as `fastslow decode` does by default.
 const RAW_TRANSFER_BYTES: usize = 8192;
 
-fn read_all(path: &PathBuf, format: &str) -> Result<Recording, String> {
+fn read_all(path: &PathBuf, format: &str) -> Result<EventFile, String> {
     let name = path.display().to_string();
     let file = File::open(path).map_err(|e| format!("{name}: cannot open: {e}"))?;
     let mut input = BufReader::with_capacity(1 << 20, file);
@@ -203,17 +204,17 @@ fn read_all(path: &PathBuf, format: &str) -> Result<Recording, String> {
             }
         }
     }
-    Ok(Recording {
+    Ok(EventFile {
         events,
         format,
         bias_writes,
     })
 }
 
-/// Reads a recording; returns (event bytes, format, bias writes). Releases the GIL.
+/// Reads an event file; returns (event bytes, format, bias writes). Releases the GIL.
 #[pyfunction]
 #[pyo3(signature = (path, format = "auto"))]
-pub fn read_recording<'py>(
+pub fn read_event_file<'py>(
     py: Python<'py>,
     path: PathBuf,
     format: &str,

@@ -37,7 +37,7 @@ fn _fastslow(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DESCRIPTOR_LEN", fastslow::vpr::SEED_DESCRIPTOR_LEN)?;
     m.add("FRAME_WINDOW_US", fastslow::vpr::frames::DEFAULT_WINDOW_US)?;
     m.add("KERNEL", fastslow::simd::Isa::detect().name())?;
-    m.add_function(wrap_pyfunction!(events::read_recording, m)?)?;
+    m.add_function(wrap_pyfunction!(events::read_event_file, m)?)?;
     m.add_function(wrap_pyfunction!(events::write_aedat2, m)?)?;
     m.add_function(wrap_pyfunction!(vpr::descriptors, m)?)?;
     m.add_function(wrap_pyfunction!(vpr::distances, m)?)?;

@@ -1,5 +1,5 @@
 //! The live pipeline (ingest, bias controller, matcher on their own threads) on the emulated
-//! camera fed by the simulator or a synthetic bar, or on a recording; match results and
+//! camera fed by the simulator or a synthetic bar, or on a replayed event file; match results and
 //! controller updates are drained from Python.
 
 use std::sync::Mutex;
@@ -81,12 +81,12 @@ fn parse_mode(mode: &str) -> PyResult<MatcherMode> {
 
 /// The real-time pipeline: USB ingest, the bias controller and the place matcher on their own
 /// threads, on the emulated DAVIS346 (`source="simulator"` or `"synthetic"`) or replaying a
-/// recording (`source="recording", recording=PATH`).
+/// file (`source="file", file=PATH`: AEDAT 2.0, AEDAT 4.0 or a fastslow recording).
 ///
 /// Iterating it yields `Match` results as frames close (66 ms of camera time each): in
 /// `mode="build"` every accepted frame is stored as a reference (`stored_as`); after
 /// `set_mode("query")` each is matched against them (`references`, `distances`). Iteration
-/// ends when the pipeline stops, when a replayed recording has been matched to its end, or
+/// ends when the pipeline stops, when a replayed file has been matched to its end, or
 /// when nothing arrives for `iter_timeout` s. Use it as a context
 /// manager or call `shutdown()`. Threads run unpinned at normal priority unless `pinned=True`
 /// (core placement and SCHED_FIFO where permitted); the emulated camera runs as fast as the
@@ -94,7 +94,7 @@ fn parse_mode(mode: &str) -> PyResult<MatcherMode> {
 ///
 /// Keywords: `controller` (a preset as for `control`), `mode` ("build" or "query"), `top_k`
 /// (matches per query, 1..=8), `max_references` (room reserved for references), `realtime`,
-/// `pinned`, `brightness`, `seed`, `world_seed` (the simulator's), `recording` (a path),
+/// `pinned`, `brightness`, `seed`, `world_seed` (the simulator's), `file` (a path),
 /// `synthetic_rate_hz` (events/s of the synthetic bar), `iter_timeout` (s).
 #[pyclass(module = "fastslow._fastslow")]
 pub struct Pipeline {
@@ -142,11 +142,11 @@ fn update_dict<'py>(py: Python<'py>, u: &ControlUpdate) -> PyResult<Bound<'py, P
 impl Pipeline {
     /// Starts the pipeline. `source`: "simulator" (the simulator behind the emulated camera,
     /// with the `simulate` keywords), "synthetic" (a moving bar at `synthetic_rate_hz`), or
-    /// "recording" (the file `recording`, replayed as fast as the pipeline takes it).
+    /// "file" (the event file `file`, replayed as fast as the pipeline takes it).
     #[new]
     #[pyo3(signature = (source = "simulator", *, controller = "fast-slow", mode = "build", top_k = 1,
                         max_references = 4000, realtime = false, pinned = false,
-                        brightness = "high", seed = 1, world_seed = 1, recording = None,
+                        brightness = "high", seed = 1, world_seed = 1, file = None,
                         synthetic_rate_hz = 1_000_000, iter_timeout = 10.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -161,7 +161,7 @@ impl Pipeline {
         brightness: &str,
         seed: u64,
         world_seed: u64,
-        recording: Option<std::path::PathBuf>,
+        file: Option<std::path::PathBuf>,
         synthetic_rate_hz: u64,
         iter_timeout: f64,
     ) -> PyResult<Self> {
@@ -185,7 +185,7 @@ impl Pipeline {
             },
             ..EmulatorConfig::default()
         };
-        builder = match (source, recording) {
+        builder = match (source, file) {
             ("simulator", None) => {
                 let sim_cfg = sim_config(brightness, "jaer", world_seed, seed, 1.0, false, 100.0)?;
                 let sim = py.detach(|| Sim::new(sim_cfg)).map_err(err)?;
@@ -199,7 +199,7 @@ impl Pipeline {
                 });
                 builder.emulated(config, Box::new(camera))
             }
-            ("recording", Some(path)) => builder.replay_file_paced(
+            ("file", Some(path)) => builder.replay_file_paced(
                 path,
                 if realtime {
                     Pacing::RealTime
@@ -207,15 +207,15 @@ impl Pipeline {
                     Pacing::AsFastAsPossible
                 },
             ),
-            ("recording", None) => return Err(err("source \"recording\" needs recording=PATH")),
+            ("file", None) => return Err(err("source \"file\" needs file=PATH")),
             (s @ ("simulator" | "synthetic"), Some(_)) => {
                 return Err(err(format!(
-                    "recording=PATH goes with source=\"recording\", not {s:?}"
+                    "file=PATH goes with source=\"file\", not {s:?}"
                 )));
             }
             (other, _) => {
                 return Err(err(format!(
-                    "source {other:?} is not one of simulator, synthetic, recording"
+                    "source {other:?} is not one of simulator, synthetic, file"
                 )));
             }
         };
@@ -237,7 +237,7 @@ impl Pipeline {
     }
 
     /// The next match; iteration ends when the pipeline has stopped (an error), when a
-    /// replayed recording has been read to its end and no frame closed for 1 s since, or when
+    /// replayed file has been read to its end and no frame closed for 1 s since, or when
     /// nothing came for `iter_timeout` s.
     fn __next__(&self, py: Python<'_>) -> PyResult<Match> {
         let timeout = duration(self.iter_timeout)?;
@@ -300,7 +300,7 @@ impl Pipeline {
         })?
     }
 
-    /// True once the pipeline has stopped by itself (end of a recording, an error).
+    /// True once the pipeline has stopped by itself (end of a replayed file, an error).
     #[getter]
     fn is_stopped(&self) -> PyResult<bool> {
         self.with(|p| p.is_stopped())

@@ -40,7 +40,7 @@ def test_simulator_pipeline_builds_references_then_matches_against_them():
         p.stats()
 
 
-def test_recording_pipeline_stores_the_frames_the_occupancy_rule_keeps(tmp_path):
+def test_file_pipeline_stores_the_frames_the_occupancy_rule_keeps(tmp_path):
     """A replayed AEDAT 2.0 file ends the iteration when it has been matched; every frame with
     more than 1 % of the pixels active in both polarities becomes a reference, in order."""
     ev = fastslow.simulate(1.5, brightness="high", seed=2)
@@ -50,7 +50,7 @@ def test_recording_pipeline_stores_the_frames_the_occupancy_rule_keeps(tmp_path)
     nnz = (frames[..., [0, 2]] > 0).reshape(len(frames), -1, 2).sum(axis=1) / (260 * 346)
     kept = start_us[(nnz > 0.01).all(axis=1)] - ev["t_us"][0]
     assert len(kept) >= 10
-    p = fastslow.Pipeline("recording", recording=str(path), mode="build", iter_timeout=60)
+    p = fastslow.Pipeline("file", file=str(path), mode="build", iter_timeout=60)
     matches = list(p)
     stats = p.shutdown()
     assert stats["events"] == len(ev)
@@ -63,8 +63,8 @@ def test_recording_pipeline_stores_the_frames_the_occupancy_rule_keeps(tmp_path)
 def test_pipeline_refuses_bad_settings_with_one_line_errors():
     with pytest.raises(fastslow.FastslowError, match="source \"webcam\""):
         fastslow.Pipeline("webcam")
-    with pytest.raises(fastslow.FastslowError, match="needs recording=PATH"):
-        fastslow.Pipeline("recording")
+    with pytest.raises(fastslow.FastslowError, match="needs file=PATH"):
+        fastslow.Pipeline("file")
     with pytest.raises(fastslow.FastslowError, match="mode \"map\""):
         fastslow.Pipeline("synthetic", mode="map")
     with pytest.raises(fastslow.FastslowError, match="timeout"):

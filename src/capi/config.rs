@@ -17,7 +17,7 @@ use super::error::{CapiError, FsStatus, arg_mut, arg_ref, arg_str, guard, write_
 /// the device drop events, as a real camera would).
 pub const FS_PACING_REAL_TIME: u32 = 0;
 /// Pacing of an emulated camera: camera time advances as fast as the pipeline takes events,
-/// nothing is dropped (tests, map building from a recording, a simulator slower than real time).
+/// nothing is dropped (tests, map building from a file, a simulator slower than real time).
 pub const FS_PACING_AS_FAST_AS_POSSIBLE: u32 = 1;
 /// Matcher mode: store each frame's descriptor as a new reference (a mapping traversal).
 pub const FS_MODE_BUILD: u32 = 0;
@@ -69,7 +69,7 @@ pub(crate) enum SourceDesc {
     Camera(CameraFilter),
     Synthetic { rate_hz: u64, pacing: Pacing },
     Simulator(FsSimOptions, Pacing),
-    Recording(PathBuf, Pacing),
+    File(PathBuf, Pacing),
 }
 
 /// Opaque: how to build a pipeline. Created by [`fs_config_new`], freed by [`fs_config_free`];
@@ -276,10 +276,10 @@ pub unsafe extern "C" fn fs_config_source_simulator(
     })
 }
 
-/// Source: a recording (jAER AEDAT 2.0, DV AEDAT 4.0 or a raw `fastslow record` file, detected
-/// from its first bytes) streamed once through the emulated camera with `pacing`. When it has
-/// all been played the pipeline stops (polls then return `FS_STOPPED`). The file must exist now;
-/// its format is checked by [`fs_pipeline_start`].
+/// Source: an event file (jAER AEDAT 2.0, DV AEDAT 4.0 or a fastslow recording from `fastslow
+/// record`, detected by signature; anything else is refused) streamed once through the emulated
+/// camera with `pacing`. When it has all been played the pipeline stops (polls then return
+/// `FS_STOPPED`). The file must exist now; its format is checked by [`fs_pipeline_start`].
 ///
 /// Returns `FS_OK`, `FS_ERR_NULL`, `FS_ERR_INVALID_ARGUMENT` (pacing, path not UTF-8) or
 /// `FS_ERR_IO` (no such file).
@@ -287,7 +287,7 @@ pub unsafe extern "C" fn fs_config_source_simulator(
 /// # Safety
 /// `config` is null or a live handle; `path` is null or a NUL-terminated string.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn fs_config_source_recording(
+pub unsafe extern "C" fn fs_config_source_file(
     config: *mut FsConfig,
     path: *const c_char,
     pacing_mode: u32,
@@ -301,10 +301,10 @@ pub unsafe extern "C" fn fs_config_source_recording(
         if let Err(e) = std::fs::metadata(&path) {
             return Err(CapiError::new(
                 FsStatus::FsErrIo,
-                format!("recording {}: {e}", path.display()),
+                format!("replay file {}: {e}", path.display()),
             ));
         }
-        config.source = Some(SourceDesc::Recording(path, pacing));
+        config.source = Some(SourceDesc::File(path, pacing));
         Ok(FsStatus::FsOk)
     })
 }

@@ -16,7 +16,7 @@ pub enum FsStatus {
     FsOk = 0,
     /// Nothing to return: no result was waiting (poll) or none came in time (wait).
     FsNone = 1,
-    /// The pipeline has stopped (a stage failed, the recording ended, or it was stopped) and
+    /// The pipeline has stopped (a stage failed, the replayed file ended, or it was stopped) and
     /// nothing is left in the queue.
     FsStopped = 2,
     /// A required pointer argument was null.

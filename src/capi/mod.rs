@@ -8,8 +8,8 @@
 //! The handles, all created by this library and freed by it:
 //!
 //! - [`FsConfig`] ([`fs_config_new`] … [`fs_config_free`]): the event source (a DAVIS346 on USB
-//!   chosen by serial, the emulated camera fed by the simulator or a synthetic pattern, or a
-//!   recording), the controller, the matcher settings and the reference database;
+//!   chosen by serial, the emulated camera fed by the simulator or a synthetic pattern, or an
+//!   event file replayed), the controller, the matcher settings and the reference database;
 //! - [`FsPipeline`] ([`fs_pipeline_start`] … [`fs_pipeline_free`]): the running pipeline,
 //!   polled for [`FsMatchResult`]s and [`FsControlUpdate`]s into caller-owned structs, read for
 //!   [`FsStats`], steered (controller swap, build/query mode), stopped;
@@ -35,7 +35,7 @@ pub use config::{
     FS_SIM_BRIGHTNESS_HIGH, FS_SIM_BRIGHTNESS_LOW, FS_SIM_BRIGHTNESS_MEDIUM, FsConfig,
     FsMatcherOptions, FsSimOptions, fs_config_free, fs_config_new, fs_config_set_controller,
     fs_config_set_database, fs_config_set_matcher, fs_config_set_unpinned, fs_config_source_camera,
-    fs_config_source_recording, fs_config_source_simulator, fs_config_source_synthetic,
+    fs_config_source_file, fs_config_source_simulator, fs_config_source_synthetic,
     fs_matcher_options_default, fs_sim_options_default,
 };
 pub use database::{

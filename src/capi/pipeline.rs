@@ -304,7 +304,7 @@ fn builder_for(config: &FsConfig) -> Result<crate::PipelineBuilder, CapiError> {
     }
     let source = config.source.as_ref().ok_or_else(|| {
         CapiError::state(
-            "no event source: call fs_config_source_camera, _synthetic, _simulator or _recording",
+            "no event source: call fs_config_source_camera, _synthetic, _simulator or _file",
         )
     })?;
     Ok(match source {
@@ -327,7 +327,7 @@ fn builder_for(config: &FsConfig) -> Result<crate::PipelineBuilder, CapiError> {
             };
             b.emulated(emulator, simulator(options)?)
         }
-        SourceDesc::Recording(path, pacing) => b.replay_file_paced(path, *pacing),
+        SourceDesc::File(path, pacing) => b.replay_file_paced(path, *pacing),
     })
 }
 
@@ -370,7 +370,7 @@ fn simulator(
 ///
 /// Ownership: the caller owns `*out` and frees it with [`fs_pipeline_free`]. Returns `FS_OK`,
 /// `FS_ERR_NULL`, `FS_ERR_STATE` (no source), `FS_ERR_INVALID_ARGUMENT` (simulator options),
-/// `FS_ERR_IO` (recording unreadable or of an unknown format), `FS_ERR_CAMERA` (no camera
+/// `FS_ERR_IO` (event file unreadable or of an unknown format), `FS_ERR_CAMERA` (no camera
 /// matched, or it refused a request), `FS_ERR_CONTROLLER` or `FS_ERR_PIPELINE`. Blocks until
 /// the threads run (up to a few seconds for a camera; building a simulated corridor takes about
 /// a second). Thread safety: any thread.
@@ -551,7 +551,7 @@ pub unsafe extern "C" fn fs_pipeline_stats(
 }
 
 /// Whether the pipeline runs: `FS_OK` while it does; `FS_STOPPED` once a stage failed, it was
-/// stopped, or (for a recording) the whole file has been handed to the camera — results of
+/// stopped, or (for an event file) the whole file has been handed to the camera — results of
 /// the last frames may still arrive through the polls until they return `FS_NONE`.
 /// `FS_ERR_NULL` for a null handle.
 ///

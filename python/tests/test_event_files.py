@@ -21,9 +21,9 @@ def _as_table(ev):
     return np.stack([ev["t_us"].astype(np.int64), ev["x"], ev["y"], ev["polarity"]], axis=1)
 
 
-def test_aedat4_recording_equals_decode_and_its_published_statistics(cli, data):
+def test_aedat4_file_equals_decode_and_its_published_statistics(cli, data):
     path = data / "aedat4" / "davis346.aedat4"
-    rec = fastslow.read_recording(path)
+    rec = fastslow.read_event_file(path)
     ev = rec.events
     assert rec.format == "aedat4" and ev.dtype == fastslow.EVENT_DTYPE
     want = json.loads((data / "aedat4" / "expected.json").read_text())
@@ -43,7 +43,7 @@ def test_aedat2_written_and_read_back_equals_decode(cli, tmp_path):
     path = tmp_path / "sim.aedat"
     skipped = fastslow.write_aedat2(path, np.concatenate([ev, extra]))
     assert skipped == 1
-    back = fastslow.read_recording(path)
+    back = fastslow.read_event_file(path)
     assert back.format == "aedat2"
     assert np.array_equal(_as_table(back.events), _as_table(ev))
     assert np.array_equal(_as_table(back.events), _decode_csv(cli, path))
@@ -52,7 +52,7 @@ def test_aedat2_written_and_read_back_equals_decode(cli, tmp_path):
 def test_fastslow_recording_events_and_bias_writes_equal_decode(cli, tmp_path):
     path = tmp_path / "emu.fsrec"
     cli("record", "--out", path, "--seconds", "0.3", "--emulated")
-    rec = fastslow.read_recording(path)
+    rec = fastslow.read_event_file(path)
     assert rec.format == "fastslow" and len(rec.events) > 0
     bias_csv = tmp_path / "bias.csv"
     table = _decode_csv(cli, path, "--bias-out", bias_csv)
@@ -71,6 +71,6 @@ def test_raw_bytes_need_the_raw_format_and_unknown_signatures_are_named(cli, tmp
         fastslow.read_events(junk, format="mp4")
     with pytest.raises(fastslow.FastslowError, match="cannot open"):
         fastslow.read_events(tmp_path / "missing.aedat4")
-    raw = fastslow.read_recording(junk, format="raw")
+    raw = fastslow.read_event_file(junk, format="raw")
     assert raw.format == "raw"
     assert np.array_equal(_as_table(raw.events), _decode_csv(cli, junk, "--format", "raw"))
