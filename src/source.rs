@@ -1,5 +1,5 @@
 //! Where events come from when no camera is attached: the seam between producers of events
-//! (the bias-aware simulator, a replayed recording, a synthetic pattern) and whatever carries them
+//! (the bias-aware simulator, a replayed file, a synthetic pattern) and whatever carries them
 //! (the emulated DAVIS346's bulk endpoint, or an offline evaluation loop).
 
 use crate::davis346::bias::BiasAddress;
@@ -17,7 +17,7 @@ use crate::events::Event;
 ///   give the same events.
 pub trait EventSource: Send {
     /// Appends the events of `[last until_us, until_us)` to `out`. Returns `false` once the source
-    /// is exhausted (a recording that ended); a simulator never is.
+    /// is exhausted (a replayed file that ended); a simulator never is.
     fn produce(&mut self, until_us: u64, out: &mut Vec<Event>) -> bool;
 
     /// A bias write has landed on the device at camera time `t_us` (µs).

@@ -1,4 +1,4 @@
-//! `fastslow eval --dataset`: the paper's evaluation on small recordings generated in the
+//! `fastslow eval --dataset`: the paper's evaluation on small traversals generated in the
 //! QCR-Fast-and-Slow layout (`<exp>/<iter>/aedats/*.aedat`, `<exp>/<iter>/bags/*.bag`).
 //!
 //! The synthetic camera looks at a textured wall while the robot drives along it: the events of
@@ -346,7 +346,7 @@ fn a_missing_bag_is_named() {
 }
 
 #[test]
-fn a_malformed_recording_names_the_file() {
+fn a_malformed_aedat_file_of_a_traversal_is_named() {
     let root_guard = temp_dir("malformed");
     let root = root_guard.path();
     let dir = root.join("n2").join("1");

@@ -336,7 +336,7 @@ impl RateWindow {
 
     /// Closes the open window if camera time `watermark_us` has reached its end. Only for a
     /// caller that knows every event before `watermark_us` has been pushed (a simulator, or a
-    /// recording read to its end), never for a live camera, whose late events it would
+    /// replayed file read to its end), never for a live camera, whose late events it would
     /// misfile. The report is the one the next event would have closed ([`WindowClose::Camera`],
     /// span τ). `None` when no window is open or it ends after the watermark.
     pub fn close_through(&mut self, watermark_us: u64, host_now_us: u64) -> Option<WindowReport> {
@@ -361,7 +361,7 @@ impl RateWindow {
         Some(report)
     }
 
-    /// Closes the open window now with the camera span seen so far (end of a recording).
+    /// Closes the open window now with the camera span seen so far (end of a replayed file).
     /// Returns `None` when nothing was seen in it.
     pub fn flush(&mut self) -> Option<WindowReport> {
         let start = self.start_us?;

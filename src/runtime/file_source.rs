@@ -217,7 +217,7 @@ impl FileSource {
         self.status.clone()
     }
 
-    /// Bias writes the replay was told about (a recording cannot react to them).
+    /// Bias writes the replay was told about (a file cannot react to them).
     pub fn bias_writes(&self) -> u64 {
         self.bias_writes
     }

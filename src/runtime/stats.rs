@@ -66,7 +66,7 @@ pub enum PipelineError {
     /// The reference database was refused.
     #[error("matcher: database: {0}")]
     Database(#[from] DatabaseError),
-    /// A recording to replay could not be read.
+    /// A fastslow recording to replay could not be read.
     #[error("recording: {0}")]
     Recording(#[from] RecordingError),
     /// The matcher's place-recognition chain stopped on an earlier failure.

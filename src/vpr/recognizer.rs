@@ -5,7 +5,7 @@
 //! (step 3), the descriptor (seed mode, bit-exact f64, or fast mode, f32), and — when it holds a
 //! reference [`Database`] — storing each place as a reference ([`Role::Build`]) or matching it
 //! against them ([`Role::Query`]). The runtime's matcher thread, the evaluation's traversals (of
-//! the simulator and of recordings) drive this one type; a robot with its own threads and event
+//! the simulator and of replayed files) drive this one type; a robot with its own threads and event
 //! source can drive it directly.
 //!
 //! Every buffer is sized at construction or by [`PlaceRecognizer::reserve_references`] and

@@ -1,4 +1,4 @@
-//! Errors of the recording readers: always one line naming the source, the byte offset and the
+//! Errors of the AEDAT readers: always one line naming the source, the byte offset and the
 //! problem.
 
 use thiserror::Error;
@@ -8,14 +8,14 @@ use super::aedat4::flatbuf::FlatbufferError;
 /// Name used for readers over in-memory or anonymous byte streams.
 pub const MEMORY_SOURCE: &str = "<memory>";
 
-/// A malformed, truncated or unreadable recording.
+/// A malformed, truncated or unreadable AEDAT file.
 ///
 /// Displays as `<file>: byte <offset>: <problem>`, e.g.
 /// `run1.aedat: byte 4104: truncated record (3 of 8 bytes)`.
 #[derive(Debug, Error)]
 #[error("{source_name}: byte {offset}: {kind}")]
 pub struct AedatError {
-    /// File path (or [`MEMORY_SOURCE`]) of the recording.
+    /// File path (or [`MEMORY_SOURCE`]) of the input.
     pub source_name: String,
     /// Byte offset in the file where the problem was found.
     pub offset: u64,
@@ -112,7 +112,7 @@ impl AedatError {
     }
 }
 
-/// Result of the recording readers.
+/// Result of the AEDAT readers.
 pub type Result<T> = core::result::Result<T, AedatError>;
 
 /// The first `n` bytes of `bytes` as lossy UTF-8, for signature errors.

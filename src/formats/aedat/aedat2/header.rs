@@ -9,7 +9,7 @@ pub const AEDAT2_SIGNATURE: &str = "#!AER-DAT2.0";
 /// Largest header accepted, bytes (jAER headers, bias XML included, are a few hundred KiB).
 pub const MAX_HEADER_BYTES: usize = 16 << 20;
 
-/// The parsed header of an AEDAT 2.0 recording.
+/// The parsed header of an AEDAT 2.0 file.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Aedat2Header {
     /// Header lines without their line ending, the leading `#` kept.

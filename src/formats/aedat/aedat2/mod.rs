@@ -1,4 +1,4 @@
-//! Streaming reader for jAER AEDAT 2.0 recordings (the QCR-Fast-and-Slow dataset's format).
+//! Streaming reader for jAER AEDAT 2.0 files (the QCR-Fast-and-Slow dataset's format).
 //!
 //! Body: 8-byte big-endian records (u32 address word, u32 µs timestamp), after a `#` text
 //! header. The reader decodes DVS events into [`Event`]s with `t_us` relative to the first
@@ -83,12 +83,12 @@ pub struct Aedat2Reader<R: Read> {
 }
 
 impl Aedat2Reader<File> {
-    /// Opens the recording at `path`; errors name the file.
+    /// Opens the file at `path`; errors name the file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         Self::open_with(path, Aedat2Options::default())
     }
 
-    /// Opens the recording at `path` with decoding `options`.
+    /// Opens the file at `path` with decoding `options`.
     pub fn open_with(path: impl AsRef<Path>, options: Aedat2Options) -> Result<Self> {
         let name = path.as_ref().display().to_string();
         let file = File::open(path.as_ref())
@@ -98,7 +98,7 @@ impl Aedat2Reader<File> {
 }
 
 impl<'a> Aedat2Reader<&'a [u8]> {
-    /// A reader over an in-memory recording (errors name it [`MEMORY_SOURCE`]).
+    /// A reader over an in-memory file (errors name it [`MEMORY_SOURCE`]).
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self> {
         Self::with_options(bytes, MEMORY_SOURCE, Aedat2Options::default())
     }
@@ -200,7 +200,7 @@ impl<R: Read> Aedat2Reader<R> {
     }
 
     /// Appends the DVS events of the next run of records to `out`; returns how many were
-    /// appended, 0 only at the end of the recording.
+    /// appended, 0 only at the end of the file.
     ///
     /// A truncated last record is reported as an error by the call after the one that returned
     /// the last complete events.

@@ -1,4 +1,4 @@
-//! A small AEDAT 2.0 writer (DVS events only), for exporting recordings and for tests.
+//! A small AEDAT 2.0 writer (DVS events only), for exporting events and for tests.
 
 use std::io::{self, Write};
 

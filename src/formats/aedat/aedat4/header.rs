@@ -40,7 +40,7 @@ impl Compression {
     }
 }
 
-/// The parsed header of an AEDAT 4.0 recording.
+/// The parsed header of an AEDAT 4.0 file.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Aedat4Header {
     /// Packet compression.

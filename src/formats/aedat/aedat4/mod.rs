@@ -1,4 +1,4 @@
-//! Streaming reader for iniVation DV AEDAT 4.0 recordings.
+//! Streaming reader for iniVation DV AEDAT 4.0 files.
 //!
 //! Layout: the signature `#!AER-DAT4.0\r\n`, an i32 (LE) header size and the IOHeader flatbuffer
 //! (compression, data table position, stream description XML), then packets until the data
@@ -83,7 +83,7 @@ pub struct Aedat4Reader<R: Read> {
 }
 
 impl Aedat4Reader<File> {
-    /// Opens the recording at `path`; errors name the file.
+    /// Opens the file at `path`; errors name the file.
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let name = path.as_ref().display().to_string();
         let file = File::open(path.as_ref())
@@ -93,7 +93,7 @@ impl Aedat4Reader<File> {
 }
 
 impl<'a> Aedat4Reader<&'a [u8]> {
-    /// A reader over an in-memory recording (errors name it [`MEMORY_SOURCE`]).
+    /// A reader over an in-memory file (errors name it [`MEMORY_SOURCE`]).
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Self> {
         Self::new(bytes, MEMORY_SOURCE)
     }
@@ -271,7 +271,7 @@ impl<R: Read> Aedat4Reader<R> {
     }
 
     /// Appends the polarity events of the next event packet(s) to `out`, counting the other
-    /// packets it passes; returns how many were appended, 0 only at the end of the recording.
+    /// packets it passes; returns how many were appended, 0 only at the end of the file.
     pub fn read_batch(&mut self, out: &mut Vec<Event>) -> Result<usize> {
         let before = out.len();
         while let Some(head) = self.load_packet()? {
@@ -322,7 +322,7 @@ impl<R: Read> Aedat4Reader<R> {
     }
 
     /// Reads all remaining packets, appending every event to `out` (convenience for small
-    /// files and tests; large recordings should loop over [`Self::read_batch`]).
+    /// files and tests; large files should loop over [`Self::read_batch`]).
     pub fn read_to_end(&mut self, out: &mut Vec<Event>) -> Result<usize> {
         let before = out.len();
         while self.read_batch(out)? > 0 {}
@@ -336,11 +336,11 @@ mod tests {
 
     use super::*;
 
-    /// Header end and IOHeader data-table position of the real test recording.
+    /// Header end and IOHeader data-table position of the real test file.
     const HEADER_END: usize = 3_126;
     const DATA_TABLE_AT: usize = 54;
 
-    /// The real recording's LZ4 header (no data table) and one event packet holding an LZ4
+    /// The real file's LZ4 header (no data table) and one event packet holding an LZ4
     /// frame of `zeros` zero bytes.
     fn bomb(zeros: usize) -> Vec<u8> {
         let real = std::fs::read(concat!(
