@@ -27,6 +27,9 @@ use fastslow::sim::traversal::SpeedProfile;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 use fastslow::simd::Isa;
 
+#[path = "common/isa.rs"]
+mod isa;
+
 const CHUNK_US: u64 = 200_000;
 
 /// CPU time of the calling thread, ns.
@@ -84,13 +87,17 @@ fn run<M: Measurement>(c: &mut Criterion<M>, group_name: &str) {
     group.measurement_time(Duration::from_secs(20));
     // Elements = simulated µs, so criterion's throughput is simulated µs per second.
     group.throughput(Throughput::Elements(CHUNK_US));
+    // With FASTSLOW_ISA set, only its (capped) choice runs, under the first two names.
     let best = Isa::detect();
-    for (name, step_us, kernel) in [
+    let mut rows = vec![
         ("high_1mps_step2ms", 2000u32, best),
         ("high_1mps_step1ms", 1000, best),
-        ("high_1mps_step2ms_avx2", 2000, Isa::Avx2),
-        ("high_1mps_step2ms_portable", 2000, Isa::Portable),
-    ] {
+    ];
+    if !isa::chosen() {
+        rows.push(("high_1mps_step2ms_avx2", 2000, Isa::Avx2));
+        rows.push(("high_1mps_step2ms_portable", 2000, Isa::Portable));
+    }
+    for (name, step_us, kernel) in rows {
         let cfg = SimConfig {
             step_us,
             ..base.clone()

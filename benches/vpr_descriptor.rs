@@ -9,6 +9,9 @@ use fastslow::vpr::kernels::Kernels;
 use fastslow::vpr::{SEED_DESCRIPTOR_LEN, SMALL_HEIGHT, SMALL_WIDTH};
 use std::hint::black_box;
 
+#[path = "common/isa.rs"]
+mod isa;
+
 /// A sparse event frame: about 15 % of pixels active per polarity, counts 1..8.
 fn planes(seed: u64) -> (Vec<u8>, Vec<u8>) {
     let mut s = seed;
@@ -38,7 +41,7 @@ fn bench(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("descriptor");
     g.throughput(Throughput::Elements(1));
-    for k in Isa::ALL {
+    for &k in &isa::kernels(&Isa::ALL) {
         let mut ex = DescriptorExtractor::with_isa(k);
         let mut out64 = vec![0.0f64; SEED_DESCRIPTOR_LEN];
         let mut out32 = vec![0.0f32; 5632];
@@ -51,7 +54,7 @@ fn bench(c: &mut Criterion) {
     }
     let mut ex = DescriptorExtractor::new();
     let small = ex.small_image(p).map(<[u8]>::to_vec).unwrap_or_default();
-    for k in Isa::ALL {
+    for &k in &isa::kernels(&Isa::ALL) {
         let mut out64 = vec![0.0f64; SEED_DESCRIPTOR_LEN];
         let mut out32 = vec![0.0f32; SEED_DESCRIPTOR_LEN];
         g.bench_function(format!("patchnorm_f64/{}", k.name()), |b| {

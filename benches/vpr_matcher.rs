@@ -13,6 +13,8 @@ use criterion::{
 };
 #[path = "common/descriptors.rs"]
 mod descriptors;
+#[path = "common/isa.rs"]
+mod isa;
 
 use descriptors::{database, descriptor};
 use fastslow::simd::Isa;
@@ -30,7 +32,7 @@ fn bench_large(c: &mut Criterion) {
     let db = database(n);
     let qdb = db.quantize(Quantizer::default());
     let mut out = vec![0.0f32; n * BATCH];
-    let kernels = [Isa::Avx2, Isa::Avx512];
+    let kernels = isa::kernels(&[Isa::Avx2, Isa::Avx512]);
     let mut g = c.benchmark_group(format!("query_large/{n}"));
     g.sampling_mode(SamplingMode::Flat);
     for k in kernels {
@@ -79,14 +81,14 @@ fn bench(c: &mut Criterion) {
 
         let mut g = c.benchmark_group(format!("query_single/{n}"));
         g.throughput(Throughput::Bytes(db.scan_bytes() as u64));
-        for k in Isa::ALL {
+        for &k in &isa::kernels(&Isa::ALL) {
             let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("f32", k.name()), |b| {
                 b.iter(|| m.distances(&db, black_box(qs[0]), &mut out[..n]))
             });
         }
         g.throughput(Throughput::Bytes(qdb.scan_bytes() as u64));
-        for k in Isa::ALL {
+        for &k in &isa::kernels(&Isa::ALL) {
             let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("u8", k.name()), |b| {
                 b.iter(|| m.distances_quantized(&qdb, black_box(qs[0]), &mut out[..n]))
@@ -96,7 +98,7 @@ fn bench(c: &mut Criterion) {
 
         let mut g = c.benchmark_group(format!("query_batch8/{n}"));
         g.throughput(Throughput::Elements((n * BATCH) as u64));
-        for k in Isa::ALL {
+        for &k in &isa::kernels(&Isa::ALL) {
             let mut m = Matcher::with_isa(k);
             g.bench_function(BenchmarkId::new("f32", k.name()), |b| {
                 b.iter(|| m.distances_batch(&db, black_box(&qs), &mut out))

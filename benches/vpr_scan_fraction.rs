@@ -4,7 +4,7 @@
 //! prefetch, the best loop of `vpr_bandwidth`) and once with the matcher, back to back, and the
 //! ratio of the two rates is taken per round. Reports the median and range over the rounds for
 //! the f32 and the u8 database of 100,000 seed-mode descriptors (2.25 GB and 563 MB: far beyond
-//! the caches), with the kernels `Kernels::detect()` picks, and the batched (8-query) rates on
+//! the caches), with the kernels `Kernels::detect()` picks (`FASTSLOW_ISA` chooses them), and the batched (8-query) rates on
 //! the same databases.
 //!
 //! For the batched passes each round also measures their compute ceiling, the same pass over

@@ -48,6 +48,17 @@ enum Command {
 /// exit code 1.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // A FASTSLOW_ISA value naming no instruction set is bad input here (the library only
+    // warns); a valid one is resolved now, so a capped request warns before any output.
+    let isa_value =
+        std::env::var_os(fastslow::simd::ISA_ENV).map(|v| v.to_string_lossy().into_owned());
+    if let Err(e) =
+        fastslow::simd::IsaSelection::resolve(isa_value.as_deref(), fastslow::simd::Isa::Avx2)
+    {
+        eprintln!("fastslow: error: {e}");
+        return ExitCode::FAILURE;
+    }
+    let _ = fastslow::simd::selection();
     let result: anyhow::Result<()> = match cli.command {
         Command::Bias(args) => bias::run(args),
         Command::Devices(args) => devices::run(args),

@@ -1,7 +1,8 @@
 //! The crate's one SIMD layer: which instruction sets exist ([`Isa`]), the one CPU detection,
 //! the capability tokens that only detection can mint ([`Avx2`], [`Avx512`], [`Avx512Vnni`]),
 //! an ISA choice resolved against the running CPU ([`Dispatch`]), the names reports use, and
-//! the one kernel-coverage summary ([`coverage_summary`]).
+//! the one kernel-coverage summary ([`coverage_summary`]), and the `FASTSLOW_ISA` override
+//! ([`ISA_ENV`], [`selection`]).
 //!
 //! The VPR kernels (`vpr::kernels::Kernels`) and the simulator's pixel pass resolve their
 //! [`Dispatch`] once, when the object that runs them is built, and keep it; nothing else in a
@@ -28,6 +29,16 @@
 //! [`Isa::Portable`] is the `wide` crate, whose instruction set is fixed **at compile time**:
 //! SSE2 on a default x86-64 build, NEON on aarch64, AVX2 with `RUSTFLAGS="-C target-cpu=native"`
 //! on an AVX2 machine. [`Isa::name`] says which.
+//!
+//! # Choosing the kernels: `FASTSLOW_ISA`
+//!
+//! Every object that resolves its kernels by detection ([`Isa::detect`], [`Dispatch::detect`])
+//! takes the environment variable [`ISA_ENV`] (`FASTSLOW_ISA=scalar|portable|avx2|avx512`) into
+//! account, read once per process: the choice is capped at what the CPU has, so asking for more
+//! than it has runs the best it has, with a one-line warning on stderr, and never executes an
+//! instruction the CPU lacks. A value naming no instruction set is warned about and ignored
+//! (the `fastslow` command refuses it with an error). Unset or empty: the fastest the CPU has.
+//! Explicit choices (`with_isa`, `set_isa`) are not affected.
 
 /// An instruction set the kernels are written for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -48,9 +59,26 @@ impl Isa {
     /// Every instruction set, slowest first (for tests and benchmarks that compare them).
     pub const ALL: [Isa; 4] = [Self::Scalar, Self::Portable, Self::Avx2, Self::Avx512];
 
-    /// The fastest instruction set the running CPU supports.
+    /// The instruction set the kernels run by default: the fastest the running CPU supports,
+    /// or the [`ISA_ENV`] choice capped at it (see [`selection`]).
     pub fn detect() -> Self {
         Dispatch::detect().isa()
+    }
+
+    /// The fastest instruction set the running CPU supports, whatever [`ISA_ENV`] says.
+    pub fn cpu_best() -> Self {
+        Dispatch::new(Isa::Avx512).isa()
+    }
+
+    /// Speed rank: scalar 0, portable 1, AVX2 2, AVX-512 3 (each runs on every CPU that runs
+    /// the next: the order in which choices are capped).
+    fn rank(self) -> u8 {
+        match self {
+            Self::Scalar => 0,
+            Self::Portable => 1,
+            Self::Avx2 => 2,
+            Self::Avx512 => 3,
+        }
     }
 
     /// True when this choice runs its own code on this CPU (false for `Avx2` without AVX2 or
@@ -85,6 +113,111 @@ const fn portable_name() -> &'static str {
     } else {
         "wide-scalar"
     }
+}
+
+/// The environment variable that chooses the default kernels: `scalar`, `portable` (also
+/// `wide`), `avx2` or `avx512` (case-insensitive), capped at the CPU (module documentation).
+pub const ISA_ENV: &str = "FASTSLOW_ISA";
+
+/// A [`ISA_ENV`] value that names no instruction set.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{ISA_ENV}={value:?} names no instruction set (expected scalar, portable, avx2 or avx512)")]
+pub struct IsaParseError {
+    /// The value as given (lossily decoded where it is not UTF-8).
+    pub value: String,
+}
+
+impl std::str::FromStr for Isa {
+    type Err = IsaParseError;
+
+    /// `scalar`, `portable` or `wide`, `avx2`, `avx512` or `avx-512`; case and surrounding
+    /// white space are ignored.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "scalar" => Ok(Self::Scalar),
+            "portable" | "wide" => Ok(Self::Portable),
+            "avx2" => Ok(Self::Avx2),
+            "avx512" | "avx-512" => Ok(Self::Avx512),
+            _ => Err(IsaParseError {
+                value: s.to_string(),
+            }),
+        }
+    }
+}
+
+/// What an [`ISA_ENV`] value resolves to on a CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IsaSelection {
+    /// The instruction set asked for; `None` when the variable is unset or empty.
+    pub requested: Option<Isa>,
+    /// The fastest instruction set the CPU has.
+    pub cpu: Isa,
+    /// The instruction set that runs: `requested` capped at `cpu`, or `cpu` when none was
+    /// asked for.
+    pub isa: Isa,
+}
+
+impl IsaSelection {
+    /// Resolves `value` (the variable's value, `None` when unset) against a CPU whose best
+    /// instruction set is `cpu`. Pure: the unit tests drive it with every combination.
+    pub fn resolve(value: Option<&str>, cpu: Isa) -> Result<Self, IsaParseError> {
+        let requested = match value.map(str::trim) {
+            None | Some("") => None,
+            Some(v) => Some(v.parse::<Isa>()?),
+        };
+        let isa = match requested {
+            Some(r) if r.rank() <= cpu.rank() => r,
+            _ => cpu,
+        };
+        Ok(Self {
+            requested,
+            cpu,
+            isa,
+        })
+    }
+
+    /// True when more was asked for than the CPU has (and `isa` is the CPU's best instead).
+    pub fn capped(&self) -> bool {
+        self.requested.is_some_and(|r| r != self.isa)
+    }
+
+    /// The one-line warning for a capped request, e.g. `FASTSLOW_ISA=avx512 asks for more than
+    /// this CPU has; running avx2`; `None` when the request was met.
+    pub fn warning(&self) -> Option<String> {
+        let r = self.requested.filter(|_| self.capped())?;
+        Some(format!(
+            "{ISA_ENV}={} asks for more than this CPU has; running {}",
+            r.name().trim_end_matches("-fallback"),
+            self.isa.name()
+        ))
+    }
+}
+
+/// The process's [`ISA_ENV`] choice, read and resolved once (the first call prints the warning
+/// of a capped or unreadable value on stderr, once). An error when the value names no
+/// instruction set; detection then ignores it. The `fastslow` command calls this first and
+/// refuses such a value.
+pub fn selection() -> Result<IsaSelection, IsaParseError> {
+    static SELECTION: std::sync::OnceLock<Result<IsaSelection, IsaParseError>> =
+        std::sync::OnceLock::new();
+    SELECTION
+        .get_or_init(|| {
+            let value = std::env::var_os(ISA_ENV).map(|v| v.to_string_lossy().into_owned());
+            let s = IsaSelection::resolve(value.as_deref(), Isa::cpu_best());
+            match &s {
+                Ok(sel) => {
+                    if let Some(w) = sel.warning() {
+                        eprintln!("fastslow: warning: {w}");
+                    }
+                }
+                Err(e) => eprintln!(
+                    "fastslow: warning: {e}; running the detected {}",
+                    Isa::cpu_best().name()
+                ),
+            }
+            s
+        })
+        .clone()
 }
 
 /// Proof that the running CPU has AVX2: only [`Avx2::new`] (and [`Avx512::avx2`]) make one.
@@ -156,9 +289,10 @@ impl Dispatch {
         }
     }
 
-    /// The fastest code the running CPU supports.
+    /// The default code: the fastest the running CPU supports, or the [`ISA_ENV`] choice
+    /// capped at it ([`selection`]).
     pub fn detect() -> Self {
-        Self::new(Isa::Avx512)
+        Self::new(selection().map_or(Isa::Avx512, |s| s.isa))
     }
 
     /// The instruction set whose code runs.
@@ -311,6 +445,76 @@ mod tests {
         assert_eq!(Dispatch::new(Isa::Scalar).avx2(), None);
         assert_eq!(Dispatch::new(Isa::Portable).avx512(), None);
         assert_eq!(Dispatch::new(Isa::Avx2).avx512(), None);
+    }
+
+    #[test]
+    fn isa_names_parse() {
+        assert_eq!("scalar".parse::<Isa>(), Ok(Isa::Scalar));
+        assert_eq!(" Portable ".parse::<Isa>(), Ok(Isa::Portable));
+        assert_eq!("wide".parse::<Isa>(), Ok(Isa::Portable));
+        assert_eq!("AVX2".parse::<Isa>(), Ok(Isa::Avx2));
+        assert_eq!("avx512".parse::<Isa>(), Ok(Isa::Avx512));
+        assert_eq!("avx-512".parse::<Isa>(), Ok(Isa::Avx512));
+        let e = "neon".parse::<Isa>().unwrap_err();
+        assert_eq!(e.value, "neon");
+        assert_eq!(
+            e.to_string(),
+            "FASTSLOW_ISA=\"neon\" names no instruction set (expected scalar, portable, avx2 or avx512)"
+        );
+        assert!("avx".parse::<Isa>().is_err());
+    }
+
+    #[test]
+    fn selection_is_capped_at_the_cpu() {
+        use Isa::*;
+        // Unset or empty: the CPU's best, nothing requested.
+        for v in [None, Some(""), Some("  ")] {
+            let s = IsaSelection::resolve(v, Avx2).unwrap();
+            assert_eq!((s.requested, s.isa, s.capped()), (None, Avx2, false));
+            assert_eq!(s.warning(), None);
+        }
+        // Every request on every CPU: never above the CPU, exactly the request at or below it.
+        for cpu in Isa::ALL {
+            for req in Isa::ALL {
+                let name = match req {
+                    Scalar => "scalar",
+                    Portable => "portable",
+                    Avx2 => "avx2",
+                    Avx512 => "avx512",
+                };
+                let s = IsaSelection::resolve(Some(name), cpu).unwrap();
+                assert_eq!(s.requested, Some(req));
+                assert!(s.isa.rank() <= cpu.rank(), "{req:?} on {cpu:?}");
+                let expect = if req.rank() <= cpu.rank() { req } else { cpu };
+                assert_eq!(s.isa, expect, "{req:?} on {cpu:?}");
+                assert_eq!(s.capped(), req.rank() > cpu.rank());
+                assert_eq!(s.warning().is_some(), s.capped());
+            }
+        }
+        let w = IsaSelection::resolve(Some("avx512"), Portable)
+            .unwrap()
+            .warning()
+            .unwrap();
+        assert!(
+            w.starts_with("FASTSLOW_ISA=avx512 asks for more than this CPU has; running wide-"),
+            "{w}"
+        );
+        assert!(!w.contains('\n'));
+        assert!(IsaSelection::resolve(Some("sse9"), Avx2).is_err());
+    }
+
+    #[test]
+    fn the_process_selection_never_exceeds_the_cpu() {
+        let cpu = Isa::cpu_best();
+        assert!(Isa::detect().rank() <= cpu.rank());
+        assert!(Isa::detect().is_native());
+        match selection() {
+            Ok(s) => {
+                assert_eq!(s.cpu, cpu);
+                assert_eq!(Isa::detect(), s.isa);
+            }
+            Err(_) => assert_eq!(Isa::detect(), cpu),
+        }
     }
 
     #[test]

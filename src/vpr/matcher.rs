@@ -93,7 +93,8 @@ impl Default for Matcher {
 }
 
 impl Matcher {
-    /// A matcher running the fastest kernels of this CPU ([`Kernels::detect`]).
+    /// A matcher running the default kernels ([`Kernels::detect`]: the fastest of this CPU, or
+    /// the `FASTSLOW_ISA` choice capped at it).
     pub fn new() -> Self {
         Self::with_kernels(Kernels::detect())
     }

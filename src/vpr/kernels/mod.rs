@@ -58,7 +58,8 @@ impl Default for Kernels {
 }
 
 impl Kernels {
-    /// The fastest kernels the running CPU supports.
+    /// The default kernels: the fastest the running CPU supports, or the `FASTSLOW_ISA`
+    /// choice capped at it ([`Isa::detect`]).
     pub fn detect() -> Self {
         Self::new(Isa::detect())
     }
