@@ -126,6 +126,81 @@ impl Sideband {
     }
 }
 
+/// Most words one [`hot_run`] call decodes: its packed 16-bit counts cannot overflow.
+const HOT_RUN_MAX_WORDS: usize = 0xFFFF;
+
+/// Decodes timestamp, Y and X words from the start of `words` (little-endian pairs) until the
+/// first other word, the end or [`HOT_RUN_MAX_WORDS`]; returns the number of words decoded.
+/// Time, row, write position and the counts stay in locals (CPU registers) for the whole run:
+/// the caller's [`Regs`] are read once and written once, and four of the counts share one
+/// register as 16-bit fields. An X word is written to the next free slot whatever its column
+/// and kept (the position advanced) only when the column is valid.
+#[inline(always)]
+fn hot_run<const INVERT_XY: bool>(
+    words: &[u8],
+    r: &mut Regs,
+    spare: &mut [MaybeUninit<Event>],
+    size_x: u16,
+    size_y: u16,
+) -> usize {
+    // Codes 0 and 4..=7 without the timestamp flag: the words `step` decodes.
+    const RARE: u16 = 0b0000_0000_1111_0001;
+    // Fields of `counts`: timestamp words, X words, valid ON events, invalid Y words.
+    const TS: u64 = 1;
+    const X: u64 = 1 << 16;
+    const ON_SHIFT: u32 = 32;
+    const BAD_Y_SHIFT: u32 = 48;
+    let words = &words[..words.len().min(2 * HOT_RUN_MAX_WORDS)];
+    let (base, mut now, mut last_y, mut written) = (r.base, r.now, r.last_y, r.written);
+    let (mut counts, mut regressions) = (0u64, 0u64);
+    let mut done = words.len() / 2;
+    for (k, pair) in words.chunks_exact(2).enumerate() {
+        let w = u16::from_le_bytes([pair[0], pair[1]]);
+        let hi = w >> 12;
+        if (RARE >> hi) & 1 != 0 {
+            done = k;
+            break;
+        }
+        let data = w & DATA_MASK;
+        if hi >= 8 {
+            let t = base.wrapping_add((w & TIMESTAMP_MASK) as u64);
+            regressions += (t < now) as u64;
+            now = t;
+            counts += TS;
+        } else if hi == 1 {
+            let valid = data < size_y;
+            last_y = if valid { data } else { last_y };
+            counts += (!valid as u64) << BAD_Y_SHIFT;
+        } else {
+            let (ex, ey) = if INVERT_XY {
+                (last_y, data)
+            } else {
+                (data, last_y)
+            };
+            if let Some(slot) = spare.get_mut(written) {
+                slot.write(Event {
+                    t_us: now,
+                    x: ex,
+                    y: ey,
+                    polarity: Polarity::from_bit(hi as u8),
+                });
+                let valid = data < size_x;
+                written += valid as usize;
+                counts += X + (((valid & (hi == 3)) as u64) << ON_SHIFT);
+            }
+        }
+    }
+    r.now = now;
+    r.last_y = last_y;
+    r.written = written;
+    r.ts_words += counts & 0xFFFF;
+    r.x_words += (counts >> 16) & 0xFFFF;
+    r.on += (counts >> ON_SHIFT) & 0xFFFF;
+    r.invalid_y += counts >> BAD_Y_SHIFT;
+    r.regressions += regressions;
+    done
+}
+
 /// Loop registers of one transfer (kept out of `self` so they stay in CPU registers).
 struct Regs {
     epoch: u64,
@@ -134,8 +209,10 @@ struct Regs {
     last_y: u16,
     written: usize,
     on: u64,
-    /// Words that are neither X nor timestamp words.
+    /// Words that are neither X nor timestamp words ([`Decoder::step`]).
     slow_words: u64,
+    /// X words ([`hot_run`]).
+    x_words: u64,
     ts_words: u64,
     regressions: u64,
     invalid_y: u64,
@@ -298,10 +375,10 @@ impl Decoder {
         Ok(self.decode(transfer, batch.as_mut_vec(), side))
     }
 
-    /// The word loop. Words are taken four at a time: when all four are X words (the bulk of a
-    /// row-wise AER stream) they are written as four events with one capacity check and no
-    /// branches; any other group goes word by word through [`Decoder::step`]. Time, row and the
-    /// hot counters live in registers ([`Regs`]) for the whole transfer.
+    /// The word loop. Timestamp, Y and X words — the bulk of any DVS stream, in whatever mix —
+    /// are decoded by [`hot_run`] without data-dependent branches, with time, row and write
+    /// position in CPU registers; it stops at the first other word (special, wrap, APS, misc:
+    /// rare), which goes through [`Decoder::step`].
     #[inline(always)]
     fn decode_words<const INVERT_XY: bool>(
         &mut self,
@@ -313,6 +390,7 @@ impl Decoder {
         events.reserve(n_words);
         let start_len = events.len();
         let size_x = self.config.dvs_size_x;
+        let size_y = self.config.dvs_size_y;
         let epoch = self.epoch_us;
         let mut r = Regs {
             epoch,
@@ -322,6 +400,7 @@ impl Decoder {
             written: 0,
             on: 0,
             slow_words: 0,
+            x_words: 0,
             ts_words: 0,
             regressions: 0,
             invalid_y: 0,
@@ -329,53 +408,14 @@ impl Decoder {
         let spare = events.spare_capacity_mut();
         let spare_len = n_words.min(spare.len());
         let spare = &mut spare[..spare_len];
-        let x_bias = (0x1000 - size_x.min(0x1000) as u64) * 0x0001_0001_0001_0001;
-        let mut quads = words.chunks_exact(8);
-        for quad in &mut quads {
-            let mut b = [0u8; 8];
-            b.copy_from_slice(quad);
-            let v = u64::from_le_bytes(b);
-            if v & 0xE000_E000_E000_E000 == 0x2000_2000_2000_2000 {
-                // SWAR range check: adding 0x1000 - size_x to each 12-bit x sets bit 12 of its
-                // lane iff x >= size_x (no carry can cross lanes: 4095 + 4096 < 2^16).
-                let xs = v & 0x0FFF_0FFF_0FFF_0FFF;
-                let out_of_range = xs.wrapping_add(x_bias) & 0x1000_1000_1000_1000;
-                let first = r.written;
-                let dst: Option<&mut [MaybeUninit<Event>; 4]> = spare
-                    .get_mut(first..first + 4)
-                    .and_then(|d| d.try_into().ok());
-                if let (0, Some(dst)) = (out_of_range, dst) {
-                    for (k, slot) in dst.iter_mut().enumerate() {
-                        let w = (v >> (16 * k)) as u16;
-                        let x = w & DATA_MASK;
-                        let bit = (w >> 12) & 1;
-                        let (ex, ey) = if INVERT_XY {
-                            (r.last_y, x)
-                        } else {
-                            (x, r.last_y)
-                        };
-                        slot.write(Event {
-                            t_us: r.now,
-                            x: ex,
-                            y: ey,
-                            polarity: Polarity::from_bit(bit as u8),
-                        });
-                    }
-                    r.written += 4;
-                    // Sum the four polarity bits with one multiply (no popcnt in baseline x86-64).
-                    r.on += ((v >> 12) & 0x0001_0001_0001_0001).wrapping_mul(0x0001_0001_0001_0001)
-                        >> 48;
-                    continue;
-                }
-            }
-            for pair in quad.chunks_exact(2) {
+        let mut at = 0;
+        while at < n_words {
+            at += hot_run::<INVERT_XY>(&words[2 * at..], &mut r, spare, size_x, size_y);
+            if let Some(pair) = words.get(2 * at..2 * at + 2) {
                 let w = u16::from_le_bytes([pair[0], pair[1]]);
                 self.step::<INVERT_XY>(w, &mut r, spare, side);
+                at += 1;
             }
-        }
-        for pair in quads.remainder().chunks_exact(2) {
-            let w = u16::from_le_bytes([pair[0], pair[1]]);
-            self.step::<INVERT_XY>(w, &mut r, spare, side);
         }
         // SAFETY: every slot below `written` was initialised: `written` only advances right after
         // a write to slot `written`, and `written <= spare.len()`, so
@@ -386,7 +426,7 @@ impl Decoder {
         self.wrap_add_us = r.base.wrapping_sub(r.epoch);
         self.device_us = r.now.wrapping_sub(r.epoch);
         self.last_y = r.last_y;
-        let x_words = n_words as u64 - r.slow_words - r.ts_words;
+        let x_words = r.x_words;
         self.stats.events += written as u64;
         self.stats.on_events += r.on;
         self.stats.off_events += written as u64 - r.on;
@@ -426,6 +466,7 @@ impl Decoder {
                 r.written += valid as usize;
                 r.on += (valid as u64) & bit as u64;
             }
+            r.x_words += 1;
             return;
         }
         if w & 0x8000 != 0 {
@@ -469,6 +510,7 @@ impl Decoder {
             written: 0,
             on: 0,
             slow_words: 0,
+            x_words: 0,
             ts_words: 0,
             regressions: 0,
             invalid_y: 0,
@@ -685,6 +727,52 @@ mod tests {
             d.decode(bytes, &mut out, &mut side);
         }
         (out, *d.stats())
+    }
+
+    #[test]
+    fn one_long_transfer_counts_as_many_short_ones() {
+        // Longer than one hot run (HOT_RUN_MAX_WORDS), with invalid X and Y words, wraps and
+        // specials mixed in: same events and same counts as 8 KiB transfers.
+        use crate::davis346::wire::words::{code, data_word, timestamp_word};
+        let mut words = Vec::new();
+        for i in 0..300_000u32 {
+            // Rare words far apart, so the runs between them exceed HOT_RUN_MAX_WORDS.
+            let w = match (i, i % 11) {
+                (100_000, _) => data_word(code::SPECIAL, special_id::EXT_INPUT_RISING),
+                (200_000, _) => data_word(code::WRAP, 1),
+                (_, 0) => timestamp_word(i as u64 * 3),
+                (_, 1 | 6) => data_word(code::Y_ADDRESS, (i % 300) as u16),
+                (_, 7) => data_word(code::X_ON, (i % 400) as u16),
+                _ => data_word(code::X_OFF + (i & 1) as u16, (i % 350) as u16),
+            };
+            words.extend_from_slice(&w.to_le_bytes());
+        }
+        let decode = |chunk: usize| {
+            let mut d = Decoder::default();
+            let (mut out, mut side) = (Vec::new(), Sideband::default());
+            for t in words.chunks(chunk) {
+                d.decode(t, &mut out, &mut side);
+            }
+            let mut stats = *d.stats();
+            (stats.transfers, stats.bytes) = (0, 0);
+            (out, stats, side.specials.len())
+        };
+        let (one, one_stats, one_specials) = decode(words.len());
+        let (many, many_stats, many_specials) = decode(8192);
+        assert!(one.len() > 2 * HOT_RUN_MAX_WORDS);
+        assert!(one == many);
+        assert_eq!(one_stats, many_stats);
+        assert_eq!(one_specials, many_specials);
+        assert!(one_specials > 0 && one_stats.wraps > 0);
+        assert!(one_stats.invalid_x > 0 && one_stats.invalid_y > 0);
+        assert_eq!(
+            one_stats.events + one_stats.invalid_x,
+            words
+                .chunks(2)
+                .filter(|p| u16::from_le_bytes([p[0], p[1]]) & 0xE000 == 0x2000)
+                .count() as u64
+        );
+        assert_eq!(one_stats.on_events + one_stats.off_events, one_stats.events);
     }
 
     #[test]
