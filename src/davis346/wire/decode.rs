@@ -234,6 +234,8 @@ pub struct Decoder {
     aps: ApsAssembler,
     stats: DecodeStats,
     resync: Option<Resync>,
+    /// The last transfer was mostly X words (row bursts): the next takes the four-X loop.
+    bursty: bool,
 }
 
 impl Default for Decoder {
@@ -256,6 +258,7 @@ impl Decoder {
             aps: ApsAssembler::default(),
             stats: DecodeStats::default(),
             resync: None,
+            bursty: false,
         }
     }
 
@@ -350,10 +353,13 @@ impl Decoder {
             let used = self.resync_prefix(words, side);
             words = words.get(used..).unwrap_or(&[]);
         }
-        if self.config.dvs_invert_xy {
-            self.decode_words::<true>(words, events, side)
-        } else {
-            self.decode_words::<false>(words, events, side)
+        // Row bursts (more than two thirds X words in the last transfer) take the loop with a
+        // four-X fast path; any other mix the hot-run loop. Both give the same output.
+        match (self.config.dvs_invert_xy, self.bursty) {
+            (true, false) => self.decode_words::<true>(words, events, side),
+            (false, false) => self.decode_words::<false>(words, events, side),
+            (true, true) => self.decode_quads::<true>(words, events, side),
+            (false, true) => self.decode_quads::<false>(words, events, side),
         }
     }
 
@@ -378,7 +384,9 @@ impl Decoder {
     /// The word loop. Timestamp, Y and X words — the bulk of any DVS stream, in whatever mix —
     /// are decoded by [`hot_run`] without data-dependent branches, with time, row and write
     /// position in CPU registers; it stops at the first other word (special, wrap, APS, misc:
-    /// rare), which goes through [`Decoder::step`].
+    /// rare), which goes through [`Decoder::step`]. On real and simulated scenes (about one X
+    /// word per Y word) it beats the four-X loop ([`Decoder::decode_quads`]); on row bursts the
+    /// latter wins, and [`Decoder::decode`] picks by the last transfer's mix.
     #[inline(always)]
     fn decode_words<const INVERT_XY: bool>(
         &mut self,
@@ -434,6 +442,108 @@ impl Decoder {
         self.stats.timestamp_words += r.ts_words;
         self.stats.time_regressions += r.regressions;
         self.stats.invalid_y += r.invalid_y;
+        self.bursty = 3 * x_words > 2 * n_words as u64;
+        written
+    }
+
+    /// The word loop for row bursts (see [`Decoder::decode`]). Words are taken four at a time:
+    /// when all four are X words (the bulk of a row-wise AER stream) they are written as four events with one capacity check and no
+    /// branches; any other group goes word by word through [`Decoder::step`]. Time, row and the
+    /// hot counters live in registers ([`Regs`]) for the whole transfer.
+    #[inline(always)]
+    fn decode_quads<const INVERT_XY: bool>(
+        &mut self,
+        words: &[u8],
+        events: &mut Vec<Event>,
+        side: &mut Sideband,
+    ) -> usize {
+        let n_words = words.len() / 2;
+        events.reserve(n_words);
+        let start_len = events.len();
+        let size_x = self.config.dvs_size_x;
+        let epoch = self.epoch_us;
+        let mut r = Regs {
+            epoch,
+            base: epoch.wrapping_add(self.wrap_add_us),
+            now: epoch.wrapping_add(self.device_us),
+            last_y: self.last_y,
+            written: 0,
+            on: 0,
+            slow_words: 0,
+            x_words: 0,
+            ts_words: 0,
+            regressions: 0,
+            invalid_y: 0,
+        };
+        let spare = events.spare_capacity_mut();
+        let spare_len = n_words.min(spare.len());
+        let spare = &mut spare[..spare_len];
+        let x_bias = (0x1000 - size_x.min(0x1000) as u64) * 0x0001_0001_0001_0001;
+        let mut quads = words.chunks_exact(8);
+        for quad in &mut quads {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(quad);
+            let v = u64::from_le_bytes(b);
+            if v & 0xE000_E000_E000_E000 == 0x2000_2000_2000_2000 {
+                // SWAR range check: adding 0x1000 - size_x to each 12-bit x sets bit 12 of its
+                // lane iff x >= size_x (no carry can cross lanes: 4095 + 4096 < 2^16).
+                let xs = v & 0x0FFF_0FFF_0FFF_0FFF;
+                let out_of_range = xs.wrapping_add(x_bias) & 0x1000_1000_1000_1000;
+                let first = r.written;
+                let dst: Option<&mut [MaybeUninit<Event>; 4]> = spare
+                    .get_mut(first..first + 4)
+                    .and_then(|d| d.try_into().ok());
+                if let (0, Some(dst)) = (out_of_range, dst) {
+                    for (k, slot) in dst.iter_mut().enumerate() {
+                        let w = (v >> (16 * k)) as u16;
+                        let x = w & DATA_MASK;
+                        let bit = (w >> 12) & 1;
+                        let (ex, ey) = if INVERT_XY {
+                            (r.last_y, x)
+                        } else {
+                            (x, r.last_y)
+                        };
+                        slot.write(Event {
+                            t_us: r.now,
+                            x: ex,
+                            y: ey,
+                            polarity: Polarity::from_bit(bit as u8),
+                        });
+                    }
+                    r.written += 4;
+                    // Sum the four polarity bits with one multiply (no popcnt in baseline x86-64).
+                    r.on += ((v >> 12) & 0x0001_0001_0001_0001).wrapping_mul(0x0001_0001_0001_0001)
+                        >> 48;
+                    continue;
+                }
+            }
+            for pair in quad.chunks_exact(2) {
+                let w = u16::from_le_bytes([pair[0], pair[1]]);
+                self.step::<INVERT_XY>(w, &mut r, spare, side);
+            }
+        }
+        for pair in quads.remainder().chunks_exact(2) {
+            let w = u16::from_le_bytes([pair[0], pair[1]]);
+            self.step::<INVERT_XY>(w, &mut r, spare, side);
+        }
+        // SAFETY: every slot below `written` was initialised: `written` only advances right after
+        // a write to slot `written`, and `written <= spare.len()`, so
+        // `start_len + written <= capacity`.
+        let written = r.written.min(spare_len);
+        unsafe { events.set_len(start_len + written) };
+        self.epoch_us = r.epoch;
+        self.wrap_add_us = r.base.wrapping_sub(r.epoch);
+        self.device_us = r.now.wrapping_sub(r.epoch);
+        self.last_y = r.last_y;
+        let x_words = n_words as u64 - r.slow_words - r.ts_words;
+        self.stats.events += written as u64;
+        self.stats.on_events += r.on;
+        self.stats.off_events += written as u64 - r.on;
+        self.stats.invalid_x += x_words - written as u64;
+        self.stats.timestamp_words += r.ts_words;
+        self.stats.time_regressions += r.regressions;
+        self.stats.invalid_y += r.invalid_y;
+        self.bursty = 3 * x_words > 2 * n_words as u64;
         written
     }
 
@@ -773,6 +883,48 @@ mod tests {
                 .count() as u64
         );
         assert_eq!(one_stats.on_events + one_stats.off_events, one_stats.events);
+    }
+
+    #[test]
+    fn row_bursts_decode_the_same_through_either_loop() {
+        // 8 KiB transfers of 100-X rows take the four-X loop from the second transfer on;
+        // 6-byte transfers alternate between the loops. Same events, same counts.
+        let events: Vec<Event> = (0..50_000u64)
+            .map(|i| {
+                let x = (i % 100) as u16 * 3 + (i % 7 == 0) as u16 * 100; // some x >= 346
+                Event::new(
+                    i / 100 * 2,
+                    x,
+                    ((i / 100) % 260) as u16,
+                    Polarity::from_bit(i as u8),
+                )
+            })
+            .filter(|e| e.x < 4096)
+            .collect();
+        let mut bytes = Vec::new();
+        Encoder::default()
+            .encode_events(&events, &mut bytes)
+            .unwrap();
+        let decode = |chunk: usize| {
+            let mut d = Decoder::default();
+            let (mut out, mut side) = (Vec::new(), Sideband::default());
+            let mut bursty = 0;
+            for t in bytes.chunks(chunk) {
+                bursty += d.bursty as usize;
+                d.decode(t, &mut out, &mut side);
+            }
+            let mut stats = *d.stats();
+            (stats.transfers, stats.bytes) = (0, 0);
+            (out, stats, bursty)
+        };
+        let (a, sa, bursty_a) = decode(8192);
+        let (b, sb, bursty_b) = decode(6);
+        assert!(bursty_a > 0 && bursty_b > 0);
+        assert!(a == b);
+        assert_eq!(sa, sb);
+        let valid: Vec<Event> = events.iter().copied().filter(|e| e.x < 346).collect();
+        assert!(a == valid);
+        assert_eq!(sa.invalid_x, (events.len() - valid.len()) as u64);
     }
 
     #[test]
