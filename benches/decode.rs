@@ -1,7 +1,8 @@
 //! Decoder throughput in events/s on two synthetic streams, decoded in 8,192-byte transfers
 //! (libcaer's transfer size) into a reused event vector:
 //!
-//! - `dense_rows`: one Y word then 200 X words per row (row-wise AER bursts), a timestamp word per row;
+//! - `dense_rows`: one Y word then 200 X words per row, a timestamp word per row (a best case no
+//!   scene produces; `decode_real` has realistic streams beside a minimal decoding loop);
 //! - `y_per_x`: a Y word before every X word (worst case), a timestamp word every 16 events.
 //!
 //! Also `encode/dense_rows`: encoder throughput. Run: `cargo bench --bench decode`.
