@@ -23,9 +23,9 @@ use std::hint::black_box;
 use std::sync::Arc;
 use std::time::Instant;
 
-use fastslow::aedat::Aedat4Reader;
 use fastslow::davis346::wire::{Decoder, Encoder, Sideband};
 use fastslow::events::{Event, Polarity};
+use fastslow::formats::aedat::Aedat4Reader;
 use fastslow::sim::traversal::SpeedProfile;
 use fastslow::sim::{Brightness, SimConfig, Simulator};
 
