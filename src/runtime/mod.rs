@@ -30,7 +30,7 @@ pub mod stats;
 
 use std::sync::Arc;
 
-pub use ingest::DEVICE_DROPS_PERIOD;
+pub use control_stage::DEVICE_DROPS_PERIOD;
 pub use latency::LatencyHistogram;
 pub use match_stage::{MatcherMode, MatcherOutput, MatcherSettings};
 pub use pipeline::{Pipeline, PipelineBuilder, PipelineHistograms, PipelineReport, Placements};
