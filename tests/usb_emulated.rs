@@ -494,9 +494,7 @@ fn failed_bias_write_keeps_the_tracked_words() {
 }
 
 #[test]
-fn a_reader_that_stops_loses_transfers_at_the_host_not_in_the_camera() {
-    // As with a real camera whose USB event thread keeps resubmitting: the transfers complete,
-    // the host ring is full, and the host drops them; the camera's FIFO never fills.
+fn device_drop_counters_count_what_a_slow_consumer_lost() {
     let (source, _) = tee(2_000_000);
     let (transport, handle) = emulate(EmulatorConfig::default(), source);
     let options = DriverOptions {
@@ -514,11 +512,17 @@ fn a_reader_that_stops_loses_transfers_at_the_host_not_in_the_camera() {
     std::thread::sleep(Duration::from_millis(100)); // nobody reads: the ring fills
     let host = driver.bulk_stats().unwrap();
     driver.stop().unwrap();
-    assert!(host.dropped_transfers > 10, "{host:?}");
-    assert_eq!(host.delivered_transfers, 4, "{host:?}");
     let drops = driver.device_drops().unwrap();
-    assert_eq!(handle.dvs_dropped(), 0);
-    assert_eq!(drops.mux_dvs_dropped, Some(0));
+    assert!(handle.dvs_dropped() > 0);
+    assert_eq!(drops.mux_dvs_dropped, Some(handle.dvs_dropped()));
+    assert_eq!(
+        drops.dvs_dropped,
+        Some(0),
+        "the USB FIFO overflowed, not the DVS FIFO"
+    );
+    assert_eq!(drops.extinput_dropped, Some(0));
+    // The data the ring could not take waited in the camera; nothing was lost at the host.
+    assert_eq!(host.dropped_transfers, 0, "{host:?}");
 }
 
 #[test]

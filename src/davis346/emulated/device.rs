@@ -406,7 +406,9 @@ impl Device {
                     }
                     continue;
                 }
-                Pacing::RealTime if self.in_flight == 0 => break,
+                // No transfer in flight, or no host buffer for one to complete into: the data
+                // waits in the FIFO.
+                Pacing::RealTime if self.in_flight == 0 || sender.free_buffers() == 0 => break,
                 _ => {}
             }
             if let Some(chunk) = self.fifo.get(pos..end) {
@@ -415,7 +417,6 @@ impl Device {
                 if self.drop_every > 0 && self.committed.is_multiple_of(self.drop_every) {
                     sender.discard(chunk);
                 } else {
-                    // A full host ring loses the transfer there (counted by the sender).
                     sender.send_at(chunk, self.now_us);
                 }
             }

@@ -61,12 +61,14 @@ pub enum Pacing {
     /// Camera time advances with the host clock while the timestamp generator runs, and the
     /// camera has the real one's limits: events go into a device FIFO of
     /// [`EmulatorConfig::device_fifo_bytes`], which drains only into the transfers the host
-    /// has in flight ([`crate::davis346::usb::BulkConfig::transfers`]). A completed transfer
-    /// the host ring has no buffer for is lost at the host (counted in the bulk stream's drop
-    /// counters and reported to the decoder), as with a real camera whose USB event thread
-    /// keeps resubmitting; when transfers are not resubmitted ([`Faults::resubmit_stall`]) the
-    /// FIFO fills and then drops events, counted in the MUX DVS-drop statistic as the FPGA
-    /// does (`DROP_DVS_ON_TRANSFER_STALL`).
+    /// has in flight ([`crate::davis346::usb::BulkConfig::transfers`]) and only while the host
+    /// ring has a buffer for them to complete into. When transfers are not resubmitted
+    /// ([`Faults::resubmit_stall`]) or the consumer falls behind, the FIFO fills and then
+    /// drops events, counted in the MUX DVS-drop statistic as the FPGA does
+    /// (`DROP_DVS_ON_TRANSFER_STALL`). (A real host's USB thread would rather complete such a
+    /// transfer and drop it at the ring; that loss is injected with
+    /// [`Faults::drop_transfer_every`]. Holding data back keeps the usbfs testbed, whose ring
+    /// stands for the URBs the host has queued, free of unreported loss.)
     #[default]
     RealTime,
     /// Camera time advances only while data is streaming, as fast as the consumer takes it; the
@@ -219,8 +221,8 @@ impl EmulatorHandle {
         self.shared.camera_us.load(Ordering::Acquire)
     }
 
-    /// DVS events the device dropped because its FIFO was full (real-time pacing, transfers
-    /// not resubmitted), or because the source broke its contract.
+    /// DVS events the device dropped because its FIFO was full (real-time pacing: transfers not
+    /// resubmitted, or a consumer that fell behind), or because the source broke its contract.
     pub fn dvs_dropped(&self) -> u64 {
         self.shared.dvs_dropped.load(Ordering::Acquire)
     }
