@@ -468,3 +468,72 @@ fn host_cost_on_usbfs_beside_the_emulated_transport() {
         );
     });
 }
+
+/// The `/proc/self/task/<tid>/` directory of this process's thread named `name`.
+fn thread_dir(name: &str) -> std::path::PathBuf {
+    std::fs::read_dir("/proc/self/task")
+        .expect("/proc/self/task")
+        .flatten()
+        .map(|t| t.path())
+        .find(|p| std::fs::read_to_string(p.join("comm")).is_ok_and(|c| c.trim_end() == name))
+        .unwrap_or_else(|| panic!("no thread named {name}"))
+}
+
+#[test]
+fn the_usb_event_thread_runs_where_the_pipeline_builder_places_it() {
+    usbfs::run(
+        "the_usb_event_thread_runs_where_the_pipeline_builder_places_it",
+        || {
+            use fastslow::runtime::{Pipeline, Placements, ThreadPlacement};
+            let (source, _) = tee(100_000);
+            let _cam = usbfs::plug(EmulatorConfig::default(), source);
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let core = cores - 1;
+            let placements = Placements {
+                usb_event: ThreadPlacement::realtime(core, 72),
+                ..Placements::unpinned()
+            };
+            let p = Pipeline::builder()
+                .camera(CameraFilter::default())
+                .placements(placements)
+                .start()
+                .expect("pipeline start");
+            let got = p
+                .usb_event_thread_placement()
+                .cloned()
+                .expect("a real camera");
+            let dir = thread_dir("davis346-usb");
+            let status = std::fs::read_to_string(dir.join("status")).unwrap();
+            let allowed = status
+                .lines()
+                .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+                .map(str::trim)
+                .unwrap_or("")
+                .to_owned();
+            // Scheduling policy and real-time priority: fields 41 and 40 of stat.
+            let stat = std::fs::read_to_string(dir.join("stat")).unwrap();
+            let fields: Vec<&str> = stat[stat.rfind(')').unwrap() + 2..].split(' ').collect();
+            let (rt_priority, policy) = (fields[37], fields[38]);
+            let _ = p.shutdown().expect("pipeline shutdown");
+            // Pinned where asked: the report and the kernel agree.
+            assert_eq!(got.pinned_core, Some(core), "{got:?}");
+            assert_eq!(allowed, core.to_string(), "{status}");
+            if got.realtime {
+                assert_eq!((policy, rt_priority), ("1", "72"), "{stat}");
+            } else {
+                // The documented fallback: normal priority, and a warning that says why.
+                assert_eq!(policy, "0", "{stat}");
+                assert!(
+                    got.warnings
+                        .iter()
+                        .any(|w| w.contains("SCHED_FIFO priority 72")),
+                    "{got:?}"
+                );
+            }
+            println!(
+                "usbfs: the USB event thread asked for core {core}, SCHED_FIFO 72, got {got} ({})",
+                got.warnings.join("; ")
+            );
+        },
+    );
+}

@@ -43,8 +43,8 @@ use crate::control::{Controller, ControllerKind};
 use crate::davis346::bias::BiasSet;
 use crate::davis346::emulated::{EmulatorConfig, EmulatorHandle, Pacing, emulate};
 use crate::davis346::usb::{
-    CameraFilter, DeviceControl, Driver, DriverOptions, Producers, RusbOptions, StartSleeps,
-    Transport, open_camera,
+    CameraFilter, DeviceControl, Driver, DriverOptions, EVENT_THREAD_PLACEMENT, Producers,
+    RusbOptions, StartSleeps, Transport, open_camera,
 };
 use crate::source::EventSource;
 use crate::vpr::SEED_DESCRIPTOR_LEN;
@@ -63,9 +63,11 @@ use super::stats::{
     ControlUpdate, Counters, ErrorSlot, MatchResult, PipelineError, PipelineStats, Stage,
 };
 
-/// Where each stage thread runs. Default: ingest and controller on core 0, matcher on core 1,
+/// Where each pipeline thread runs. Default: ingest and controller on core 0, matcher on core 1,
 /// all `SCHED_FIFO` (controller 60 above ingest 50 so a closed window preempts decoding;
-/// matcher 40), falling back to normal priority with a warning where not permitted.
+/// matcher 40), and a real camera's libusb event thread on core 0 at 70, above them all;
+/// each falls back to unpinned or normal priority with a warning where not permitted (see
+/// [`PipelineReport::placements`] and [`PipelineReport::usb_event_thread`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Placements {
     /// The ingest thread (the camera's event stream).
@@ -74,6 +76,11 @@ pub struct Placements {
     pub controller: ThreadPlacement,
     /// The matcher thread.
     pub matcher: ThreadPlacement,
+    /// A real camera's USB event thread (libusb's, which completes and resubmits every bulk
+    /// transfer and completes the control transfers): used by [`PipelineBuilder::camera`]
+    /// ([`crate::davis346::usb::RusbOptions::event_thread`]); the emulated camera and
+    /// recordings have none.
+    pub usb_event: ThreadPlacement,
 }
 
 impl Default for Placements {
@@ -82,6 +89,7 @@ impl Default for Placements {
             ingest: ThreadPlacement::realtime(0, 50),
             controller: ThreadPlacement::realtime(0, 60),
             matcher: ThreadPlacement::realtime(1, 40),
+            usb_event: EVENT_THREAD_PLACEMENT,
         }
     }
 }
@@ -93,6 +101,7 @@ impl Placements {
             ingest: ThreadPlacement::unpinned(),
             controller: ThreadPlacement::unpinned(),
             matcher: ThreadPlacement::unpinned(),
+            usb_event: ThreadPlacement::unpinned(),
         }
     }
 }
@@ -225,7 +234,8 @@ impl PipelineBuilder {
         self
     }
 
-    /// Events from the first DAVIS346 on the USB bus matching `filter`.
+    /// Events from the first DAVIS346 on the USB bus matching `filter`. Its USB event thread
+    /// runs where [`Placements::usb_event`] says (set with [`PipelineBuilder::placements`]).
     pub fn camera(mut self, filter: CameraFilter) -> Self {
         self.source = Some(SourceSpec::Camera(filter));
         self
@@ -344,7 +354,11 @@ impl PipelineBuilder {
                 (t, o, h, rt)
             }
             SourceSpec::Camera(filter) => {
-                let t = open_camera(&filter, RusbOptions::default())?;
+                let usb = RusbOptions {
+                    event_thread: self.placements.usb_event,
+                    ..RusbOptions::default()
+                };
+                let t = open_camera(&filter, usb)?;
                 (
                     Box::new(t) as Box<dyn Transport>,
                     DriverOptions {
@@ -660,6 +674,28 @@ impl Drop for Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::runtime::Priority;
+
+    #[test]
+    fn the_usb_event_thread_placement_is_part_of_the_placements() {
+        let d = Placements::default();
+        assert_eq!(d.usb_event, EVENT_THREAD_PLACEMENT);
+        // Above every stage, on the core of ingest and the controller.
+        let Priority::RealtimeFifo(usb) = d.usb_event.priority else {
+            panic!("{d:?}")
+        };
+        for stage in [d.ingest, d.controller, d.matcher] {
+            let Priority::RealtimeFifo(p) = stage.priority else {
+                panic!("{d:?}")
+            };
+            assert!(usb > p, "{d:?}");
+        }
+        assert_eq!(d.usb_event.core, d.ingest.core);
+        assert_eq!(
+            Placements::unpinned().usb_event,
+            ThreadPlacement::unpinned()
+        );
+    }
 
     #[test]
     fn polling_receive_returns_what_is_queued_and_times_out_on_nothing() {
