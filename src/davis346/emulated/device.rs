@@ -349,13 +349,15 @@ impl Device {
         if self.events.is_empty() {
             return;
         }
-        if self.bulk.is_none() {
+        let Some((sender, transfer_bytes)) = self.bulk.as_ref() else {
             return;
-        }
+        };
         if self.pacing == Pacing::RealTime {
-            // The FIFO takes what fits (at most 6 bytes an event: row, column, time words);
-            // the FPGA drops the rest and counts it.
-            let room = self.fifo_capacity.saturating_sub(self.fifo.len()) / 6;
+            // What fits in the FIFO and the transfers in flight that have a host buffer to
+            // complete into (at most 6 bytes an event: row, column, time words) is kept; the
+            // FPGA drops the rest and counts it.
+            let in_flight = self.in_flight.min(sender.free_buffers()) * transfer_bytes;
+            let room = (self.fifo_capacity + in_flight).saturating_sub(self.fifo.len()) / 6;
             if room < self.events.len() {
                 let lost = (self.events.len() - room) as u64;
                 self.shared.dvs_dropped.fetch_add(lost, Ordering::AcqRel);
