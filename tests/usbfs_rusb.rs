@@ -15,8 +15,8 @@ use fastslow::davis346::emulated::{
     EmulatorConfig, LoggedRequest, Pacing, RequestOutcome, emulate,
 };
 use fastslow::davis346::usb::{
-    CameraFilter, Driver, DriverError, DriverOptions, RusbOptions, StartSleeps, Transport,
-    UsbError, list_cameras, open_camera,
+    CANCEL_TIMEOUT, CameraFilter, Driver, DriverError, DriverOptions, RusbOptions, StartSleeps,
+    Transport, UsbError, list_cameras, open_camera,
 };
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
@@ -216,6 +216,13 @@ fn streaming_session_matches_the_emulated_transport_byte_for_byte() {
     );
 }
 
+/// The longest a teardown may take without a transfer being stuck: shutdown waits up to
+/// [`CANCEL_TIMEOUT`] for each cancelled transfer in turn to come back. Whether every URB was
+/// reaped is checked separately (a stuck one is leaked and stays outstanding).
+fn teardown_bound() -> Duration {
+    CANCEL_TIMEOUT * (fastslow::davis346::usb::BulkConfig::default().transfers as u32 + 1)
+}
+
 #[test]
 fn unplug_mid_stream_ends_with_no_device_quickly() {
     usbfs::run("unplug_mid_stream_ends_with_no_device_quickly", || {
@@ -260,10 +267,10 @@ fn unplug_mid_stream_ends_with_no_device_quickly() {
         let t = Instant::now();
         let _ = driver.stop();
         drop(driver);
-        assert!(
-            t.elapsed() < Duration::from_secs(1),
-            "teardown after unplug hung"
-        );
+        // A hang would leave URBs outstanding (shutdown gives up after CANCEL_TIMEOUT without
+        // one coming back); on a loaded machine the reaping is slow but progresses, so the
+        // time bound is the no-progress one for each transfer, not a guess at speed.
+        assert!(t.elapsed() < teardown_bound(), "teardown after unplug hung");
         assert_eq!(cam.counters().bulk_outstanding(), 0);
         println!("usbfs: unplug → NoDevice after {latency:?}");
         print_ioctls(&cam);
@@ -289,7 +296,7 @@ fn drop_with_transfers_in_flight_reaps_them_all() {
         let t = Instant::now();
         drop(driver);
         assert!(
-            t.elapsed() < Duration::from_secs(1),
+            t.elapsed() < teardown_bound(),
             "drop took {:?}",
             t.elapsed()
         );
