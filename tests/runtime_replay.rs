@@ -6,10 +6,11 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use fastslow::aedat::Aedat2Writer;
 use fastslow::davis346::emulated::Pacing;
 use fastslow::events::{Event, Polarity};
-use fastslow::runtime::{Pipeline, PipelineReport, Placements, RecordedSource, RecordingFormat};
+use fastslow::formats::Format;
+use fastslow::formats::aedat::Aedat2Writer;
+use fastslow::runtime::{FileSource, Pipeline, PipelineReport, Placements};
 
 /// A 1 s AEDAT 2.0 file: 100 k events/s spread over the array.
 fn one_second_aedat2() -> (PathBuf, u64) {
@@ -42,7 +43,7 @@ fn one_second_aedat2() -> (PathBuf, u64) {
 /// the events the replay handed over, and the pipeline's report.
 fn replay(path: &Path, pacing: Pacing) -> (Duration, u64, PipelineReport) {
     let p = Pipeline::builder()
-        .recording_paced(path, pacing)
+        .replay_file_paced(path, pacing)
         .placements(Placements::unpinned())
         .start()
         .unwrap();
@@ -63,10 +64,7 @@ fn replay(path: &Path, pacing: Pacing) -> (Duration, u64, PipelineReport) {
 #[test]
 fn aedat2_replays_paced_and_as_fast_as_possible() {
     let (path, n) = one_second_aedat2();
-    assert_eq!(
-        RecordedSource::open(&path).unwrap().format(),
-        RecordingFormat::Aedat2
-    );
+    assert_eq!(FileSource::open(&path).unwrap().format(), Format::Aedat2);
     let (paced, events, report) = replay(&path, Pacing::RealTime);
     assert_eq!(events, n);
     assert!(
@@ -88,10 +86,7 @@ fn aedat2_replays_paced_and_as_fast_as_possible() {
 #[test]
 fn the_real_aedat4_recording_replays_as_fast_as_possible() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/aedat4/davis346.aedat4");
-    assert_eq!(
-        RecordedSource::open(&path).unwrap().format(),
-        RecordingFormat::Aedat4
-    );
+    assert_eq!(FileSource::open(&path).unwrap().format(), Format::Aedat4);
     // 78,830 events over 2.36 s of camera time (expected.json).
     let (wall, events, report) = replay(&path, Pacing::AsFastAsPossible);
     assert_eq!(events, 78_830);
@@ -100,12 +95,41 @@ fn the_real_aedat4_recording_replays_as_fast_as_possible() {
 }
 
 #[test]
-fn an_unreadable_recording_is_a_start_error_naming_the_file() {
+fn an_unreadable_file_is_a_start_error_naming_the_file() {
     let e = Pipeline::builder()
-        .recording("/nonexistent/rec.aedat")
+        .replay_file("/nonexistent/rec.aedat")
         .placements(Placements::unpinned())
         .start()
         .err()
         .unwrap();
     assert!(e.to_string().contains("/nonexistent/rec.aedat"), "{e}");
+}
+
+#[test]
+fn a_file_of_unknown_signature_is_refused_at_start_naming_the_expected_ones() {
+    // The real AEDAT 4.0 test file with its first byte flipped: not replayed as anything.
+    let mut bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/aedat4/davis346.aedat4"
+    ))
+    .unwrap();
+    bytes[0] ^= 0x01;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("flipped.aedat4");
+    std::fs::write(&path, &bytes).unwrap();
+    let e = Pipeline::builder()
+        .replay_file(&path)
+        .placements(Placements::unpinned())
+        .start()
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains(&format!(
+            "{}: offset 0: unknown signature \"\\\"!AER-DAT4.0\"; expected fastslow recording \
+             (\"FSLOWRAW\"), AEDAT 2.0 (\"#!AER-DAT2.0\") or AEDAT 4.0 (\"#!AER-DAT4.0\")",
+            path.display()
+        )),
+        "{e}"
+    );
 }

@@ -10,7 +10,7 @@ use thiserror::Error;
 use crate::control::{ControlError, WindowReport};
 use crate::davis346::bias::BiasSet;
 use crate::davis346::usb::{DriverError, UsbError};
-use crate::recording::RecordingError;
+use crate::formats::recording::RecordingError;
 use crate::vpr::database::DatabaseError;
 use crate::vpr::descriptor::DescriptorError;
 use crate::vpr::matcher::{Match, MatchError};
@@ -66,7 +66,7 @@ pub enum PipelineError {
     /// The reference database was refused.
     #[error("matcher: database: {0}")]
     Database(#[from] DatabaseError),
-    /// A recording to replay could not be read.
+    /// A fastslow recording to replay could not be read.
     #[error("recording: {0}")]
     Recording(#[from] RecordingError),
     /// The matcher's place-recognition chain stopped on an earlier failure.

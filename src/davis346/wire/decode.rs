@@ -126,6 +126,81 @@ impl Sideband {
     }
 }
 
+/// Most words one [`hot_run`] call decodes: its packed 16-bit counts cannot overflow.
+const HOT_RUN_MAX_WORDS: usize = 0xFFFF;
+
+/// Decodes timestamp, Y and X words from the start of `words` (little-endian pairs) until the
+/// first other word, the end or [`HOT_RUN_MAX_WORDS`]; returns the number of words decoded.
+/// Time, row, write position and the counts stay in locals (CPU registers) for the whole run:
+/// the caller's [`Regs`] are read once and written once, and four of the counts share one
+/// register as 16-bit fields. An X word is written to the next free slot whatever its column
+/// and kept (the position advanced) only when the column is valid.
+#[inline(always)]
+fn hot_run<const INVERT_XY: bool>(
+    words: &[u8],
+    r: &mut Regs,
+    spare: &mut [MaybeUninit<Event>],
+    size_x: u16,
+    size_y: u16,
+) -> usize {
+    // Codes 0 and 4..=7 without the timestamp flag: the words `step` decodes.
+    const RARE: u16 = 0b0000_0000_1111_0001;
+    // Fields of `counts`: timestamp words, X words, valid ON events, invalid Y words.
+    const TS: u64 = 1;
+    const X: u64 = 1 << 16;
+    const ON_SHIFT: u32 = 32;
+    const BAD_Y_SHIFT: u32 = 48;
+    let words = &words[..words.len().min(2 * HOT_RUN_MAX_WORDS)];
+    let (base, mut now, mut last_y, mut written) = (r.base, r.now, r.last_y, r.written);
+    let (mut counts, mut regressions) = (0u64, 0u64);
+    let mut done = words.len() / 2;
+    for (k, pair) in words.chunks_exact(2).enumerate() {
+        let w = u16::from_le_bytes([pair[0], pair[1]]);
+        let hi = w >> 12;
+        if (RARE >> hi) & 1 != 0 {
+            done = k;
+            break;
+        }
+        let data = w & DATA_MASK;
+        if hi >= 8 {
+            let t = base.wrapping_add((w & TIMESTAMP_MASK) as u64);
+            regressions += (t < now) as u64;
+            now = t;
+            counts += TS;
+        } else if hi == 1 {
+            let valid = data < size_y;
+            last_y = if valid { data } else { last_y };
+            counts += (!valid as u64) << BAD_Y_SHIFT;
+        } else {
+            let (ex, ey) = if INVERT_XY {
+                (last_y, data)
+            } else {
+                (data, last_y)
+            };
+            if let Some(slot) = spare.get_mut(written) {
+                slot.write(Event {
+                    t_us: now,
+                    x: ex,
+                    y: ey,
+                    polarity: Polarity::from_bit(hi as u8),
+                });
+                let valid = data < size_x;
+                written += valid as usize;
+                counts += X + (((valid & (hi == 3)) as u64) << ON_SHIFT);
+            }
+        }
+    }
+    r.now = now;
+    r.last_y = last_y;
+    r.written = written;
+    r.ts_words += counts & 0xFFFF;
+    r.x_words += (counts >> 16) & 0xFFFF;
+    r.on += (counts >> ON_SHIFT) & 0xFFFF;
+    r.invalid_y += counts >> BAD_Y_SHIFT;
+    r.regressions += regressions;
+    done
+}
+
 /// Loop registers of one transfer (kept out of `self` so they stay in CPU registers).
 struct Regs {
     epoch: u64,
@@ -134,8 +209,10 @@ struct Regs {
     last_y: u16,
     written: usize,
     on: u64,
-    /// Words that are neither X nor timestamp words.
+    /// Words that are neither X nor timestamp words ([`Decoder::step`]).
     slow_words: u64,
+    /// X words ([`hot_run`]).
+    x_words: u64,
     ts_words: u64,
     regressions: u64,
     invalid_y: u64,
@@ -157,6 +234,8 @@ pub struct Decoder {
     aps: ApsAssembler,
     stats: DecodeStats,
     resync: Option<Resync>,
+    /// The last transfer was mostly X words (row bursts): the next takes the four-X loop.
+    bursty: bool,
 }
 
 impl Default for Decoder {
@@ -179,6 +258,7 @@ impl Decoder {
             aps: ApsAssembler::default(),
             stats: DecodeStats::default(),
             resync: None,
+            bursty: false,
         }
     }
 
@@ -273,10 +353,13 @@ impl Decoder {
             let used = self.resync_prefix(words, side);
             words = words.get(used..).unwrap_or(&[]);
         }
-        if self.config.dvs_invert_xy {
-            self.decode_words::<true>(words, events, side)
-        } else {
-            self.decode_words::<false>(words, events, side)
+        // Row bursts (more than two thirds X words in the last transfer) take the loop with a
+        // four-X fast path; any other mix the hot-run loop. Both give the same output.
+        match (self.config.dvs_invert_xy, self.bursty) {
+            (true, false) => self.decode_words::<true>(words, events, side),
+            (false, false) => self.decode_words::<false>(words, events, side),
+            (true, true) => self.decode_quads::<true>(words, events, side),
+            (false, true) => self.decode_quads::<false>(words, events, side),
         }
     }
 
@@ -298,12 +381,77 @@ impl Decoder {
         Ok(self.decode(transfer, batch.as_mut_vec(), side))
     }
 
-    /// The word loop. Words are taken four at a time: when all four are X words (the bulk of a
-    /// row-wise AER stream) they are written as four events with one capacity check and no
+    /// The word loop. Timestamp, Y and X words — the bulk of any DVS stream, in whatever mix —
+    /// are decoded by [`hot_run`] without data-dependent branches, with time, row and write
+    /// position in CPU registers; it stops at the first other word (special, wrap, APS, misc:
+    /// rare), which goes through [`Decoder::step`]. On real and simulated scenes (about one X
+    /// word per Y word) it beats the four-X loop ([`Decoder::decode_quads`]); on row bursts the
+    /// latter wins, and [`Decoder::decode`] picks by the last transfer's mix.
+    #[inline(always)]
+    fn decode_words<const INVERT_XY: bool>(
+        &mut self,
+        words: &[u8],
+        events: &mut Vec<Event>,
+        side: &mut Sideband,
+    ) -> usize {
+        let n_words = words.len() / 2;
+        events.reserve(n_words);
+        let start_len = events.len();
+        let size_x = self.config.dvs_size_x;
+        let size_y = self.config.dvs_size_y;
+        let epoch = self.epoch_us;
+        let mut r = Regs {
+            epoch,
+            base: epoch.wrapping_add(self.wrap_add_us),
+            now: epoch.wrapping_add(self.device_us),
+            last_y: self.last_y,
+            written: 0,
+            on: 0,
+            slow_words: 0,
+            x_words: 0,
+            ts_words: 0,
+            regressions: 0,
+            invalid_y: 0,
+        };
+        let spare = events.spare_capacity_mut();
+        let spare_len = n_words.min(spare.len());
+        let spare = &mut spare[..spare_len];
+        let mut at = 0;
+        while at < n_words {
+            at += hot_run::<INVERT_XY>(&words[2 * at..], &mut r, spare, size_x, size_y);
+            if let Some(pair) = words.get(2 * at..2 * at + 2) {
+                let w = u16::from_le_bytes([pair[0], pair[1]]);
+                self.step::<INVERT_XY>(w, &mut r, spare, side);
+                at += 1;
+            }
+        }
+        // SAFETY: every slot below `written` was initialised: `written` only advances right after
+        // a write to slot `written`, and `written <= spare.len()`, so
+        // `start_len + written <= capacity`.
+        let written = r.written.min(spare_len);
+        unsafe { events.set_len(start_len + written) };
+        self.epoch_us = r.epoch;
+        self.wrap_add_us = r.base.wrapping_sub(r.epoch);
+        self.device_us = r.now.wrapping_sub(r.epoch);
+        self.last_y = r.last_y;
+        let x_words = r.x_words;
+        self.stats.events += written as u64;
+        self.stats.on_events += r.on;
+        self.stats.off_events += written as u64 - r.on;
+        self.stats.invalid_x += x_words - written as u64;
+        self.stats.timestamp_words += r.ts_words;
+        self.stats.time_regressions += r.regressions;
+        self.stats.invalid_y += r.invalid_y;
+        self.bursty = 3 * x_words > 2 * n_words as u64;
+        written
+    }
+
+    /// The word loop for row bursts (see [`Decoder::decode`]). Words are taken four at a time:
+    /// when all four are X words (the bulk of a row-wise AER stream) they are written as four events with one capacity check and no
     /// branches; any other group goes word by word through [`Decoder::step`]. Time, row and the
     /// hot counters live in registers ([`Regs`]) for the whole transfer.
     #[inline(always)]
-    fn decode_words<const INVERT_XY: bool>(
+    fn decode_quads<const INVERT_XY: bool>(
         &mut self,
         words: &[u8],
         events: &mut Vec<Event>,
@@ -322,6 +470,7 @@ impl Decoder {
             written: 0,
             on: 0,
             slow_words: 0,
+            x_words: 0,
             ts_words: 0,
             regressions: 0,
             invalid_y: 0,
@@ -394,6 +543,7 @@ impl Decoder {
         self.stats.timestamp_words += r.ts_words;
         self.stats.time_regressions += r.regressions;
         self.stats.invalid_y += r.invalid_y;
+        self.bursty = 3 * x_words > 2 * n_words as u64;
         written
     }
 
@@ -426,6 +576,7 @@ impl Decoder {
                 r.written += valid as usize;
                 r.on += (valid as u64) & bit as u64;
             }
+            r.x_words += 1;
             return;
         }
         if w & 0x8000 != 0 {
@@ -469,6 +620,7 @@ impl Decoder {
             written: 0,
             on: 0,
             slow_words: 0,
+            x_words: 0,
             ts_words: 0,
             regressions: 0,
             invalid_y: 0,
@@ -685,6 +837,94 @@ mod tests {
             d.decode(bytes, &mut out, &mut side);
         }
         (out, *d.stats())
+    }
+
+    #[test]
+    fn one_long_transfer_counts_as_many_short_ones() {
+        // Longer than one hot run (HOT_RUN_MAX_WORDS), with invalid X and Y words, wraps and
+        // specials mixed in: same events and same counts as 8 KiB transfers.
+        use crate::davis346::wire::words::{code, data_word, timestamp_word};
+        let mut words = Vec::new();
+        for i in 0..300_000u32 {
+            // Rare words far apart, so the runs between them exceed HOT_RUN_MAX_WORDS.
+            let w = match (i, i % 11) {
+                (100_000, _) => data_word(code::SPECIAL, special_id::EXT_INPUT_RISING),
+                (200_000, _) => data_word(code::WRAP, 1),
+                (_, 0) => timestamp_word(i as u64 * 3),
+                (_, 1 | 6) => data_word(code::Y_ADDRESS, (i % 300) as u16),
+                (_, 7) => data_word(code::X_ON, (i % 400) as u16),
+                _ => data_word(code::X_OFF + (i & 1) as u16, (i % 350) as u16),
+            };
+            words.extend_from_slice(&w.to_le_bytes());
+        }
+        let decode = |chunk: usize| {
+            let mut d = Decoder::default();
+            let (mut out, mut side) = (Vec::new(), Sideband::default());
+            for t in words.chunks(chunk) {
+                d.decode(t, &mut out, &mut side);
+            }
+            let mut stats = *d.stats();
+            (stats.transfers, stats.bytes) = (0, 0);
+            (out, stats, side.specials.len())
+        };
+        let (one, one_stats, one_specials) = decode(words.len());
+        let (many, many_stats, many_specials) = decode(8192);
+        assert!(one.len() > 2 * HOT_RUN_MAX_WORDS);
+        assert!(one == many);
+        assert_eq!(one_stats, many_stats);
+        assert_eq!(one_specials, many_specials);
+        assert!(one_specials > 0 && one_stats.wraps > 0);
+        assert!(one_stats.invalid_x > 0 && one_stats.invalid_y > 0);
+        assert_eq!(
+            one_stats.events + one_stats.invalid_x,
+            words
+                .chunks(2)
+                .filter(|p| u16::from_le_bytes([p[0], p[1]]) & 0xE000 == 0x2000)
+                .count() as u64
+        );
+        assert_eq!(one_stats.on_events + one_stats.off_events, one_stats.events);
+    }
+
+    #[test]
+    fn row_bursts_decode_the_same_through_either_loop() {
+        // 8 KiB transfers of 100-X rows take the four-X loop from the second transfer on;
+        // 6-byte transfers alternate between the loops. Same events, same counts.
+        let events: Vec<Event> = (0..50_000u64)
+            .map(|i| {
+                let x = (i % 100) as u16 * 3 + (i % 7 == 0) as u16 * 100; // some x >= 346
+                Event::new(
+                    i / 100 * 2,
+                    x,
+                    ((i / 100) % 260) as u16,
+                    Polarity::from_bit(i as u8),
+                )
+            })
+            .filter(|e| e.x < 4096)
+            .collect();
+        let mut bytes = Vec::new();
+        Encoder::default()
+            .encode_events(&events, &mut bytes)
+            .unwrap();
+        let decode = |chunk: usize| {
+            let mut d = Decoder::default();
+            let (mut out, mut side) = (Vec::new(), Sideband::default());
+            let mut bursty = 0;
+            for t in bytes.chunks(chunk) {
+                bursty += d.bursty as usize;
+                d.decode(t, &mut out, &mut side);
+            }
+            let mut stats = *d.stats();
+            (stats.transfers, stats.bytes) = (0, 0);
+            (out, stats, bursty)
+        };
+        let (a, sa, bursty_a) = decode(8192);
+        let (b, sb, bursty_b) = decode(6);
+        assert!(bursty_a > 0 && bursty_b > 0);
+        assert!(a == b);
+        assert_eq!(sa, sb);
+        let valid: Vec<Event> = events.iter().copied().filter(|e| e.x < 346).collect();
+        assert!(a == valid);
+        assert_eq!(sa.invalid_x, (events.len() - valid.len()) as u64);
     }
 
     #[test]
