@@ -356,14 +356,11 @@ typedef struct FsStats {
    */
   uint64_t undercounted_windows;
   /**
-   * Bias-write requests the controller stage sent to the camera (one per window with a
-   * change, plus a controller's start-up writes).
+   * Bias-write commands enqueued by the controller.
    */
   uint64_t bias_commands;
   /**
-   * Bias-write decisions never sent. Always 0: the controller stage writes to the camera
-   * itself and a failed write stops the pipeline instead (kept so that every stage boundary
-   * has a loss counter).
+   * Bias-write commands lost because the device-control queue was full.
    */
   uint64_t bias_commands_dropped;
   /**
