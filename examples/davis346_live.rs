@@ -160,7 +160,7 @@ fn main() -> anyhow::Result<()> {
     let h = &report.histograms;
     println!(
         "window close → device ack: {}",
-        h.ingest.window_close_to_ack.summary_row()
+        h.controller.window_close_to_ack.summary_row()
     );
     println!(
         "frame close → match:        {}",

@@ -109,6 +109,12 @@ impl<T> Drainer<T> {
         let _ = self.free.push(item);
     }
 
+    /// Filled items waiting to be read. Wait-free.
+    #[inline]
+    pub fn waiting(&self) -> usize {
+        self.full.slots()
+    }
+
     /// True when the producer has gone away and nothing is left to read.
     pub fn is_abandoned(&self) -> bool {
         self.full.is_abandoned() && self.full.is_empty()

@@ -9,8 +9,8 @@ mod tee;
 use std::collections::HashSet;
 use std::time::Duration;
 
-use fastslow::davis346::emulated::{EmulatorConfig, Faults, Pacing, emulate};
-use fastslow::davis346::usb::{BulkConfig, Driver, DriverOptions, StartSleeps};
+use fastslow::davis346::emulated::{EmulatorConfig, Faults, Pacing, ResubmitStall, emulate};
+use fastslow::davis346::usb::{Driver, DriverOptions, StartSleeps};
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
 use fastslow::runtime::report::{RunContext, summary_markdown};
@@ -171,32 +171,123 @@ fn a_lossless_run_reports_no_loss() {
     );
 }
 
+/// Real-time pacing with the host resubmitting no transfer for 200 ms of camera time from
+/// 300 ms: the 16 transfers in flight take 16 ms of data, then the camera's 64 KiB FIFO fills
+/// and overflows.
+fn resubmit_stall() -> EmulatorConfig {
+    EmulatorConfig {
+        faults: Faults {
+            resubmit_stall: Some(ResubmitStall {
+                start_us: 300_000,
+                duration_us: 200_000,
+            }),
+            ..Faults::default()
+        },
+        ..EmulatorConfig::default()
+    }
+}
+
 #[test]
-fn device_fifo_overflow_is_read_from_the_camera_and_undercounts_windows() {
-    // A ring of four 4 KiB buffers holds ≈ 1 ms at 4 M events/s: while ingest reads the
-    // camera's statistics (nine control transfers of 250 µs) the camera's FIFO overflows.
-    let (transport, handle) = emulate(EmulatorConfig::default(), tee(4_000_000).0);
+fn device_fifo_overflow_is_counted_by_the_camera_and_time_matches_ground_truth() {
+    let (source, truth) = tee(1_000_000);
+    let (transport, handle) = emulate(resubmit_stall(), source);
     let options = DriverOptions {
         sleeps: StartSleeps::NONE,
-        bulk: BulkConfig {
-            transfers: 4,
-            transfer_bytes: 4096,
-            ring_buffers: 4,
-            ..BulkConfig::default()
-        },
         ..DriverOptions::default()
     };
-    let p = Pipeline::builder()
+    let mut driver = Driver::open(transport, options).unwrap();
+    driver.send_default_config().unwrap();
+    driver.start().unwrap();
+    let (mut events, mut side) = (Vec::new(), Sideband::default());
+    let mut longest_silence = 0u64;
+    let mut last_arrival = None;
+    while driver.device_time_us() < 900_000 {
+        let Some(t) = driver.next_transfer(Duration::from_secs(5)).unwrap() else {
+            panic!("no transfer within 5 s");
+        };
+        assert_eq!(t.gap(), None, "no transfer is lost at the host");
+        if let Some(prev) = last_arrival {
+            longest_silence = longest_silence.max(t.arrival_us() - prev);
+        }
+        last_arrival = Some(t.arrival_us());
+        t.decode(&mut events, &mut side);
+    }
+    let drops = driver.device_drops().unwrap();
+    let host = driver.bulk_stats().unwrap();
+    driver.stop().unwrap();
+    // While nothing was resubmitted the camera sent nothing: once the transfers in flight were
+    // used up, the stream went silent for the rest of the stall (camera time).
+    assert!(
+        (150_000..=200_000).contains(&longest_silence),
+        "{longest_silence} µs"
+    );
+    assert_eq!(host.dropped_transfers, 0, "{host:?}");
+    // The camera counted what its FIFO dropped, as its MUX statistic says.
+    let dropped = handle.dvs_dropped();
+    assert!(dropped > 50_000, "{dropped} dropped");
+    assert_eq!(drops.mux_dvs_dropped, Some(dropped));
+    // From the first event streamed (the camera's clock runs, unstreamed, during the start
+    // sequence) up to 800 ms (well past the stall, well before the end) every produced event
+    // was either decoded with its exact time, address and polarity, or counted as dropped; the
+    // dropped ones all fall inside the stall.
+    let (first, cut) = (events[0].t_us, 800_000);
+    let truth: Vec<Event> = truth
+        .lock()
+        .unwrap()
+        .iter()
+        .copied()
+        .filter(|e| e.t_us >= first && e.t_us < cut)
+        .collect();
+    let decoded: HashSet<Event> = events.iter().copied().filter(|e| e.t_us < cut).collect();
+    let set: HashSet<Event> = truth.iter().copied().collect();
+    assert_eq!(decoded.iter().filter(|e| !set.contains(e)).count(), 0);
+    let missing: Vec<&Event> = truth.iter().filter(|e| !decoded.contains(e)).collect();
+    assert_eq!(missing.len() as u64, dropped);
+    assert!(
+        missing.iter().all(|e| (300_000..500_000).contains(&e.t_us)),
+        "a drop outside the stall"
+    );
+    assert!(events.windows(2).all(|w| w[0].t_us <= w[1].t_us));
+}
+
+#[test]
+fn device_fifo_overflow_is_read_from_the_camera_and_undercounts_windows() {
+    let (source, _truth) = tee(1_000_000);
+    let (transport, handle) = emulate(resubmit_stall(), source);
+    let options = DriverOptions {
+        sleeps: StartSleeps::NONE,
+        ..DriverOptions::default()
+    };
+    let mut p = Pipeline::builder()
         .transport(Box::new(transport), options)
         .placements(Placements::unpinned())
-        .device_drops_period(Some(Duration::from_millis(20)))
+        .device_drops_period(Some(Duration::from_millis(50)))
         .start()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(1200));
+    let (mut results, mut incomplete) = (0u64, 0u64);
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < Duration::from_millis(1300) {
+        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
+            results += 1;
+            incomplete += m.incomplete as u64;
+        }
+    }
+    let live = p.stats();
+    assert!(live.device_dropped_events > 0, "readable live: {live:?}");
     let s = p.shutdown().unwrap().stats;
-    assert!(handle.dvs_dropped() > 0, "the emulated FIFO overflowed");
-    assert!(s.device_dropped_events > 0, "{s:?}");
-    assert!(s.device_dropped_events <= handle.dvs_dropped(), "{s:?}");
+    // Every event the camera dropped was read from its statistics and counted, nothing else
+    // was lost on the way.
+    assert_eq!(s.device_dropped_events, handle.dvs_dropped(), "{s:?}");
+    assert!(s.device_dropped_events > 50_000, "{s:?}");
+    assert_eq!(s.host_dropped_transfers, 0, "{s:?}");
     assert!(s.lost_any());
-    assert!(s.undercounted_windows > 0, "{s:?}");
+    // The window open when the drop was read is undercounted; windows well clear of the stall
+    // are not.
+    assert!(s.undercounted_windows >= 1, "{s:?}");
+    assert!(s.undercounted_windows < s.windows, "{s:?}");
+    assert!(s.incomplete_frames >= 1, "{s:?}");
+    assert!(
+        incomplete >= 1 && incomplete < results,
+        "{incomplete} of {results}"
+    );
 }

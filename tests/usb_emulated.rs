@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 
 use fastslow::davis346::bias::{BiasAddress, BiasSet};
 use fastslow::davis346::emulated::{
-    EmulatorConfig, Faults, Pacing, RequestOutcome, SyntheticConfig, SyntheticSource, Unplug,
-    emulate,
+    EmulatorConfig, Faults, Pacing, RequestOutcome, ResubmitStall, SyntheticConfig,
+    SyntheticSource, Unplug, emulate,
 };
 use fastslow::davis346::usb::{
     BulkConfig, Driver, DriverError, DriverOptions, StartSleeps, Transport, UsbError,
@@ -510,9 +510,66 @@ fn device_drop_counters_count_what_a_slow_consumer_lost() {
     driver.send_default_config().unwrap();
     driver.start().unwrap();
     std::thread::sleep(Duration::from_millis(100)); // nobody reads: the ring fills
+    let host = driver.bulk_stats().unwrap();
     driver.stop().unwrap();
     let drops = driver.device_drops().unwrap();
     assert!(handle.dvs_dropped() > 0);
+    assert_eq!(drops.mux_dvs_dropped, Some(handle.dvs_dropped()));
+    assert_eq!(
+        drops.dvs_dropped,
+        Some(0),
+        "the USB FIFO overflowed, not the DVS FIFO"
+    );
+    assert_eq!(drops.extinput_dropped, Some(0));
+    // The data the ring could not take waited in the camera; nothing was lost at the host.
+    assert_eq!(host.dropped_transfers, 0, "{host:?}");
+}
+
+#[test]
+fn device_drop_counters_count_what_the_fifo_lost_while_nothing_was_resubmitted() {
+    let (source, _) = tee(2_000_000);
+    let config = EmulatorConfig {
+        faults: Faults {
+            resubmit_stall: Some(ResubmitStall {
+                start_us: 0,
+                duration_us: 10_000_000,
+            }),
+            ..Faults::default()
+        },
+        ..EmulatorConfig::default()
+    };
+    let (transport, handle) = emulate(config, source);
+    let options = DriverOptions {
+        bulk: BulkConfig {
+            transfers: 4,
+            transfer_bytes: 4096,
+            ring_buffers: 64,
+            ..Default::default()
+        },
+        ..no_sleep_options()
+    };
+    let mut driver = Driver::open(transport, options).unwrap();
+    driver.send_default_config().unwrap();
+    driver.start().unwrap();
+    let (mut events, mut side) = (Vec::new(), Sideband::default());
+    let t0 = Instant::now();
+    let mut transfers = 0;
+    while t0.elapsed() < Duration::from_millis(100) {
+        if driver
+            .next_events(Duration::from_millis(5), &mut events, &mut side)
+            .unwrap()
+            .is_some()
+        {
+            transfers += 1;
+        }
+    }
+    driver.stop().unwrap();
+    // Only the four transfers in flight reached the host; the rest overflowed the camera.
+    assert_eq!(transfers, 4);
+    let host = driver.bulk_stats();
+    assert_eq!(host, None, "stopped");
+    let drops = driver.device_drops().unwrap();
+    assert!(handle.dvs_dropped() > 100_000, "{}", handle.dvs_dropped());
     assert_eq!(drops.mux_dvs_dropped, Some(handle.dvs_dropped()));
     assert_eq!(
         drops.dvs_dropped,

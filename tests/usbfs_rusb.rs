@@ -15,11 +15,12 @@ use fastslow::davis346::emulated::{
     EmulatorConfig, LoggedRequest, Pacing, RequestOutcome, emulate,
 };
 use fastslow::davis346::usb::{
-    CameraFilter, Driver, DriverError, DriverOptions, RusbOptions, StartSleeps, Transport,
-    UsbError, list_cameras, open_camera,
+    CANCEL_TIMEOUT, CameraFilter, Driver, DriverError, DriverOptions, RusbOptions, StartSleeps,
+    Transport, UsbError, list_cameras, open_camera,
 };
 use fastslow::davis346::wire::Sideband;
 use fastslow::events::Event;
+use fastslow::runtime::{Priority, ThreadPlacement};
 
 use tee::tee;
 
@@ -73,6 +74,21 @@ fn print_ioctls(cam: &usbfs::Camera) {
 /// Open, default configuration, start, 1.2 M events with two bias writes, stop: run on the
 /// plain emulated transport and on the usbfs testbed, the request logs are equal byte for byte.
 fn session<T: Transport>(driver: &mut Driver<T>) -> Vec<Event> {
+    // The reader runs as the pipeline's ingest thread would: SCHED_FIFO (where permitted)
+    // above the machine's other work, unpinned. Lossless pacing only makes the camera wait for
+    // the testbed, and libusb's event thread (itself SCHED_FIFO 70) completes every URB into
+    // the host ring whether or not the reader keeps up: a reader starved by other processes
+    // overran the ring (122 of 1,285 transfers under two busy loops).
+    let placement = fastslow::runtime::apply_to_current_thread(ThreadPlacement {
+        core: None,
+        priority: Priority::RealtimeFifo(50),
+    });
+    if !placement.realtime {
+        println!(
+            "usbfs: the reader runs at normal priority: {:?}",
+            placement.warnings
+        );
+    }
     driver.send_default_config().unwrap();
     driver.start().unwrap();
     let mut events = Vec::with_capacity(1 << 21);
@@ -216,6 +232,13 @@ fn streaming_session_matches_the_emulated_transport_byte_for_byte() {
     );
 }
 
+/// The longest a teardown may take without a transfer being stuck: shutdown waits up to
+/// [`CANCEL_TIMEOUT`] for each cancelled transfer in turn to come back. Whether every URB was
+/// reaped is checked separately (a stuck one is leaked and stays outstanding).
+fn teardown_bound() -> Duration {
+    CANCEL_TIMEOUT * (fastslow::davis346::usb::BulkConfig::default().transfers as u32 + 1)
+}
+
 #[test]
 fn unplug_mid_stream_ends_with_no_device_quickly() {
     usbfs::run("unplug_mid_stream_ends_with_no_device_quickly", || {
@@ -260,10 +283,10 @@ fn unplug_mid_stream_ends_with_no_device_quickly() {
         let t = Instant::now();
         let _ = driver.stop();
         drop(driver);
-        assert!(
-            t.elapsed() < Duration::from_secs(1),
-            "teardown after unplug hung"
-        );
+        // A hang would leave URBs outstanding (shutdown gives up after CANCEL_TIMEOUT without
+        // one coming back); on a loaded machine the reaping is slow but progresses, so the
+        // time bound is the no-progress one for each transfer, not a guess at speed.
+        assert!(t.elapsed() < teardown_bound(), "teardown after unplug hung");
         assert_eq!(cam.counters().bulk_outstanding(), 0);
         println!("usbfs: unplug → NoDevice after {latency:?}");
         print_ioctls(&cam);
@@ -289,7 +312,7 @@ fn drop_with_transfers_in_flight_reaps_them_all() {
         let t = Instant::now();
         drop(driver);
         assert!(
-            t.elapsed() < Duration::from_secs(1),
+            t.elapsed() < teardown_bound(),
             "drop took {:?}",
             t.elapsed()
         );
@@ -467,4 +490,77 @@ fn host_cost_on_usbfs_beside_the_emulated_transport() {
             100.0 * dev.as_secs_f64() / secs
         );
     });
+}
+
+/// The `/proc/self/task/<tid>/` directory of this process's thread named `name`.
+fn thread_dir(name: &str) -> std::path::PathBuf {
+    std::fs::read_dir("/proc/self/task")
+        .expect("/proc/self/task")
+        .flatten()
+        .map(|t| t.path())
+        .find(|p| std::fs::read_to_string(p.join("comm")).is_ok_and(|c| c.trim_end() == name))
+        .unwrap_or_else(|| panic!("no thread named {name}"))
+}
+
+#[test]
+fn the_usb_event_thread_runs_where_the_pipeline_builder_places_it() {
+    usbfs::run(
+        "the_usb_event_thread_runs_where_the_pipeline_builder_places_it",
+        || {
+            use fastslow::runtime::{Pipeline, Placements};
+            let (source, _) = tee(100_000);
+            let _cam = usbfs::plug(EmulatorConfig::default(), source);
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let core = cores - 1;
+            let placements = Placements {
+                usb_event: ThreadPlacement::realtime(core, 72),
+                ..Placements::unpinned()
+            };
+            let p = Pipeline::builder()
+                .camera(CameraFilter::default())
+                .placements(placements)
+                .start()
+                .expect("pipeline start");
+            let got = p
+                .usb_event_thread_placement()
+                .cloned()
+                .expect("a real camera");
+            let dir = thread_dir("davis346-usb");
+            let status = std::fs::read_to_string(dir.join("status")).unwrap();
+            let allowed = status
+                .lines()
+                .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+                .map(str::trim)
+                .unwrap_or("")
+                .to_owned();
+            // Scheduling policy and real-time priority: fields 41 and 40 of stat.
+            let stat = std::fs::read_to_string(dir.join("stat")).unwrap();
+            let fields: Vec<&str> = stat[stat.rfind(')').unwrap() + 2..].split(' ').collect();
+            let (rt_priority, policy) = (fields[37], fields[38]);
+            // Only the placement is checked here; the teardown has its own tests (and under
+            // heavy load the testbed's emulated kernel can starve past CANCEL_TIMEOUT).
+            if let Err(e) = p.shutdown() {
+                println!("usbfs: shutdown: {e}");
+            }
+            // Pinned where asked: the report and the kernel agree.
+            assert_eq!(got.pinned_core, Some(core), "{got:?}");
+            assert_eq!(allowed, core.to_string(), "{status}");
+            if got.realtime {
+                assert_eq!((policy, rt_priority), ("1", "72"), "{stat}");
+            } else {
+                // The documented fallback: normal priority, and a warning that says why.
+                assert_eq!(policy, "0", "{stat}");
+                assert!(
+                    got.warnings
+                        .iter()
+                        .any(|w| w.contains("SCHED_FIFO priority 72")),
+                    "{got:?}"
+                );
+            }
+            println!(
+                "usbfs: the USB event thread asked for core {core}, SCHED_FIFO 72, got {got} ({})",
+                got.warnings.join("; ")
+            );
+        },
+    );
 }

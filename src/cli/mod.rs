@@ -11,6 +11,7 @@ mod devices;
 mod eval;
 mod record;
 mod run;
+mod selftest;
 mod sim;
 mod vpr;
 
@@ -38,6 +39,9 @@ enum Command {
     Vpr(vpr::Args),
     /// The closed loop end to end: simulator → emulated camera → real-time pipeline; Recall@1.
     Run(run::Args),
+    /// Check a camera (or the emulated one) end to end: versions, biases, streaming, a RefrBp
+    /// response, losses; PASS/FAIL per step.
+    Selftest(selftest::Args),
     /// Simulate the DAVIS346 driving down a corridor; print the event rate per 300 ms window.
     Sim(sim::Args),
     /// The paper's evaluation on the simulator: Tables I–II, PR curves, traces, ablations.
@@ -67,6 +71,7 @@ pub fn main() -> ExitCode {
         Command::Control(args) => control::run(args),
         Command::Vpr(args) => vpr::run(args),
         Command::Run(args) => run::run(args),
+        Command::Selftest(args) => selftest::run(args),
         Command::Sim(args) => sim::run(args),
         Command::Eval(args) => eval::run(args),
     };

@@ -535,8 +535,8 @@ fn print_traversal(method: &str, what: &str, t: &Traversal) {
             .unwrap_or("")
     );
     for hist in [
-        &h.ingest.window_close_to_ack,
-        &h.controller.window_close_to_enqueue,
+        &h.controller.window_close_to_ack,
+        &h.controller.window_close_to_decision,
         &h.matcher.frame_close_to_match,
         &h.matcher.decode_to_match,
     ] {

@@ -31,8 +31,8 @@ pub mod stats;
 
 use std::sync::Arc;
 
+pub use control_stage::DEVICE_DROPS_PERIOD;
 pub use file_source::{FileSource, FileSourceError, ReplayStatus};
-pub use ingest::DEVICE_DROPS_PERIOD;
 pub use latency::LatencyHistogram;
 pub use match_stage::{MatcherMode, MatcherOutput, MatcherSettings};
 pub use pipeline::{Pipeline, PipelineBuilder, PipelineHistograms, PipelineReport, Placements};

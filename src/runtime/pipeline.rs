@@ -43,17 +43,17 @@ use crate::control::{Controller, ControllerKind};
 use crate::davis346::bias::BiasSet;
 use crate::davis346::emulated::{EmulatorConfig, EmulatorHandle, Pacing, emulate};
 use crate::davis346::usb::{
-    CameraFilter, Driver, DriverOptions, Producers, RusbOptions, StartSleeps, Transport,
-    open_camera,
+    CameraFilter, DeviceControl, Driver, DriverOptions, EVENT_THREAD_PLACEMENT, Producers,
+    RusbOptions, StartSleeps, Transport, open_camera,
 };
 use crate::source::EventSource;
 use crate::vpr::SEED_DESCRIPTOR_LEN;
 use crate::vpr::database::Database;
 
 use super::SteadyHook;
-use super::control_stage::{ControlStage, ControllerHistograms};
+use super::control_stage::{ControlStage, ControllerHistograms, DEVICE_DROPS_PERIOD};
 use super::file_source::{FileSource, ReplayStatus};
-use super::ingest::{DEVICE_DROPS_PERIOD, Ingest, IngestHistograms};
+use super::ingest::{Ingest, IngestHistograms};
 use super::match_stage::{
     MatchCallback, MatchStage, MatcherHistograms, MatcherMode, MatcherOutput, MatcherSettings,
 };
@@ -63,17 +63,24 @@ use super::stats::{
     ControlUpdate, Counters, ErrorSlot, MatchResult, PipelineError, PipelineStats, Stage,
 };
 
-/// Where each stage thread runs. Default: ingest and controller on core 0, matcher on core 1,
+/// Where each pipeline thread runs. Default: ingest and controller on core 0, matcher on core 1,
 /// all `SCHED_FIFO` (controller 60 above ingest 50 so a closed window preempts decoding;
-/// matcher 40), falling back to normal priority with a warning where not permitted.
+/// matcher 40), and a real camera's libusb event thread on core 0 at 70, above them all;
+/// each falls back to unpinned or normal priority with a warning where not permitted (see
+/// [`PipelineReport::placements`] and [`PipelineReport::usb_event_thread`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Placements {
-    /// The ingest (device-owner) thread.
+    /// The ingest thread (the camera's event stream).
     pub ingest: ThreadPlacement,
-    /// The controller thread.
+    /// The controller thread (the camera's control side: bias writes, statistics reads).
     pub controller: ThreadPlacement,
     /// The matcher thread.
     pub matcher: ThreadPlacement,
+    /// A real camera's USB event thread (libusb's, which completes and resubmits every bulk
+    /// transfer and completes the control transfers): used by [`PipelineBuilder::camera`]
+    /// ([`crate::davis346::usb::RusbOptions::event_thread`]); the emulated camera and
+    /// recordings have none.
+    pub usb_event: ThreadPlacement,
 }
 
 impl Default for Placements {
@@ -82,6 +89,7 @@ impl Default for Placements {
             ingest: ThreadPlacement::realtime(0, 50),
             controller: ThreadPlacement::realtime(0, 60),
             matcher: ThreadPlacement::realtime(1, 40),
+            usb_event: EVENT_THREAD_PLACEMENT,
         }
     }
 }
@@ -93,6 +101,7 @@ impl Placements {
             ingest: ThreadPlacement::unpinned(),
             controller: ThreadPlacement::unpinned(),
             matcher: ThreadPlacement::unpinned(),
+            usb_event: ThreadPlacement::unpinned(),
         }
     }
 }
@@ -132,9 +141,10 @@ pub struct PipelineBuilder {
 /// Per-path latency histograms of a run (µs, queue depths in batches).
 #[derive(Debug, Clone)]
 pub struct PipelineHistograms {
-    /// The ingest thread's: window close → device ack, enqueue → ack, transfer time, depths.
+    /// The ingest thread's: gaps between consumed transfers, host ring and queue depths.
     pub ingest: IngestHistograms,
-    /// The controller thread's: window close → enqueue, queue wait.
+    /// The controller thread's: window close → decision → device ack, control-transfer time,
+    /// queue wait.
     pub controller: ControllerHistograms,
     /// The matcher thread's: decode → frame close → match.
     pub matcher: MatcherHistograms,
@@ -180,6 +190,9 @@ pub struct Pipeline {
     emulator: Option<EmulatorHandle>,
     replay: Option<Arc<ReplayStatus>>,
     usb_event_thread: Option<PlacementOutcome>,
+    /// The camera's control side, shared with the controller thread; stops the camera once
+    /// every thread is joined.
+    control: Arc<DeviceControl>,
     started: Instant,
 }
 
@@ -221,7 +234,8 @@ impl PipelineBuilder {
         self
     }
 
-    /// Events from the first DAVIS346 on the USB bus matching `filter`.
+    /// Events from the first DAVIS346 on the USB bus matching `filter`. Its USB event thread
+    /// runs where [`Placements::usb_event`] says (set with [`PipelineBuilder::placements`]).
     pub fn camera(mut self, filter: CameraFilter) -> Self {
         self.source = Some(SourceSpec::Camera(filter));
         self
@@ -341,7 +355,11 @@ impl PipelineBuilder {
                 (t, o, h, rt)
             }
             SourceSpec::Camera(filter) => {
-                let t = open_camera(&filter, RusbOptions::default())?;
+                let usb = RusbOptions {
+                    event_thread: self.placements.usb_event,
+                    ..RusbOptions::default()
+                };
+                let t = open_camera(&filter, usb)?;
                 (
                     Box::new(t) as Box<dyn Transport>,
                     DriverOptions {
@@ -396,13 +414,14 @@ impl PipelineBuilder {
         driver.send_default_config().map_err(drv)?;
         driver.start().map_err(drv)?;
         let device: BiasSet = driver.biases().unwrap_or(options.biases);
+        let (control, stream) = driver.split().map_err(drv)?;
+        let control = Arc::new(control);
 
         let counters = Arc::new(Counters::default());
         let errors = Arc::new(ErrorSlot::default());
         let stop = Arc::new(AtomicBool::new(false));
         let (to_controller, controller_rx) = batch_channel(self.batches, self.batch_events);
         let (to_matcher, matcher_rx) = batch_channel(self.batches, self.batch_events);
-        let (bias_tx, bias_rx) = RingBuffer::new(64);
         let (swaps_tx, swaps_rx) = RingBuffer::new(4);
         let (modes_tx, modes_rx) = RingBuffer::new(4);
         let (updates_tx, updates_rx) = RingBuffer::new(1024);
@@ -411,31 +430,31 @@ impl PipelineBuilder {
         let ready = Arc::new(AtomicBool::new(false));
 
         let ingest = Ingest {
-            driver,
+            stream,
             to_controller,
             to_matcher,
-            bias_rx,
             counters: counters.clone(),
             errors: errors.clone(),
             stop: stop.clone(),
             hook: self.hook.clone(),
             warmup: self.warmup,
             scratch_events,
-            device_drops_period: self.device_drops_period,
         };
-        let control = ControlStage {
+        let control_stage = ControlStage {
             controller,
             device,
+            control: Arc::clone(&control),
             batches: controller_rx,
-            bias_tx,
             swaps: swaps_rx,
             updates: updates_tx,
             counters: counters.clone(),
+            errors: errors.clone(),
             stop: stop.clone(),
             hook: self.hook.clone(),
             epoch,
             deadline,
             warmup_windows: 2,
+            device_drops_period: self.device_drops_period,
         };
         let matcher = MatchStage {
             settings: self.matcher,
@@ -467,10 +486,11 @@ impl PipelineBuilder {
             emulator,
             replay: replay_status,
             usb_event_thread,
+            control,
             started: epoch,
         };
         pipeline.controller = Some(spawn(Stage::Controller, p.controller, move || {
-            control.run()
+            control_stage.run()
         })?);
         pipeline.matcher = Some(spawn(Stage::Matcher, p.matcher, move || matcher.run())?);
         // The matcher sizes its buffers (and may quantise thousands of references) before the
@@ -586,6 +606,14 @@ impl Pipeline {
         self.usb_event_thread.as_ref()
     }
 
+    /// The camera's control side (the one the controller stage writes its biases through):
+    /// read the tracked biases, read registers or the camera's drop counters from the
+    /// embedder's thread. A request from here waits for a bias write in progress and delays
+    /// the next one by its own duration; it never delays the event stream.
+    pub fn device_control(&self) -> &Arc<DeviceControl> {
+        &self.control
+    }
+
     /// The emulated camera's handle, when the source is emulated.
     pub fn emulator(&self) -> Option<&EmulatorHandle> {
         self.emulator.as_ref()
@@ -606,6 +634,15 @@ impl Pipeline {
         let ingest = self.ingest.take().map(|h| h.join());
         let controller = self.controller.take().map(|h| h.join());
         let matcher = self.matcher.take().map(|h| h.join());
+        if let Err(source) = self.control.stop() {
+            // A camera already gone (unplugged) cannot be stopped; only report a live failure.
+            if !self.errors.is_set() {
+                self.errors.set(PipelineError::Driver {
+                    stage: Stage::Controller,
+                    source,
+                });
+            }
+        }
         let (Some(Ok((ih, ip))), Some(Ok(((ch, ctrl), cp))), Some(Ok(((mh, mo), mp)))) =
             (ingest, controller, matcher)
         else {
@@ -638,6 +675,28 @@ impl Drop for Pipeline {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::runtime::Priority;
+
+    #[test]
+    fn the_usb_event_thread_placement_is_part_of_the_placements() {
+        let d = Placements::default();
+        assert_eq!(d.usb_event, EVENT_THREAD_PLACEMENT);
+        // Above every stage, on the core of ingest and the controller.
+        let Priority::RealtimeFifo(usb) = d.usb_event.priority else {
+            panic!("{d:?}")
+        };
+        for stage in [d.ingest, d.controller, d.matcher] {
+            let Priority::RealtimeFifo(p) = stage.priority else {
+                panic!("{d:?}")
+            };
+            assert!(usb > p, "{d:?}");
+        }
+        assert_eq!(d.usb_event.core, d.ingest.core);
+        assert_eq!(
+            Placements::unpinned().usb_event,
+            ThreadPlacement::unpinned()
+        );
+    }
 
     #[test]
     fn polling_receive_returns_what_is_queued_and_times_out_on_nothing() {

@@ -66,11 +66,12 @@ pub fn loadavg() -> String {
 pub fn histograms(r: &PipelineReport) -> Vec<&LatencyHistogram> {
     let h = &r.histograms;
     vec![
-        &h.ingest.window_close_to_ack,
-        &h.controller.window_close_to_enqueue,
-        &h.ingest.enqueue_to_ack,
-        &h.ingest.control_transfer,
+        &h.controller.window_close_to_ack,
+        &h.controller.window_close_to_decision,
+        &h.controller.control_transfer,
         &h.controller.queue_wait,
+        &h.ingest.transfer_gap,
+        &h.ingest.host_ring_depth,
         &h.matcher.decode_to_frame_close,
         &h.matcher.frame_close_to_match,
         &h.matcher.decode_to_match,
@@ -81,7 +82,7 @@ pub fn histograms(r: &PipelineReport) -> Vec<&LatencyHistogram> {
 
 /// The verdict lines: hard limit and goals, each met or missed with the measured value.
 pub fn verdict(r: &PipelineReport) -> Vec<String> {
-    let ack = &r.histograms.ingest.window_close_to_ack;
+    let ack = &r.histograms.controller.window_close_to_ack;
     let m = &r.histograms.matcher.frame_close_to_match;
     let mark = |ok: bool| if ok { "MET" } else { "MISSED" };
     let mut v = Vec::new();

@@ -21,9 +21,9 @@ pub const MAX_TOP_K: usize = 8;
 /// Which pipeline thread.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Stage {
-    /// Owns the device: receives and decodes transfers, fans them out, sends bias writes.
+    /// Owns the event stream: receives and decodes transfers, fans them out.
     Ingest,
-    /// Rate windows → controller → bias writes.
+    /// Rate windows → controller → bias writes to the camera (owns its control side).
     Controller,
     /// Frames → descriptors → matches.
     Matcher,
@@ -121,6 +121,9 @@ pub(crate) struct Counters {
     pub incomplete_frames: AtomicU64,
     pub aps_frames: AtomicU64,
     pub imu_samples: AtomicU64,
+    /// Camera drops the controller stage read that ingest has not yet noted on the stage
+    /// queues (not a snapshot field: the total is `device_dropped_events`).
+    pub device_loss_pending: AtomicU64,
 }
 
 impl Counters {
@@ -187,9 +190,12 @@ pub struct PipelineStats {
     pub windows: u64,
     /// Windows closed with dropped events (rate undercounted).
     pub undercounted_windows: u64,
-    /// Bias-write commands enqueued by the controller.
+    /// Bias-write requests the controller stage sent to the camera (one per window with a
+    /// change, plus a controller's start-up writes).
     pub bias_commands: u64,
-    /// Bias-write commands lost because the device-control queue was full.
+    /// Bias-write requests the controller decided but never sent. Always 0 with a camera the
+    /// controller stage writes to itself (a failed write stops the pipeline instead); kept so
+    /// that every stage boundary has a loss counter.
     pub bias_commands_dropped: u64,
     /// Bias writes the device acknowledged.
     pub bias_writes_acked: u64,

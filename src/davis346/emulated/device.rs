@@ -52,6 +52,8 @@ pub(super) enum Command {
     Attach {
         sender: BulkSender,
         transfer_bytes: usize,
+        /// Transfers the host keeps in flight.
+        transfers: usize,
     },
     /// The host cancelled them; acknowledge once the sender is dropped.
     Detach(SyncSender<()>),
@@ -87,6 +89,14 @@ pub(super) struct Device {
     drop_every: u64,
     /// Transfers committed to the host so far.
     committed: u64,
+    /// Bytes the device FIFO holds (real-time pacing).
+    fifo_capacity: usize,
+    /// Transfers the host has in flight, ready to take data (real-time pacing).
+    in_flight: usize,
+    /// Completed transfers the host has not resubmitted yet (during a resubmit stall).
+    unresubmitted: usize,
+    /// [`Faults::resubmit_stall`] as (start, end) camera time, µs.
+    resubmit_stall: Option<(u64, u64)>,
     /// APS frame period and the frame sent (built once), with the camera time of the next one.
     aps: Option<(u64, ApsFrame)>,
     next_aps_us: u64,
@@ -120,6 +130,7 @@ impl Device {
         pacing: Pacing,
         faults: Faults,
         (aps_interval, imu_interval): (Option<Duration>, Option<Duration>),
+        fifo_capacity: usize,
     ) -> Self {
         let us = |d: Duration| (d.as_micros() as u64).max(1);
         Self {
@@ -141,6 +152,12 @@ impl Device {
             anchor: None,
             drop_every: faults.drop_transfer_every.unwrap_or(0),
             committed: 0,
+            fifo_capacity: fifo_capacity.max(2),
+            in_flight: 0,
+            unresubmitted: 0,
+            resubmit_stall: faults
+                .resubmit_stall
+                .map(|r| (r.start_us, r.start_us.saturating_add(r.duration_us))),
             aps: aps_interval.map(|d| (us(d), ramp_frame())),
             next_aps_us: 0,
             imu_us: imu_interval.map(us),
@@ -195,9 +212,12 @@ impl Device {
                 Ok(Command::Attach {
                     sender,
                     transfer_bytes,
+                    transfers,
                 }) => {
                     self.fifo.clear();
                     self.bulk = Some((sender, transfer_bytes.max(2)));
+                    self.in_flight = transfers.max(1);
+                    self.unresubmitted = 0;
                 }
                 Ok(Command::Detach(ack)) => {
                     self.bulk = None;
@@ -302,7 +322,9 @@ impl Device {
         self.next_aps_us = self.now_us + *period;
         if self.pacing == Pacing::RealTime
             && let Some((sender, transfer_bytes)) = self.bulk.as_ref()
-            && sender.free_buffers() * transfer_bytes < self.fifo.len() + frame.pixels.len() * 5
+            && (self.in_flight == 0
+                || sender.free_buffers() * transfer_bytes
+                    < self.fifo.len() + frame.pixels.len() * 5)
         {
             return;
         }
@@ -330,14 +352,22 @@ impl Device {
         let Some((sender, transfer_bytes)) = self.bulk.as_ref() else {
             return;
         };
-        let n = self.events.len() as u64;
         if self.pacing == Pacing::RealTime {
-            let worst = self.fifo.len() + self.events.len() * 6;
-            if sender.free_buffers() * transfer_bytes < worst {
-                self.shared.dvs_dropped.fetch_add(n, Ordering::AcqRel);
-                return;
+            // What fits in the FIFO and the transfers in flight that have a host buffer to
+            // complete into (at most 6 bytes an event: row, column, time words) is kept; the
+            // FPGA drops the rest and counts it.
+            let in_flight = self.in_flight.min(sender.free_buffers()) * transfer_bytes;
+            let room = (self.fifo_capacity + in_flight).saturating_sub(self.fifo.len()) / 6;
+            if room < self.events.len() {
+                let lost = (self.events.len() - room) as u64;
+                self.shared.dvs_dropped.fetch_add(lost, Ordering::AcqRel);
+                self.events.truncate(room);
+                if self.events.is_empty() {
+                    return;
+                }
             }
         }
+        let n = self.events.len() as u64;
         if self.epoch_us > 0 {
             let epoch = self.epoch_us;
             self.events
@@ -356,21 +386,32 @@ impl Device {
         }
     }
 
-    /// Commits the FIFO: full transfers, then the short remainder (early-packet commit).
+    /// Commits the FIFO: full transfers, then the short remainder (early-packet commit). In
+    /// real-time pacing only into the transfers in flight: what they cannot take stays in the
+    /// FIFO for the next step.
     fn flush(&mut self) {
+        if self.pacing == Pacing::RealTime {
+            self.resubmit();
+        }
         let mut pos = 0;
         while pos < self.fifo.len() {
             let Some((sender, transfer_bytes)) = self.bulk.as_mut() else {
                 break;
             };
             let end = (pos + *transfer_bytes).min(self.fifo.len());
-            if self.pacing == Pacing::AsFastAsPossible && sender.free_buffers() == 0 {
-                // Lossless pacing: wait for the consumer, but stay responsive to the host.
-                thread::sleep(BUFFER_WAIT);
-                if !self.handle_commands() || self.shared.unplugged.load(Ordering::Acquire) {
-                    break;
+            match self.pacing {
+                Pacing::AsFastAsPossible if sender.free_buffers() == 0 => {
+                    // Lossless pacing: wait for the consumer, but stay responsive to the host.
+                    thread::sleep(BUFFER_WAIT);
+                    if !self.handle_commands() || self.shared.unplugged.load(Ordering::Acquire) {
+                        break;
+                    }
+                    continue;
                 }
-                continue;
+                // No transfer in flight, or no host buffer for one to complete into: the data
+                // waits in the FIFO.
+                Pacing::RealTime if self.in_flight == 0 || sender.free_buffers() == 0 => break,
+                _ => {}
             }
             if let Some(chunk) = self.fifo.get(pos..end) {
                 // Stamped with camera time: what a real-time host's clock would read.
@@ -381,8 +422,28 @@ impl Device {
                     sender.send_at(chunk, self.now_us);
                 }
             }
+            if self.pacing == Pacing::RealTime {
+                self.in_flight -= 1;
+                self.unresubmitted += 1;
+                self.resubmit();
+            }
             pos = end;
         }
-        self.fifo.clear();
+        if pos >= self.fifo.len() {
+            self.fifo.clear();
+        } else {
+            // No transfer in flight: the rest waits in the FIFO (a move, not an allocation).
+            self.fifo.drain(..pos);
+        }
+    }
+
+    /// The host resubmits its completed transfers, unless a resubmit stall is in force.
+    fn resubmit(&mut self) {
+        let stalled = self
+            .resubmit_stall
+            .is_some_and(|(start, end)| self.now_us >= start && self.now_us < end);
+        if !stalled {
+            self.in_flight += core::mem::take(&mut self.unresubmitted);
+        }
     }
 }

@@ -11,8 +11,12 @@
 //!   timestamp-wrap words also when idle;
 //! - bias writes forwarded to the source with [`EventSource::apply_bias`] at the camera time the
 //!   write lands: camera time at the request plus [`EmulatorConfig::control_latency`];
+//! - the real camera's limits in real-time pacing: a finite device FIFO
+//!   ([`EmulatorConfig::device_fifo_bytes`]) drained only into the transfers the host has in
+//!   flight, overflowing (and counting in the MUX DVS-drop statistic) when they are not
+//!   resubmitted;
 //! - fault injection ([`Faults`]): unplug at a camera time, stall on the K-th request, lose
-//!   every N-th bulk transfer at the host, and any
+//!   every N-th bulk transfer at the host, a span without resubmission, and any
 //!   firmware/logic version through [`EmulatorConfig`];
 //! - APS frames and IMU samples on request ([`EmulatorConfig::aps_frame_interval`],
 //!   [`EmulatorConfig::imu_sample_interval`]) while APS RUN / the accelerometer are on;
@@ -54,8 +58,17 @@ use crate::source::EventSource;
 /// How the emulated camera's clock relates to the host's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Pacing {
-    /// Camera time advances with the host clock while the timestamp generator runs; a consumer
-    /// that falls behind makes the device drop events (counted in the MUX DVS-drop statistic, as a full USB FIFO is on a real camera).
+    /// Camera time advances with the host clock while the timestamp generator runs, and the
+    /// camera has the real one's limits: events go into a device FIFO of
+    /// [`EmulatorConfig::device_fifo_bytes`], which drains only into the transfers the host
+    /// has in flight ([`crate::davis346::usb::BulkConfig::transfers`]) and only while the host
+    /// ring has a buffer for them to complete into. When transfers are not resubmitted
+    /// ([`Faults::resubmit_stall`]) or the consumer falls behind, the FIFO fills and then
+    /// drops events, counted in the MUX DVS-drop statistic as the FPGA does
+    /// (`DROP_DVS_ON_TRANSFER_STALL`). (A real host's USB thread would rather complete such a
+    /// transfer and drop it at the ring; that loss is injected with
+    /// [`Faults::drop_transfer_every`]. Holding data back keeps the usbfs testbed, whose ring
+    /// stands for the URBs the host has queued, free of unreported loss.)
     #[default]
     RealTime,
     /// Camera time advances only while data is streaming, as fast as the consumer takes it; the
@@ -86,7 +99,29 @@ pub struct Faults {
     /// next delivered transfer ([`crate::davis346::usb::BulkBuffer::lost_before`]). `None` or
     /// `Some(0)`: never.
     pub drop_transfer_every: Option<u64>,
+    /// The host stops resubmitting completed transfers from camera time `start_us` for
+    /// `duration_us` (a starved USB event thread), real-time pacing only: the transfers in
+    /// flight complete and are delivered, then the device FIFO fills and overflows. `None`:
+    /// never.
+    pub resubmit_stall: Option<ResubmitStall>,
 }
+
+/// A span of camera time during which the host resubmits no bulk transfer
+/// ([`Faults::resubmit_stall`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ResubmitStall {
+    /// Camera time the stall begins, µs.
+    pub start_us: u64,
+    /// How long it lasts, µs of camera time.
+    pub duration_us: u64,
+}
+
+/// Default size of the emulated camera's device FIFO, bytes: 64 KiB, about 1.3 ms of a dense
+/// DVS stream at 12 M events/s and 4.2 B/event. The protocol reference states no size for the
+/// FPGA's and FX3's buffers; this is a stated assumption of the same order as a few FX3 DMA
+/// buffers, small enough that a host which stops resubmitting for a few ms overflows it, as
+/// the issue it models requires. Set [`EmulatorConfig::device_fifo_bytes`] for another.
+pub const DEVICE_FIFO_BYTES: usize = 64 * 1024;
 
 /// Everything configurable about the emulated camera.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -108,6 +143,10 @@ pub struct EmulatorConfig {
     /// Emit an IMU sample (fixed readings) this often while the accelerometer runs; `None`
     /// (default): no IMU data.
     pub imu_sample_interval: Option<Duration>,
+    /// Bytes of encoded DVS data the device holds while no transfer is in flight to take them
+    /// (real-time pacing; default [`DEVICE_FIFO_BYTES`]). Events that do not fit are dropped
+    /// and counted in the MUX DVS-drop statistic.
+    pub device_fifo_bytes: usize,
 }
 
 impl Default for EmulatorConfig {
@@ -129,6 +168,7 @@ impl Default for EmulatorConfig {
             faults: Faults::default(),
             aps_frame_interval: None,
             imu_sample_interval: None,
+            device_fifo_bytes: DEVICE_FIFO_BYTES,
         }
     }
 }
@@ -181,7 +221,8 @@ impl EmulatorHandle {
         self.shared.camera_us.load(Ordering::Acquire)
     }
 
-    /// DVS events the device dropped because the host had no free buffer (real-time pacing).
+    /// DVS events the device dropped because its FIFO was full (real-time pacing: transfers not
+    /// resubmitted, or a consumer that fell behind), or because the source broke its contract.
     pub fn dvs_dropped(&self) -> u64 {
         self.shared.dvs_dropped.load(Ordering::Acquire)
     }

@@ -53,6 +53,7 @@ impl EmulatedTransport {
             config.pacing,
             config.faults,
             (config.aps_frame_interval, config.imu_sample_interval),
+            config.device_fifo_bytes,
         );
         let handle = thread::Builder::new()
             .name("davis346-emulated".into())
@@ -297,6 +298,7 @@ impl Transport for EmulatedTransport {
         self.send(Command::Attach {
             sender,
             transfer_bytes: config.transfer_bytes,
+            transfers: config.transfers,
         });
         self.streaming = true;
         Ok(receiver)

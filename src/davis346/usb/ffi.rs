@@ -128,16 +128,25 @@ impl BulkTransfers {
         self.state().in_flight.load(Ordering::Acquire)
     }
 
-    /// Stops resubmitting, cancels until every transfer has returned (or `timeout` passes), then
-    /// frees everything. Returns the number of transfers that never came back (leaked; 0 when
-    /// clean). Needs libusb events to be handled meanwhile (the transport's pump thread).
+    /// Stops resubmitting, cancels until every transfer has returned, then frees everything.
+    /// Gives up once no transfer has come back for `timeout` (a transfer still returning is not
+    /// stuck: on a loaded host the cancellations complete slowly but do complete). Returns the
+    /// number of transfers that never came back (leaked; 0 when clean). Needs libusb events to
+    /// be handled meanwhile (the transport's pump thread).
     pub(super) fn shutdown(&mut self, timeout: Duration) -> usize {
         if self.released {
             return 0;
         }
         self.state().stopping.store(true, Ordering::Release);
-        let start = Instant::now();
+        let mut start = Instant::now();
+        let mut left = self.in_flight();
         while self.in_flight() > 0 {
+            let now_left = self.in_flight();
+            if now_left < left {
+                // Progress: the bound counts from the latest transfer that came back.
+                left = now_left;
+                start = Instant::now();
+            }
             for &t in &self.transfers {
                 // SAFETY: `t` is a live transfer we own; cancelling one that is not in flight
                 // returns LIBUSB_ERROR_NOT_FOUND, which is expected and ignored.

@@ -23,8 +23,8 @@ mod transport;
 
 pub use discovery::{CameraFilter, CameraListing, MAX_SERIAL_LEN, list_cameras, open_camera};
 pub use driver::{
-    BiasWritten, DeviceDrops, Driver, DriverError, DriverOptions, MAX_U64_READ_ATTEMPTS,
-    StartSleeps, Transfer, VersionComponent, decoder_config,
+    BiasWritten, DeviceControl, DeviceDrops, Driver, DriverError, DriverOptions, EventStream,
+    MAX_U64_READ_ATTEMPTS, StartSleeps, Transfer, VersionComponent, decoder_config,
 };
 pub use error::UsbError;
 pub use info::{

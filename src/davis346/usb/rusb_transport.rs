@@ -31,8 +31,9 @@ use crate::davis346::config::ControlSetup;
 
 /// How long the pump thread blocks in one `handle_events` call.
 pub const EVENT_PUMP_TIMEOUT: Duration = Duration::from_millis(10);
-/// How long shutdown waits for cancelled transfers to come back before giving up (and leaking
-/// them rather than freeing memory libusb may still use).
+/// How long shutdown waits for the next cancelled transfer to come back before giving up (and
+/// leaking the rest rather than freeing memory libusb may still use): the bound restarts with
+/// every transfer that returns.
 pub const CANCEL_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Placement of the libusb event thread by default: core 0 (with ingest and the controller),

@@ -312,6 +312,12 @@ impl BulkReceiver {
         }
     }
 
+    /// Completed transfers waiting in the ring for the consumer (the host ring's occupancy).
+    #[inline]
+    pub fn waiting_transfers(&self) -> usize {
+        self.ring.waiting()
+    }
+
     /// Hands a buffer back for reuse. Wait-free.
     #[inline]
     pub fn recycle(&mut self, buf: BulkBuffer) {
