@@ -356,11 +356,14 @@ typedef struct FsStats {
    */
   uint64_t undercounted_windows;
   /**
-   * Bias-write commands enqueued by the controller.
+   * Bias-write requests the controller stage sent to the camera (one per window with a
+   * change, plus a controller's start-up writes).
    */
   uint64_t bias_commands;
   /**
-   * Bias-write commands lost because the device-control queue was full.
+   * Bias-write decisions never sent. Always 0: the controller stage writes to the camera
+   * itself and a failed write stops the pipeline instead (kept so that every stage boundary
+   * has a loss counter).
    */
   uint64_t bias_commands_dropped;
   /**

@@ -106,9 +106,12 @@ pub struct FsStats {
     pub windows: u64,
     /// Windows closed with dropped events (rate undercounted).
     pub undercounted_windows: u64,
-    /// Bias-write commands enqueued by the controller.
+    /// Bias-write requests the controller stage sent to the camera (one per window with a
+    /// change, plus a controller's start-up writes).
     pub bias_commands: u64,
-    /// Bias-write commands lost because the device-control queue was full.
+    /// Bias-write decisions never sent. Always 0: the controller stage writes to the camera
+    /// itself and a failed write stops the pipeline instead (kept so that every stage boundary
+    /// has a loss counter).
     pub bias_commands_dropped: u64,
     /// Bias writes the device acknowledged.
     pub bias_writes_acked: u64,
