@@ -12,9 +12,13 @@ use fastslow::formats::Format;
 use fastslow::formats::aedat::Aedat2Writer;
 use fastslow::runtime::{FileSource, Pipeline, PipelineReport, Placements};
 
-/// A 1 s AEDAT 2.0 file: 100 k events/s spread over the array.
-fn one_second_aedat2() -> (PathBuf, u64) {
-    let path = std::env::temp_dir().join(format!("fastslow-replay-{}.aedat", std::process::id()));
+/// A 1 s AEDAT 2.0 file: 100 k events/s spread over the array (`tag` names it apart from
+/// other tests' files).
+fn one_second_aedat2(tag: &str) -> (PathBuf, u64) {
+    let path = std::env::temp_dir().join(format!(
+        "fastslow-replay-{tag}-{}.aedat",
+        std::process::id()
+    ));
     let mut w = Aedat2Writer::new(
         BufWriter::new(File::create(&path).unwrap()),
         1_700_000_000_000,
@@ -63,7 +67,7 @@ fn replay(path: &Path, pacing: Pacing) -> (Duration, u64, PipelineReport) {
 
 #[test]
 fn aedat2_replays_paced_and_as_fast_as_possible() {
-    let (path, n) = one_second_aedat2();
+    let (path, n) = one_second_aedat2("paced");
     assert_eq!(FileSource::open(&path).unwrap().format(), Format::Aedat2);
     let (paced, events, report) = replay(&path, Pacing::RealTime);
     assert_eq!(events, n);
@@ -84,6 +88,39 @@ fn aedat2_replays_paced_and_as_fast_as_possible() {
 }
 
 #[test]
+fn an_as_fast_as_possible_replay_waits_for_a_slow_matcher_instead_of_dropping() {
+    let (path, n) = one_second_aedat2("slow-matcher");
+    // Queues of 4 × 1,024 events hold 41 ms of this file; the matcher spends 30 ms on every
+    // frame's callback, so a replay that did not wait would overrun them at once.
+    let p = Pipeline::builder()
+        .replay_file_paced(&path, Pacing::AsFastAsPossible)
+        .placements(Placements::unpinned())
+        .queues(1024, 4)
+        .on_match(|_| std::thread::sleep(Duration::from_millis(30)))
+        .start()
+        .unwrap();
+    let started = Instant::now();
+    let mut last = (0, 0, Instant::now());
+    while started.elapsed() < Duration::from_secs(20) {
+        let s = p.stats();
+        if (s.events, s.frames) != (last.0, last.1) {
+            last = (s.events, s.frames, Instant::now());
+        } else if s.events == n && last.2.elapsed() > Duration::from_millis(500) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let report = p.shutdown().unwrap();
+    let s = &report.stats;
+    assert_eq!(s.events, n, "{s:?}");
+    assert_eq!(s.matcher_dropped_events, 0, "{s:?}");
+    assert_eq!(s.controller_dropped_events, 0, "{s:?}");
+    // 1 s of events in 66 ms frames: the 15th closes only at the end of the stream.
+    assert!(s.frames >= 14, "{s:?}");
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
 fn the_real_aedat4_recording_replays_as_fast_as_possible() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/aedat4/davis346.aedat4");
     assert_eq!(FileSource::open(&path).unwrap().format(), Format::Aedat4);
@@ -91,7 +128,8 @@ fn the_real_aedat4_recording_replays_as_fast_as_possible() {
     let (wall, events, report) = replay(&path, Pacing::AsFastAsPossible);
     assert_eq!(events, 78_830);
     assert!(wall < Duration::from_millis(1500), "{wall:?}");
-    assert!(report.stats.events >= 70_000, "{:?}", report.stats);
+    // As fast as possible is lossless: every event of the file is decoded.
+    assert_eq!(report.stats.events, 78_830, "{:?}", report.stats);
 }
 
 #[test]

@@ -65,6 +65,9 @@ pub(crate) struct Ingest {
     pub hook: Option<SteadyHook>,
     pub warmup: Duration,
     pub scratch_events: usize,
+    /// The source waits for the pipeline (a file replayed as fast as possible): a full stage
+    /// queue makes ingest wait instead of dropping events.
+    pub lossless: bool,
 }
 
 impl Ingest {
@@ -198,10 +201,20 @@ impl Ingest {
             .record_count(self.to_controller.depth() as u64);
         h.matcher_queue_depth
             .record_count(self.to_matcher.depth() as u64);
-        let lost = self.to_controller.send(events, decoded_at);
-        Counters::add(&c.controller_dropped_events, lost);
-        let lost = self.to_matcher.send(events, decoded_at);
-        Counters::add(&c.matcher_dropped_events, lost);
+        let (to_controller, to_matcher) = if self.lossless {
+            let stop = &*self.stop;
+            (
+                self.to_controller.send_lossless(events, decoded_at, stop),
+                self.to_matcher.send_lossless(events, decoded_at, stop),
+            )
+        } else {
+            (
+                self.to_controller.send(events, decoded_at),
+                self.to_matcher.send(events, decoded_at),
+            )
+        };
+        Counters::add(&c.controller_dropped_events, to_controller);
+        Counters::add(&c.matcher_dropped_events, to_matcher);
     }
 }
 

@@ -217,7 +217,8 @@ impl Default for PipelineBuilder {
 
 impl PipelineBuilder {
     /// Events from an emulated DAVIS346 fed by `source` (the simulator, a replay, a pattern).
-    /// With [`Pacing::AsFastAsPossible`] the rate windows close on camera time only.
+    /// With [`Pacing::AsFastAsPossible`] the rate windows close on camera time only, and
+    /// ingest waits for the stages instead of dropping events (nothing is lost).
     pub fn emulated(mut self, config: EmulatorConfig, source: Box<dyn EventSource>) -> Self {
         let realtime = config.pacing == Pacing::RealTime;
         let (t, handle) = emulate(config, source);
@@ -257,7 +258,9 @@ impl PipelineBuilder {
 
     /// [`PipelineBuilder::replay_file`] with a choice of pacing: [`Pacing::RealTime`] plays the
     /// file at its own speed, [`Pacing::AsFastAsPossible`] as fast as the pipeline takes it
-    /// (nothing dropped). Watch the replay with [`Pipeline::replay_status`].
+    /// (nothing dropped: the emulated camera waits for free USB buffers and ingest for free
+    /// stage batches; rate windows close on camera time only, and camera time stops at the
+    /// file's end). Watch the replay with [`Pipeline::replay_status`].
     pub fn replay_file_paced(mut self, path: impl Into<PathBuf>, pacing: Pacing) -> Self {
         self.source = Some(SourceSpec::File(path.into(), pacing));
         self
@@ -345,14 +348,15 @@ impl PipelineBuilder {
         })?;
         let mut replay_status = None;
         let producers = self.producers;
-        let (transport, options, emulator, deadline) = match source {
+        let (transport, options, emulator, deadline, lossless) = match source {
             SourceSpec::Transport(t, mut o, h, rt) => {
                 // The emulated camera (the one with a handle) follows the builder's producers;
                 // a caller's own transport keeps the options it came with.
                 if h.is_some() {
                     o.producers = producers;
                 }
-                (t, o, h, rt)
+                // Only the emulated camera paced as fast as possible waits for the pipeline.
+                (t, o, h, rt, !rt)
             }
             SourceSpec::Camera(filter) => {
                 let usb = RusbOptions {
@@ -368,6 +372,7 @@ impl PipelineBuilder {
                     },
                     None,
                     true,
+                    false,
                 )
             }
             SourceSpec::File(path, pacing) => {
@@ -384,7 +389,14 @@ impl PipelineBuilder {
                     producers,
                     ..DriverOptions::default()
                 };
-                (Box::new(t) as Box<dyn Transport>, o, Some(h), true)
+                let realtime = pacing == Pacing::RealTime;
+                (
+                    Box::new(t) as Box<dyn Transport>,
+                    o,
+                    Some(h),
+                    realtime,
+                    !realtime,
+                )
             }
         };
         let controller = match self.controller {
@@ -439,6 +451,7 @@ impl PipelineBuilder {
             hook: self.hook.clone(),
             warmup: self.warmup,
             scratch_events,
+            lossless,
         };
         let control_stage = ControlStage {
             controller,

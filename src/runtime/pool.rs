@@ -6,7 +6,12 @@
 //! thread drops the events instead of waiting: the count is kept, attached to the next batch
 //! that does get through ([`Batch::dropped_before`]) and summed in [`BatchSender::dropped_events`].
 
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How long [`BatchSender::send_lossless`] sleeps between looks for a free batch, so that a
+/// waiting ingest thread leaves the cores to the consumers it waits for.
+pub const LOSSLESS_WAIT: Duration = Duration::from_micros(50);
 
 use crate::events::{Event, EventBatch};
 use crate::recycle::{self, Drainer, Filler};
@@ -73,12 +78,39 @@ impl BatchSender {
     /// Copies `events` to the consumer in as many batches as needed, stamped `decoded_at`.
     /// Never blocks and never allocates: when no free batch is left, the remaining events are
     /// dropped and counted. Returns the number of events dropped by this call.
-    pub fn send(&mut self, mut events: &[Event], decoded_at: Instant) -> u64 {
-        let mut dropped = 0;
+    pub fn send(&mut self, events: &[Event], decoded_at: Instant) -> u64 {
+        let rest = self.fill_free(events, decoded_at);
+        self.drop_events(rest.len() as u64)
+    }
+
+    /// [`BatchSender::send`] without loss, for a source that can wait (a file replayed as fast
+    /// as possible): when no free batch is left it sleeps [`LOSSLESS_WAIT`] and tries again,
+    /// until the consumer frees one or `stop` is set (then the rest is dropped and counted, as
+    /// `send` would). Not for a live camera, whose FIFO does not wait. Returns the number of
+    /// events dropped (0 unless stopped).
+    pub fn send_lossless(
+        &mut self,
+        mut events: &[Event],
+        decoded_at: Instant,
+        stop: &AtomicBool,
+    ) -> u64 {
+        loop {
+            events = self.fill_free(events, decoded_at);
+            if events.is_empty() {
+                return 0;
+            }
+            if stop.load(Ordering::Acquire) {
+                return self.drop_events(events.len() as u64);
+            }
+            std::thread::sleep(LOSSLESS_WAIT);
+        }
+    }
+
+    /// Copies the head of `events` into free batches and submits them; returns what did not
+    /// fit (no free batch left).
+    fn fill_free<'e>(&mut self, mut events: &'e [Event], decoded_at: Instant) -> &'e [Event] {
         while !events.is_empty() {
             let Some(mut batch) = self.ring.take_free() else {
-                dropped += events.len() as u64;
-                self.dropped_batches += 1;
                 break;
             };
             batch.events.clear();
@@ -91,14 +123,22 @@ impl BatchSender {
             batch.upstream_lost_before = core::mem::take(&mut self.pending_upstream);
             if let Err(b) = self.ring.submit(batch) {
                 // Unreachable while every batch is in one of the two rings; kept lossless anyway.
-                dropped += b.events.len() as u64;
+                self.drop_events(b.events.len() as u64);
                 self.pending_dropped += b.dropped_before;
                 self.pending_upstream += b.upstream_lost_before;
                 drop(b);
             }
         }
-        self.pending_dropped += dropped;
-        self.dropped_events += dropped;
+        events
+    }
+
+    /// Counts `dropped` events lost to backpressure; returns `dropped`.
+    fn drop_events(&mut self, dropped: u64) -> u64 {
+        if dropped > 0 {
+            self.dropped_batches += 1;
+            self.pending_dropped += dropped;
+            self.dropped_events += dropped;
+        }
         dropped
     }
 
@@ -164,6 +204,39 @@ mod tests {
         }
         assert_eq!(total, 25);
         assert_eq!(tx.depth(), 0);
+    }
+
+    #[test]
+    fn lossless_send_waits_for_a_slow_consumer() {
+        let (mut tx, mut rx) = batch_channel(2, 10);
+        let stop = AtomicBool::new(false);
+        let consumer = std::thread::spawn(move || {
+            let mut seen = Vec::new();
+            while seen.len() < 95 {
+                match rx.pop() {
+                    Some(b) => {
+                        seen.extend(b.events.as_slice().iter().map(|e| e.t_us));
+                        std::thread::sleep(Duration::from_millis(1));
+                        rx.recycle(b);
+                    }
+                    None => std::thread::yield_now(),
+                }
+            }
+            seen
+        });
+        assert_eq!(tx.send_lossless(&events(95), Instant::now(), &stop), 0);
+        let seen = consumer.join().unwrap();
+        assert_eq!(seen, (0..95).collect::<Vec<u64>>());
+        assert_eq!(tx.dropped_events(), 0);
+    }
+
+    #[test]
+    fn lossless_send_gives_up_counted_when_stopped() {
+        let (mut tx, _rx) = batch_channel(2, 10);
+        let stop = AtomicBool::new(true);
+        assert_eq!(tx.send_lossless(&events(27), Instant::now(), &stop), 7);
+        assert_eq!(tx.dropped_events(), 7);
+        assert_eq!(tx.depth(), 2);
     }
 
     #[test]

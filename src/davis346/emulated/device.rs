@@ -103,6 +103,8 @@ pub(super) struct Device {
     /// IMU sample period, µs, and the camera time of the next one.
     imu_us: Option<u64>,
     next_imu_us: u64,
+    /// The source reported its end ([`EventSource::produce`] returned `false`).
+    exhausted: bool,
 }
 
 /// The frame the emulated camera sends: the full array, a grey ramp along x.
@@ -163,6 +165,7 @@ impl Device {
             imu_us: imu_interval.map(us),
             next_imu_us: 0,
             flags: 0,
+            exhausted: false,
         }
     }
 
@@ -180,7 +183,9 @@ impl Device {
             let clock_runs = flags & run_flags::CLOCK == run_flags::CLOCK;
             let advance = match self.pacing {
                 Pacing::RealTime => clock_runs,
-                Pacing::AsFastAsPossible => streaming,
+                // Once an exhausted source's last bytes are out, camera time has nothing left
+                // to carry: racing it on would only send timestamp-wrap words at full speed.
+                Pacing::AsFastAsPossible => streaming && !(self.exhausted && self.fifo.is_empty()),
             };
             if !advance {
                 self.anchor = None;
@@ -275,7 +280,7 @@ impl Device {
                 seg_end = seg_end.min(u);
             }
             self.events.clear();
-            self.source.produce(seg_end, &mut self.events);
+            self.exhausted |= !self.source.produce(seg_end, &mut self.events);
             if streaming {
                 self.encode_segment();
             }

@@ -71,8 +71,11 @@ pub enum Pacing {
     /// stands for the URBs the host has queued, free of unreported loss.)
     #[default]
     RealTime,
-    /// Camera time advances only while data is streaming, as fast as the consumer takes it; the
-    /// device waits for free buffers, so nothing is dropped (tests, benchmarks).
+    /// Camera time advances only while data is streaming, as fast as the consumer takes it,
+    /// and stops once a finite source (a replayed file) has been sent in full. The device
+    /// waits for free buffers, and a pipeline fed this way waits for free stage batches
+    /// ([`crate::runtime::PipelineBuilder::replay_file_paced`]), so nothing is dropped (tests,
+    /// benchmarks, offline replays).
     AsFastAsPossible,
 }
 
