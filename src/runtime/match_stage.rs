@@ -90,7 +90,7 @@ pub type MatchCallback = Box<dyn FnMut(&MatchResult) + Send>;
 pub struct MatcherHistograms {
     /// Batch holding the frame-closing event decoded → frame closed, µs.
     pub decode_to_frame_close: LatencyHistogram,
-    /// Frame closed → match result out, µs.
+    /// Frame closed → match result out (descriptor, match and delivery), µs.
     pub frame_close_to_match: LatencyHistogram,
     /// Batch decoded → match result out, µs.
     pub decode_to_match: LatencyHistogram,
@@ -283,7 +283,8 @@ struct Outputs<'a> {
 
 impl Outputs<'_> {
     fn on_place(&mut self, p: &Place<'_>) {
-        let closed_at = Instant::now();
+        // Stamped by the recogniser when the frame closed, before its descriptor and match.
+        let closed_at = p.closed_at;
         let stage = &mut *self.stage;
         let c = &stage.counters;
         Counters::add(&c.frames, 1);

@@ -13,6 +13,8 @@
 //! building recognizer stays within the room it reserved (past its limit, places are reported
 //! [`Outcome::NoRoom`] instead of growing the database).
 
+use std::time::Instant;
+
 use crate::events::Event;
 
 use super::SEED_DESCRIPTOR_LEN;
@@ -82,6 +84,9 @@ pub struct Place<'a> {
     pub descriptor: Option<Descriptor<'a>>,
     /// What became of it.
     pub outcome: Outcome<'a>,
+    /// Host time the frame closed, before it was described and matched: the start of the
+    /// describe-and-match latency.
+    pub closed_at: Instant,
 }
 
 /// A failure of the chain; the recognizer stops describing once one occurred.
@@ -275,11 +280,13 @@ impl PlaceRecognizer {
             if error.is_some() {
                 return;
             }
+            let closed_at = Instant::now();
             if !occupancy.keeps(frame) {
                 on_place(&Place {
                     frame,
                     descriptor: None,
                     outcome: Outcome::Rejected,
+                    closed_at,
                 });
                 return;
             }
@@ -327,6 +334,7 @@ impl PlaceRecognizer {
                         DescriptorMode::Fast => Descriptor::Fast(fast),
                     }),
                     outcome,
+                    closed_at,
                 }),
                 Err(e) => *error = Some(e),
             }
@@ -420,6 +428,8 @@ mod tests {
         let mut query = recognizer(DescriptorMode::Fast).with_references(refs, 2, None);
         query.set_role(Role::Query);
         let mut best = Vec::new();
+        let mut stamps = Vec::new();
+        let before = Instant::now();
         query
             .push_events(&ev, |p| {
                 let Outcome::Matched(m) = p.outcome else {
@@ -427,8 +437,15 @@ mod tests {
                 };
                 assert_eq!(m.len(), 2);
                 best.push((m[0].reference, m[0].distance));
+                // The close stamp precedes the description and match this callback reports.
+                stamps.push((p.closed_at, Instant::now()));
             })
             .unwrap();
+        let mut last = before;
+        for (closed, reported) in stamps {
+            assert!(last <= closed && closed <= reported);
+            last = reported;
+        }
         // Frames 0 and 1 are references 0 and 1 (distance 0); frame 2's pattern is neither's,
         // so it is further from both.
         assert_eq!(best[0], (0, 0.0));
