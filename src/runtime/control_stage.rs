@@ -34,9 +34,12 @@ use super::stats::{ControlUpdate, Counters, ErrorSlot, PipelineError, Stage};
 pub const IDLE_SLEEP: Duration = Duration::from_micros(50);
 
 /// Default interval between reads of the camera's drop statistics (one 300 ms rate window). A
-/// read is made right after a window's bias writes once this has passed, or regardless once
+/// read (nine control transfers: three 64-bit counters, §2.5) is made right after a window's
+/// bias writes once half of this has passed since the previous read began, or regardless once
 /// twice this has passed; a drop is noted on the window open when ingest passes it on, up to
-/// this long after it happened.
+/// this long after it happened. Timing reads from their start keeps them next to the writes:
+/// timed from their end they would slide later by one read's duration every window until one
+/// delayed a window's bias write.
 pub const DEVICE_DROPS_PERIOD: Duration = Duration::from_millis(300);
 
 /// The controller thread's histograms.
@@ -137,10 +140,10 @@ impl ControlStage {
             }
             if let Some(period) = device_drops_period {
                 let since = last_device_read.elapsed();
-                if (out.windows_written > 0 && since >= period) || since >= 2 * period {
+                if (out.windows_written > 0 && since >= period / 2) || since >= 2 * period {
+                    last_device_read = Instant::now();
                     out.read_device_drops();
                     out.windows_written = 0;
-                    last_device_read = Instant::now();
                 }
             }
             if let Ok(next) = swaps.pop() {
