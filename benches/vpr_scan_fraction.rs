@@ -16,6 +16,10 @@
 //! not overlap at all (the times add). Where the measured rate sits between them shows how much
 //! of the memory time the pass hides.
 //!
+//! Last, the batched kernels run on L1-resident rows (512 values), timed against the core clock
+//! measured with a chain of dependent adds, as cycles per value and query: the figure that
+//! `docs/performance.md` compares with the kernels' instruction counts.
+//!
 //! `cargo bench --bench vpr_scan_fraction` (a bench binary, not criterion: the pairing of each
 //! scan with its own bandwidth reading is the point). `FASTSLOW_SCAN_REFS=N` changes the size.
 
@@ -38,7 +42,8 @@ use std::time::Instant;
 
 const ROUNDS: usize = 7;
 /// References of the larger in-cache database for the batched passes' compute ceiling: 1.4 MB
-/// (f32 and u8), inside this machine's 2 MB L2; the smaller one has half as many.
+/// (f32 and u8), inside a 2 MB L2 (the AVX-512 VM's) and in L3 where L2 is smaller; the
+/// smaller one has half as many.
 const CACHED_REFS_F32: usize = 64;
 const CACHED_REFS_U8: usize = 256;
 
@@ -164,6 +169,7 @@ fn main() {
             hi * scale
         );
     };
+    l1_kernel_rates(kernel);
     println!("{} (after)", probe::line());
     line("single f32: scan / stream", fr, 100.0, " %");
     line("single u8: scan / stream", ur, 100.0, " %");
@@ -182,6 +188,77 @@ fn main() {
             col(0)
         );
     }
+}
+
+/// Core clock in Hz from a chain of dependent integer adds (one per cycle on every x86-64
+/// core), or `None` off x86-64.
+fn measured_clock_hz() -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let steps = 25_000_000u64;
+        let t = Instant::now();
+        let mut x = 0u64;
+        for _ in 0..steps {
+            // SAFETY: eight register adds, no memory access.
+            unsafe {
+                std::arch::asm!(
+                    "add {0}, 1", "add {0}, 1", "add {0}, 1", "add {0}, 1",
+                    "add {0}, 1", "add {0}, 1", "add {0}, 1", "add {0}, 1",
+                    inout(reg) x,
+                    options(nomem, nostack)
+                );
+            }
+        }
+        black_box(x);
+        Some((steps * 8) as f64 / t.elapsed().as_secs_f64())
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    None
+}
+
+/// Values per row of the L1-resident kernel runs: nine rows (one reference, eight queries) of
+/// 512 f32 are 18 KiB, of 512 u8 4.5 KiB, inside any L1 data cache.
+const L1_ROW: usize = 512;
+
+/// The batched passes' kernels on L1-resident rows: their compute rate without the memory
+/// hierarchy, as cycles of the measured clock per value and query, and the rate in
+/// comparisons/s that it allows for a row of `SEED_DESCRIPTOR_LEN` values.
+fn l1_kernel_rates(kernel: Kernels) {
+    let Some(hz) = measured_clock_hz() else {
+        println!("L1-resident kernels: no clock measurement on this architecture");
+        return;
+    };
+    let rows_f32: Vec<Vec<f32>> = (0..=BATCH as u64)
+        .map(|i| descriptor(1 << 41 | i)[..L1_ROW].to_vec())
+        .collect();
+    let rows_u8: Vec<Vec<u8>> = rows_f32
+        .iter()
+        .map(|r| r.iter().map(|v| (v.abs() * 60.0) as u8).collect())
+        .collect();
+    let calls = 200_000usize;
+    let f = best_of_three(|| {
+        let q: [&[f32]; BATCH] = std::array::from_fn(|j| &rows_f32[j + 1][..]);
+        for _ in 0..calls {
+            black_box(kernel.min_sum_f32_x8_prefetch(black_box(&rows_f32[0]), q, &[]));
+        }
+    });
+    let u = best_of_three(|| {
+        let q: [&[u8]; BATCH] = std::array::from_fn(|j| &rows_u8[j + 1][..]);
+        for _ in 0..calls {
+            black_box(kernel.sad_u8_x8_prefetch(black_box(&rows_u8[0]), q, &[]));
+        }
+    });
+    let per_value = |s: f64| s * hz / (calls * L1_ROW * BATCH) as f64;
+    let rate = |s: f64| hz / (per_value(s) * SEED_DESCRIPTOR_LEN as f64) / 1e6;
+    println!(
+        "L1-resident kernels at {:.2} GHz (dependent-add clock): f32 Σmin {:.4} cycles per value \
+         and query ({:.2} M comparisons/s of {SEED_DESCRIPTOR_LEN} values), u8 SAD {:.4} ({:.2} M)",
+        hz / 1e9,
+        per_value(f),
+        rate(f),
+        per_value(u),
+        rate(u)
+    );
 }
 
 /// [measured, in-cache ceiling, overlapped bound, serial bound] in M comparisons/s of a batched

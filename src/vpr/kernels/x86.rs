@@ -146,11 +146,17 @@ pub(super) fn sums_f32_x8<const TERM: u8>(r: &[f32], q: [&[f32]; 8]) -> [f32; 8]
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let (r8, r_tail) = r[..n].as_chunks::<8>();
     let qc = q.map(|q| q[..n].as_chunks::<8>());
+    // Raw query pointers: with a bounds check per query and step (which the compiler cannot
+    // drop) the eight pointers and lengths did not fit in registers, and the reloads and
+    // checks made the loop about three times slower than its vector work.
+    let qp: [*const [f32; 8]; 8] = std::array::from_fn(|m| qc[m].0.as_ptr());
     let mut acc = [_mm256_setzero_ps(); 8];
     for (j, rv) in r8.iter().enumerate() {
         let rv = load_ps(rv);
-        for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
-            let qv = load_ps(&qv[j]);
+        for (acc, qp) in acc.iter_mut().zip(&qp) {
+            // SAFETY: every query holds at least `n` values, so at least `r8.len()` vectors,
+            // and j < r8.len().
+            let qv = load_ps(unsafe { &*qp.add(j) });
             let term = if TERM == super::TERM_MIN {
                 _mm256_min_ps(rv, qv)
             } else {
@@ -172,11 +178,16 @@ pub(super) fn sad_u8_x8(r: &[u8], q: [&[u8]; 8]) -> [u64; 8] {
     let n = q.iter().fold(r.len(), |n, q| n.min(q.len()));
     let (r32, r_tail) = r[..n].as_chunks::<32>();
     let qc = q.map(|q| q[..n].as_chunks::<32>());
+    // Raw query pointers, as in `sums_f32_x8`.
+    let qp: [*const [u8; 32]; 8] = std::array::from_fn(|m| qc[m].0.as_ptr());
     let mut acc = [_mm256_setzero_si256(); 8];
     for (j, rv) in r32.iter().enumerate() {
         let rv = load_si(rv);
-        for (acc, (qv, _)) in acc.iter_mut().zip(&qc) {
-            *acc = _mm256_add_epi64(*acc, _mm256_sad_epu8(rv, load_si(&qv[j])));
+        for (acc, qp) in acc.iter_mut().zip(&qp) {
+            // SAFETY: every query holds at least `n` bytes, so at least `r32.len()` vectors,
+            // and j < r32.len().
+            let qv = load_si(unsafe { &*qp.add(j) });
+            *acc = _mm256_add_epi64(*acc, _mm256_sad_epu8(rv, qv));
         }
     }
     let mut out = [0; 8];
