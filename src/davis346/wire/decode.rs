@@ -399,20 +399,7 @@ impl Decoder {
         let start_len = events.len();
         let size_x = self.config.dvs_size_x;
         let size_y = self.config.dvs_size_y;
-        let epoch = self.epoch_us;
-        let mut r = Regs {
-            epoch,
-            base: epoch.wrapping_add(self.wrap_add_us),
-            now: epoch.wrapping_add(self.device_us),
-            last_y: self.last_y,
-            written: 0,
-            on: 0,
-            slow_words: 0,
-            x_words: 0,
-            ts_words: 0,
-            regressions: 0,
-            invalid_y: 0,
-        };
+        let mut r = self.regs();
         let spare = events.spare_capacity_mut();
         let spare_len = n_words.min(spare.len());
         let spare = &mut spare[..spare_len];
@@ -430,19 +417,7 @@ impl Decoder {
         // `start_len + written <= capacity`.
         let written = r.written.min(spare_len);
         unsafe { events.set_len(start_len + written) };
-        self.epoch_us = r.epoch;
-        self.wrap_add_us = r.base.wrapping_sub(r.epoch);
-        self.device_us = r.now.wrapping_sub(r.epoch);
-        self.last_y = r.last_y;
-        let x_words = r.x_words;
-        self.stats.events += written as u64;
-        self.stats.on_events += r.on;
-        self.stats.off_events += written as u64 - r.on;
-        self.stats.invalid_x += x_words - written as u64;
-        self.stats.timestamp_words += r.ts_words;
-        self.stats.time_regressions += r.regressions;
-        self.stats.invalid_y += r.invalid_y;
-        self.bursty = 3 * x_words > 2 * n_words as u64;
+        self.commit(&r, written, r.x_words, n_words);
         written
     }
 
@@ -461,20 +436,7 @@ impl Decoder {
         events.reserve(n_words);
         let start_len = events.len();
         let size_x = self.config.dvs_size_x;
-        let epoch = self.epoch_us;
-        let mut r = Regs {
-            epoch,
-            base: epoch.wrapping_add(self.wrap_add_us),
-            now: epoch.wrapping_add(self.device_us),
-            last_y: self.last_y,
-            written: 0,
-            on: 0,
-            slow_words: 0,
-            x_words: 0,
-            ts_words: 0,
-            regressions: 0,
-            invalid_y: 0,
-        };
+        let mut r = self.regs();
         let spare = events.spare_capacity_mut();
         let spare_len = n_words.min(spare.len());
         let spare = &mut spare[..spare_len];
@@ -531,20 +493,58 @@ impl Decoder {
         // `start_len + written <= capacity`.
         let written = r.written.min(spare_len);
         unsafe { events.set_len(start_len + written) };
+        self.commit(
+            &r,
+            written,
+            n_words as u64 - r.slow_words - r.ts_words,
+            n_words,
+        );
+        written
+    }
+
+    /// The loop registers of a transfer, loaded from the decoder's time and row state.
+    #[inline(always)]
+    fn regs(&self) -> Regs {
+        let epoch = self.epoch_us;
+        Regs {
+            epoch,
+            base: epoch.wrapping_add(self.wrap_add_us),
+            now: epoch.wrapping_add(self.device_us),
+            last_y: self.last_y,
+            written: 0,
+            on: 0,
+            slow_words: 0,
+            x_words: 0,
+            ts_words: 0,
+            regressions: 0,
+            invalid_y: 0,
+        }
+    }
+
+    /// Stores a loop's time and row back into the decoder (the inverse of [`Decoder::regs`])
+    /// and adds its timestamp-word, time-regression and invalid-row counts.
+    #[inline(always)]
+    fn commit_time(&mut self, r: &Regs) {
         self.epoch_us = r.epoch;
         self.wrap_add_us = r.base.wrapping_sub(r.epoch);
         self.device_us = r.now.wrapping_sub(r.epoch);
         self.last_y = r.last_y;
-        let x_words = n_words as u64 - r.slow_words - r.ts_words;
+        self.stats.timestamp_words += r.ts_words;
+        self.stats.time_regressions += r.regressions;
+        self.stats.invalid_y += r.invalid_y;
+    }
+
+    /// [`Decoder::commit_time`] for a word loop that kept `written` events of its `x_words` X
+    /// words among `n_words` words; also chooses the next transfer's loop by the share of X
+    /// words.
+    #[inline(always)]
+    fn commit(&mut self, r: &Regs, written: usize, x_words: u64, n_words: usize) {
+        self.commit_time(r);
         self.stats.events += written as u64;
         self.stats.on_events += r.on;
         self.stats.off_events += written as u64 - r.on;
         self.stats.invalid_x += x_words - written as u64;
-        self.stats.timestamp_words += r.ts_words;
-        self.stats.time_regressions += r.regressions;
-        self.stats.invalid_y += r.invalid_y;
         self.bursty = 3 * x_words > 2 * n_words as u64;
-        written
     }
 
     /// Decodes one word (any kind).
@@ -612,19 +612,7 @@ impl Decoder {
     #[inline(never)]
     fn resync_prefix(&mut self, words: &[u8], side: &mut Sideband) -> usize {
         let epoch = self.epoch_us;
-        let mut r = Regs {
-            epoch,
-            base: epoch.wrapping_add(self.wrap_add_us),
-            now: epoch.wrapping_add(self.device_us),
-            last_y: self.last_y,
-            written: 0,
-            on: 0,
-            slow_words: 0,
-            x_words: 0,
-            ts_words: 0,
-            regressions: 0,
-            invalid_y: 0,
-        };
+        let mut r = self.regs();
         let mut used = 0;
         for pair in words.chunks_exact(2) {
             let Some(mut rs) = self.resync else {
@@ -670,13 +658,7 @@ impl Decoder {
             }
             self.resync = (!(rs.time_known && rs.row_known)).then_some(rs);
         }
-        self.epoch_us = r.epoch;
-        self.wrap_add_us = r.base.wrapping_sub(r.epoch);
-        self.device_us = r.now.wrapping_sub(r.epoch);
-        self.last_y = r.last_y;
-        self.stats.timestamp_words += r.ts_words;
-        self.stats.time_regressions += r.regressions;
-        self.stats.invalid_y += r.invalid_y;
+        self.commit_time(&r);
         used
     }
 
