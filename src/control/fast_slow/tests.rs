@@ -432,3 +432,45 @@ fn bad_configs_are_refused() {
     });
     assert!(FastSlow::new(c).is_err());
 }
+
+/// Each condition of [`FastSlowConfig::validate`] refuses a configuration that breaks it alone,
+/// at its boundary (the values next to the boundary are accepted).
+#[test]
+fn each_bad_parameter_alone_is_refused_at_its_boundary() {
+    let ok = |c: FastSlowConfig| c.validate().is_ok();
+    assert!(ok(FastSlowConfig::paper()));
+    assert!(ok(FastSlowConfig::robust()));
+    // The band: R− < R+.
+    let mut c = FastSlowConfig::paper();
+    c.rate_low_hz = c.rate_high_hz;
+    assert!(!ok(c));
+    // The fast law's RefrBp range: 0 < min < max.
+    let law = |min_amperes: f64, max_amperes: f64| {
+        let mut c = FastSlowConfig::paper();
+        c.fast = Some(FastLaw::Current {
+            min_amperes,
+            max_amperes,
+            coarse: 4,
+        });
+        c
+    };
+    assert!(ok(law(759.37e-12, 10.25e-9)));
+    assert!(!ok(law(0.0, 10.25e-9)));
+    assert!(!ok(law(1e-9, 1e-9)));
+    assert!(!ok(law(f64::NAN, 10.25e-9)));
+    assert!(!ok(law(759.37e-12, f64::INFINITY)));
+    // Start-up calibration: windows ≥ 1, span ratio > 1, minimum rate ≥ 0.
+    let cal = |windows: u32, span_ratio: f64, min_rate_hz: f64| {
+        let mut c = FastSlowConfig::paper();
+        c.calibration = Some(Calibration {
+            windows,
+            min_rate_hz,
+            span_ratio,
+        });
+        c
+    };
+    assert!(ok(cal(1, 1.001, 0.0)));
+    assert!(!ok(cal(0, 5.0, 1e3)));
+    assert!(!ok(cal(4, 1.0, 1e3)));
+    assert!(!ok(cal(4, 5.0, -1.0)));
+}
