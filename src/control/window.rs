@@ -429,6 +429,34 @@ mod tests {
     }
 
     #[test]
+    fn single_events_and_equal_timestamps_count_as_one_batch_would() {
+        let mut w = RateWindow::new(300_000);
+        assert_eq!(w.window_us(), 300_000);
+        assert_eq!(RateWindow::new(0).window_us(), 1, "τ is at least 1 µs");
+        for t in [0, 10, 10, 10] {
+            assert!(collect(&mut w, &[ev(t)], 0).is_empty());
+        }
+        assert!(collect(&mut w, &[ev(20), ev(20), ev(20)], 0).is_empty());
+        assert_eq!(w.count(), 7);
+        assert_eq!(w.resets(), 0);
+    }
+
+    #[test]
+    fn every_timestamp_reset_is_counted() {
+        let mut w = RateWindow::new(300_000);
+        for _ in 0..2 {
+            collect(&mut w, &evenly(0, 1_000, 10), 0);
+            w.note_timestamp_reset();
+        }
+        assert_eq!(w.resets(), 2);
+        assert_eq!(
+            w.count(),
+            200,
+            "the open window keeps its count across resets"
+        );
+    }
+
+    #[test]
     fn counts_back_to_back_windows_of_tau() {
         let mut w = RateWindow::paper();
         // 1 event per 2 µs for 0.9 s = 150 000 per window = 500 kEv/s.
