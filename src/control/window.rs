@@ -442,6 +442,31 @@ mod tests {
     }
 
     #[test]
+    fn a_backwards_batch_notes_one_reset_at_its_backwards_step() {
+        // Equal timestamps before the step back are not a reset; the step back is one. The
+        // head ends inside the window (no close), so the reset is noted in the same call.
+        let mut w = RateWindow::new(300_000);
+        let batch = [ev(100), ev(100), ev(200), ev(5), ev(5)];
+        assert!(collect(&mut w, &batch, 0).is_empty());
+        assert_eq!(w.resets(), 1);
+        assert_eq!(w.count(), 5);
+    }
+
+    #[test]
+    fn a_jump_of_exactly_the_limit_is_not_a_reset() {
+        let mut w = RateWindow::new(300_000).with_max_jump_us(1_000_000);
+        collect(&mut w, &[ev(0)], 0);
+        collect(&mut w, &[ev(1_000_000)], 0);
+        assert_eq!(
+            w.resets(),
+            0,
+            "a jump of max_jump_us is still continuous time"
+        );
+        collect(&mut w, &[ev(2_000_001)], 0);
+        assert_eq!(w.resets(), 1, "one more µs is a discontinuity");
+    }
+
+    #[test]
     fn every_timestamp_reset_is_counted() {
         let mut w = RateWindow::new(300_000);
         for _ in 0..2 {
