@@ -467,6 +467,17 @@ mod tests {
     }
 
     #[test]
+    fn flush_reports_the_open_window_with_the_span_seen() {
+        let mut w = RateWindow::new(300_000);
+        assert_eq!(w.flush(), None, "nothing open");
+        collect(&mut w, &[ev(1_000), ev(1_099)], 0);
+        let r = w.flush().expect("an open window with events");
+        assert_eq!((r.start_us, r.span_us, r.count), (1_000, 100, 2));
+        assert_eq!(r.closed_by, WindowClose::Flush);
+        assert_eq!(w.flush(), None, "flushed windows are not reported twice");
+    }
+
+    #[test]
     fn every_timestamp_reset_is_counted() {
         let mut w = RateWindow::new(300_000);
         for _ in 0..2 {
