@@ -18,6 +18,20 @@ use fastslow::runtime::{Pipeline, Placements};
 
 use tee::tee;
 
+/// Receives match results for `duration`; returns how many arrived and how many of them were
+/// marked incomplete.
+fn receive_matches(p: &mut Pipeline, duration: Duration) -> (u64, u64) {
+    let (mut results, mut incomplete) = (0, 0);
+    let t0 = std::time::Instant::now();
+    while t0.elapsed() < duration {
+        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
+            results += 1;
+            incomplete += m.incomplete as u64;
+        }
+    }
+    (results, incomplete)
+}
+
 fn lossy(every: u64) -> EmulatorConfig {
     EmulatorConfig {
         pacing: Pacing::AsFastAsPossible,
@@ -97,14 +111,7 @@ fn host_losses_reach_the_embedder_mark_windows_undercounted_and_frames_incomplet
         .placements(Placements::unpinned())
         .start()
         .unwrap();
-    let (mut results, mut incomplete) = (0, 0);
-    let t0 = std::time::Instant::now();
-    while t0.elapsed() < Duration::from_millis(1500) {
-        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
-            results += 1;
-            incomplete += m.incomplete as u64;
-        }
-    }
+    let (results, incomplete) = receive_matches(&mut p, Duration::from_millis(1500));
     let live = p.stats();
     assert!(live.host_dropped_transfers > 0, "readable live: {live:?}");
     let report = p.shutdown().unwrap();
@@ -154,13 +161,7 @@ fn a_lossless_run_reports_no_loss() {
         .placements(Placements::unpinned())
         .start()
         .unwrap();
-    let mut flagged = 0;
-    let t0 = std::time::Instant::now();
-    while t0.elapsed() < Duration::from_millis(1000) {
-        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
-            flagged += m.incomplete as u64;
-        }
-    }
+    let (_, flagged) = receive_matches(&mut p, Duration::from_millis(1000));
     let s = p.shutdown().unwrap().stats;
     assert!(!s.lost_any(), "{s:?}");
     assert!(s.device_stats_reads >= 2, "{s:?}");
@@ -264,14 +265,7 @@ fn device_fifo_overflow_is_read_from_the_camera_and_undercounts_windows() {
         .device_drops_period(Some(Duration::from_millis(50)))
         .start()
         .unwrap();
-    let (mut results, mut incomplete) = (0u64, 0u64);
-    let t0 = std::time::Instant::now();
-    while t0.elapsed() < Duration::from_millis(1300) {
-        if let Some(m) = p.recv_match_timeout(Duration::from_millis(100)) {
-            results += 1;
-            incomplete += m.incomplete as u64;
-        }
-    }
+    let (results, incomplete) = receive_matches(&mut p, Duration::from_millis(1300));
     let live = p.stats();
     assert!(live.device_dropped_events > 0, "readable live: {live:?}");
     let s = p.shutdown().unwrap().stats;

@@ -210,21 +210,27 @@ mod tests {
     fn lossless_send_waits_for_a_slow_consumer() {
         let (mut tx, mut rx) = batch_channel(2, 10);
         let stop = AtomicBool::new(false);
+        let sent = std::sync::Arc::new(AtomicBool::new(false));
+        let done = sent.clone();
+        // The consumer drains until the sender has returned and the ring is empty, so a send
+        // that dropped events fails the comparison below instead of hanging the test.
         let consumer = std::thread::spawn(move || {
             let mut seen = Vec::new();
-            while seen.len() < 95 {
+            loop {
                 match rx.pop() {
                     Some(b) => {
                         seen.extend(b.events.as_slice().iter().map(|e| e.t_us));
                         std::thread::sleep(Duration::from_millis(1));
                         rx.recycle(b);
                     }
+                    None if done.load(Ordering::Acquire) => break,
                     None => std::thread::yield_now(),
                 }
             }
             seen
         });
         assert_eq!(tx.send_lossless(&events(95), Instant::now(), &stop), 0);
+        sent.store(true, Ordering::Release);
         let seen = consumer.join().unwrap();
         assert_eq!(seen, (0..95).collect::<Vec<u64>>());
         assert_eq!(tx.dropped_events(), 0);

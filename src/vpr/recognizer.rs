@@ -437,7 +437,8 @@ mod tests {
                 };
                 assert_eq!(m.len(), 2);
                 best.push((m[0].reference, m[0].distance));
-                // The close stamp precedes the description and match this callback reports.
+                // Stamps are ordered and taken within the call (where the stamp sits relative
+                // to the descriptor is shown by the latency reports, not checked here).
                 stamps.push((p.closed_at, Instant::now()));
             })
             .unwrap();
